@@ -1,0 +1,1 @@
+"""The operator surfaces: the `freegrasp` CLI and the viser console."""

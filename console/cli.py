@@ -1,0 +1,177 @@
+"""The ``freegrasp`` command line. Each subcommand's ``--help`` explains it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from scenes.errors import FreeGraspError
+
+
+def _add_scenes(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("scenes", help="generate, build and inspect bin scenes and datasets")
+    s = p.add_subparsers(dest="scenes_cmd", required=True)
+
+    b = s.add_parser("build", help="build a FreeGraspData-style dataset of simulated scenes",
+                     description="Generate scenes until N/6 scenarios of each category (Easy, "
+                     "Medium, Hard, without and with ambiguity) are found, three instructions "
+                     "each. Resumes an interrupted build in the same --out folder.")
+    b.add_argument("--out", type=Path, required=True, help="dataset folder (created)")
+    b.add_argument("--scenarios", type=int, default=300, help="number of scenarios (default 300)")
+    b.add_argument("--seed", type=int, default=0, help="build seed (default 0)")
+    b.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    b.set_defaults(func=_cmd_build)
+
+    sh = s.add_parser("show", help="draw a scene: outlines and ids beside its occlusion graph",
+                      description="Draw scene SCENE_ID of dataset DIR (ours, real FreeGraspData "
+                      "with its npz_file/, or a MetaGraspNetV2 folder) to a PNG.")
+    sh.add_argument("dir", type=Path, help="dataset folder")
+    sh.add_argument("scene_id", type=int, help="scene id")
+    sh.add_argument("--out", type=Path, required=True, help="output PNG")
+    sh.add_argument("--target", type=int, default=None,
+                    help="1-based object id to highlight (default: the scene's first scenario target)")
+    sh.add_argument("--view", default="0", help="viewpoint (default 0)")
+    sh.set_defaults(func=_cmd_show)
+
+    g = s.add_parser("generate", help="generate one scene by seed and write its folder",
+                     description="Generate and settle one scene and write it as MetaGraspNetV2 "
+                     "viewpoint files plus scene.json into OUT/scene{SEED}.")
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--objects", type=int, default=None, help="number of objects (default: random 4-20)")
+    g.add_argument("--out", type=Path, required=True)
+    g.add_argument("--camera", default="640x480", help="camera preset: 640x480 or d415")
+    g.set_defaults(func=_cmd_generate)
+
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="benchmarks; each ends with one JSON line of its figures")
+    s = p.add_subparsers(dest="bench_cmd", required=True)
+    b = s.add_parser("scenes", help="seconds per scene (settle, render, ground truth) and dataset build time")
+    b.add_argument("--objects", type=int, default=10)
+    b.add_argument("--scenes", type=int, default=10)
+    b.add_argument("--dataset-scenarios", type=int, default=300,
+                   help="scenarios of the timed dataset build (0 skips it)")
+    b.add_argument("--workers", type=int, default=2)
+    b.set_defaults(func=_cmd_bench_scenes)
+    ik = s.add_parser("ik", help="our IK vs PyBullet's calculateInverseKinematics on the same poses")
+    ik.add_argument("--poses", type=int, default=1000)
+    ik.add_argument("--seed", type=int, default=0)
+    ik.set_defaults(func=_cmd_bench_ik)
+
+
+def _add_robot(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("robot", help="robot model utilities")
+    s = p.add_subparsers(dest="robot_cmd", required=True)
+    u = s.add_parser("urdf", help="write the combined UR5e + 2F-85 URDF (mesh paths resolve)")
+    u.add_argument("--out", type=Path, required=True)
+    u.set_defaults(func=_cmd_robot_urdf)
+
+
+def _add_console(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("console", help="start the web console (for now: a 3D scene viewer)",
+                       description="Serve the viser console on HOST:PORT. Until the operator "
+                       "console lands it shows a generated scene's point cloud and labels.")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8080)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--allow-remote", action="store_true",
+                   help="allow binding beyond loopback (the console moves a robot)")
+    p.set_defaults(func=_cmd_console)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="freegrasp", description=__doc__ or "")
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    _add_scenes(sub)
+    _add_bench(sub)
+    _add_robot(sub)
+    _add_console(sub)
+    return parser
+
+
+# ----------------------------------------------------------------------------- commands
+
+
+def _cmd_build(a: argparse.Namespace) -> None:
+    from scenes.dataset_build import build_dataset, print_progress
+
+    r = build_dataset(a.out, a.scenarios, seed=a.seed, workers=a.workers, progress=print_progress)
+    sys.stderr.write("\n")
+    print(f"{a.out}: {r.scenarios} scenarios ({r.scenarios * 3} rows) from {r.scenes} scenes "
+          f"({r.resumed} resumed, {r.failed} failed) in {r.seconds:.1f} s")
+    for name, n in r.counts.items():
+        print(f"  {name:28s} {n}")
+
+
+def _cmd_show(a: argparse.Namespace) -> None:
+    from scenes.show_dataset import show_scene
+
+    path = show_scene(a.dir, a.scene_id, a.out, target=a.target, view=a.view)
+    print(f"wrote {path}")
+
+
+def _cmd_generate(a: argparse.Namespace) -> None:
+    from scenes.camera import Intrinsics
+    from scenes.generate import generate_scene
+    from scenes.scene_store import write_scene_folder
+    from scenes.views import default_camera, observe
+
+    scene = generate_scene(a.seed, n_objects=a.objects)
+    view = observe(scene, default_camera(scene.workcell, Intrinsics.preset(a.camera)))
+    folder = write_scene_folder(a.out, a.seed, scene, [view])
+    g = view.graph
+    print(f"wrote {folder}: {len(scene.objects)} objects, {len(g.edges())} occlusion edges, "
+          f"free {g.free_objects()}")
+
+
+def _cmd_bench_scenes(a: argparse.Namespace) -> None:
+    from scenes.bench import bench_scenes
+
+    r = bench_scenes(a.scenes, a.objects, a.dataset_scenarios, a.workers)
+    print(f"scene with {r['objects']} objects at {r['resolution']} (median of {r['scenes']}):")
+    for k in ("settle_s", "render_s", "ground_truth_s", "scene_s", "scene_max_s"):
+        print(f"  {k:16s} {r[k]:.3f}")
+    if "dataset_build_s" in r:
+        print(f"dataset of {r['dataset_scenarios']} scenarios ({r['dataset_scenes']} scenes, "
+              f"{r['dataset_workers']} workers): {r['dataset_build_s']:.1f} s")
+    print(json.dumps(r))
+
+
+def _cmd_bench_ik(a: argparse.Namespace) -> None:
+    from robots.bench import main_bench_ik
+
+    main_bench_ik(n=a.poses, seed=a.seed)
+
+
+def _cmd_robot_urdf(a: argparse.Namespace) -> None:
+    from robots.assets import write_combined_urdf
+
+    print(f"wrote {write_combined_urdf(a.out)}")
+
+
+def _cmd_console(a: argparse.Namespace) -> None:
+    from console.scene_viewer import SceneViewer, check_host
+
+    check_host(a.host, a.allow_remote)
+    viewer = SceneViewer(a.host, a.port, a.seed)
+    print(f"FreeGrasp console: http://{a.host}:{a.port}  (Ctrl+C to stop)", flush=True)
+    viewer.serve_forever()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except FreeGraspError as err:
+        print(f"freegrasp: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""FreeGrasp pipeline: localize -> mark -> reason -> segment -> grasp (issue #4)."""

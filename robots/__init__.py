@@ -1,0 +1,66 @@
+"""UR5e + Robotiq 2F-85: assets, kinematics, motion, PyBullet executor."""
+
+from robots.assets import (
+    ARM_JOINT_NAMES,
+    BASE_LINK,
+    FINGER_PAD_LINKS,
+    GRIPPER_BASE_LINK,
+    GRIPPER_CLOSED,
+    GRIPPER_DRIVER_JOINT,
+    GRIPPER_MIMIC,
+    GRIPPER_OPEN,
+    TCP_LINK,
+    TOOL0_LINK,
+    combined_urdf_path,
+    combined_urdf_string,
+    gripper_joint_positions,
+    write_combined_urdf,
+)
+from robots.bench import bench_ik, main_bench_ik
+from robots.dh import ur5e_dh_fk, ur5e_dh_fk_base_link_tool0
+from robots.errors import AssetError, InvalidPose, RobotError, Unreachable
+from robots.kinematics import HOME_Q, ArmKinematics, IkResult
+from robots.transforms import (
+    matrix_to_pose,
+    matrix_to_pybullet_pose,
+    pose_error,
+    pose_to_matrix,
+    pybullet_pose_to_matrix,
+    wxyz_to_xyzw,
+    xyzw_to_wxyz,
+)
+
+__all__ = [
+    "ARM_JOINT_NAMES",
+    "BASE_LINK",
+    "FINGER_PAD_LINKS",
+    "GRIPPER_BASE_LINK",
+    "GRIPPER_CLOSED",
+    "GRIPPER_DRIVER_JOINT",
+    "GRIPPER_MIMIC",
+    "GRIPPER_OPEN",
+    "HOME_Q",
+    "TCP_LINK",
+    "TOOL0_LINK",
+    "ArmKinematics",
+    "AssetError",
+    "IkResult",
+    "InvalidPose",
+    "RobotError",
+    "Unreachable",
+    "bench_ik",
+    "combined_urdf_path",
+    "combined_urdf_string",
+    "gripper_joint_positions",
+    "main_bench_ik",
+    "matrix_to_pose",
+    "matrix_to_pybullet_pose",
+    "pose_error",
+    "pose_to_matrix",
+    "pybullet_pose_to_matrix",
+    "ur5e_dh_fk",
+    "ur5e_dh_fk_base_link_tool0",
+    "write_combined_urdf",
+    "wxyz_to_xyzw",
+    "xyzw_to_wxyz",
+]
