@@ -39,9 +39,9 @@ def _add_scenes(sub: argparse._SubParsersAction) -> None:
     g = s.add_parser("generate", help="generate one scene by seed and write its folder",
                      description="Generate and settle one scene and write it as MetaGraspNetV2 "
                      "viewpoint files plus scene.json into OUT/scene{SEED}.")
-    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
     g.add_argument("--objects", type=int, default=None, help="number of objects (default: random 4-20)")
-    g.add_argument("--out", type=Path, required=True)
+    g.add_argument("--out", type=Path, required=True, help="folder to write scene{SEED} into")
     g.add_argument("--camera", default="640x480", help="camera preset: 640x480 or d415")
     g.set_defaults(func=_cmd_generate)
 
@@ -49,24 +49,32 @@ def _add_scenes(sub: argparse._SubParsersAction) -> None:
 def _add_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks; each ends with one JSON line of its figures")
     s = p.add_subparsers(dest="bench_cmd", required=True)
-    b = s.add_parser("scenes", help="seconds per scene (settle, render, ground truth) and dataset build time")
-    b.add_argument("--objects", type=int, default=10)
-    b.add_argument("--scenes", type=int, default=10)
+    b = s.add_parser("scenes", help="seconds per scene (settle, render, ground truth) and dataset build time",
+                     description="Time scene generation stages (physics settle, render, ground "
+                     "truth) at 640x480, then a full dataset build in a temporary folder.")
+    b.add_argument("--objects", type=int, default=10, help="objects per timed scene (default 10)")
+    b.add_argument("--scenes", type=int, default=10, help="timed scenes (default 10)")
     b.add_argument("--dataset-scenarios", type=int, default=300,
                    help="scenarios of the timed dataset build (0 skips it)")
     b.add_argument("--workers", type=int, default=2)
     b.set_defaults(func=_cmd_bench_scenes)
-    ik = s.add_parser("ik", help="our IK vs PyBullet's calculateInverseKinematics on the same poses")
-    ik.add_argument("--poses", type=int, default=1000)
-    ik.add_argument("--seed", type=int, default=0)
+    ik = s.add_parser("ik", help="our IK vs PyBullet's calculateInverseKinematics on the same poses",
+                      description="Solve the same reachable UR5e TCP poses with our pinocchio IK "
+                      "and with PyBullet's calculateInverseKinematics; print median time per "
+                      "solve, success rate and errors of both, and their ratio.")
+    ik.add_argument("--poses", type=int, default=1000, help="number of target poses (default 1000)")
+    ik.add_argument("--seed", type=int, default=0, help="seed of the pose sampler (default 0)")
     ik.set_defaults(func=_cmd_bench_ik)
 
 
 def _add_robot(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("robot", help="robot model utilities")
     s = p.add_subparsers(dest="robot_cmd", required=True)
-    u = s.add_parser("urdf", help="write the combined UR5e + 2F-85 URDF (mesh paths resolve)")
-    u.add_argument("--out", type=Path, required=True)
+    u = s.add_parser("urdf", help="write the combined UR5e + 2F-85 URDF (mesh paths resolve)",
+                     description="Write the UR5e + Robotiq 2F-85 URDF that FreeGrasp builds from "
+                     "the airo-models package, with a tcp frame between the fingertips and "
+                     "absolute mesh paths, for use in other tools.")
+    u.add_argument("--out", type=Path, required=True, help="output .urdf file")
     u.set_defaults(func=_cmd_robot_urdf)
 
 
@@ -74,9 +82,9 @@ def _add_console(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("console", help="start the web console (for now: a 3D scene viewer)",
                        description="Serve the viser console on HOST:PORT. Until the operator "
                        "console lands it shows a generated scene's point cloud and labels.")
-    p.add_argument("--host", default="127.0.0.1")
-    p.add_argument("--port", type=int, default=8080)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8080, help="port (default 8080)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first scene (default 0)")
     p.add_argument("--allow-remote", action="store_true",
                    help="allow binding beyond loopback (the console moves a robot)")
     p.set_defaults(func=_cmd_console)

@@ -20,7 +20,7 @@ from robots.bench import bench_ik, main_bench_ik
 from robots.dh import ur5e_dh_fk, ur5e_dh_fk_base_link_tool0
 from robots.errors import AssetError, InvalidPose, RobotError, Unreachable
 from robots.kinematics import HOME_Q, ArmKinematics, IkResult
-from robots.transforms import (
+from scenes.transforms import (
     matrix_to_pose,
     matrix_to_pybullet_pose,
     pose_error,

@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from robots.assets import ARM_JOINT_NAMES, TCP_LINK, combined_urdf_path, gripper_joint_positions
 from robots.kinematics import HOME_Q, ArmKinematics
-from robots.transforms import matrix_to_pybullet_pose, pose_error, pybullet_pose_to_matrix
+from scenes.transforms import matrix_to_pybullet_pose, pose_error, pybullet_pose_to_matrix
 
 Array = NDArray[np.float64]
 

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from scenes.errors import FreeGraspError
+from scenes.errors import FreeGraspError, InvalidPose
+
+__all__ = ["AssetError", "InvalidPose", "RobotError", "Unreachable"]
 
 
 class RobotError(FreeGraspError):
@@ -11,10 +13,6 @@ class RobotError(FreeGraspError):
 
 class AssetError(RobotError):
     """A robot description file is missing or cannot be combined."""
-
-
-class InvalidPose(RobotError, ValueError):
-    """A pose or joint vector is malformed: wrong shape, NaN/inf, or not a rigid transform."""
 
 
 class Unreachable(RobotError):

@@ -24,7 +24,7 @@ from robots.assets import (
     gripper_joint_positions,
 )
 from robots.errors import InvalidPose, RobotError, Unreachable
-from robots.transforms import check_transform, describe_pose
+from scenes.transforms import check_transform, describe_pose
 
 Array = NDArray[np.float64]
 

@@ -20,3 +20,7 @@ class SceneGenerationError(FreeGraspError):
 
 class DatasetError(FreeGraspError):
     """A dataset file is missing, corrupt or inconsistent. The message names the file."""
+
+
+class InvalidPose(FreeGraspError, ValueError):
+    """A pose or joint vector is malformed: wrong shape, NaN/inf, or not a rigid transform."""

@@ -14,7 +14,8 @@ import numpy as np
 
 from scenes.catalog import ObjectModel, class_names, get_class
 from scenes.errors import SceneGenerationError
-from scenes.physics import BinPhysics, Contact, pose_matrix, random_quaternion
+from scenes.physics import BinPhysics, Contact, random_quaternion
+from scenes.transforms import pose_to_matrix
 from scenes.workcell import Workcell
 
 
@@ -40,7 +41,7 @@ class Pose:
 
     def matrix(self) -> np.ndarray:
         """T_world_obj (4, 4)."""
-        return pose_matrix(np.asarray(self.position), np.asarray(self.quaternion))
+        return pose_to_matrix(np.asarray(self.position), np.asarray(self.quaternion))
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """PyBullet world of the bin: static workcell, dynamic catalog objects, settling, contacts.
 
-Quaternions are (w, x, y, z) everywhere in this code; ``wxyz_to_xyzw`` / ``xyzw_to_wxyz``
-are the only conversions to PyBullet's (x, y, z, w).
+Quaternions are (w, x, y, z) everywhere in this code; ``scenes.transforms.wxyz_to_xyzw``
+/ ``xyzw_to_wxyz`` are the only conversions to PyBullet's (x, y, z, w).
 
 An object is one multibody: its first convex collision piece is the base, the others are
 links on fixed joints, all link frames coincident with the object frame. PyBullet reports
@@ -22,6 +22,12 @@ import trimesh
 from pybullet_utils.bullet_client import BulletClient
 
 from scenes.catalog import ObjectModel
+from scenes.transforms import (
+    matrix_to_quat_wxyz,
+    pose_to_matrix,
+    wxyz_to_xyzw,
+    xyzw_to_wxyz,
+)
 from scenes.workcell import Bin, Workcell
 
 TIMESTEP = 1.0 / 240.0
@@ -30,36 +36,6 @@ SCENERY_FRICTION = 0.5
 ROLLING_FRICTION = 1e-4
 SPINNING_FRICTION = 1e-4
 ANGULAR_DAMPING = 0.1  # PyBullet's default is 0.04; a little more ends rocking sooner
-
-
-def wxyz_to_xyzw(q: np.ndarray | tuple[float, ...]) -> tuple[float, float, float, float]:
-    """(w, x, y, z) -> PyBullet's (x, y, z, w)."""
-    w, x, y, z = (float(v) for v in q)
-    return (x, y, z, w)
-
-
-def xyzw_to_wxyz(q: np.ndarray | tuple[float, ...]) -> np.ndarray:
-    """PyBullet's (x, y, z, w) -> (w, x, y, z)."""
-    x, y, z, w = (float(v) for v in q)
-    return np.array([w, x, y, z])
-
-
-def quat_to_matrix(q_wxyz: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = np.asarray(q_wxyz, dtype=float) / np.linalg.norm(q_wxyz)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def pose_matrix(position: np.ndarray, q_wxyz: np.ndarray) -> np.ndarray:
-    """Homogeneous transform (4, 4) from a position [m] and a quaternion (w, x, y, z)."""
-    T = np.eye(4)
-    T[:3, :3] = quat_to_matrix(q_wxyz)
-    T[:3, 3] = position
-    return T
 
 
 def random_quaternion(rng: np.random.Generator) -> np.ndarray:
@@ -151,12 +127,12 @@ class BinPhysics:
             shapeTypes=[pybullet.GEOM_MESH] * len(files), fileNames=files,
             meshScales=[[1, 1, 1]] * len(files))
         inertia, R_obj_inertial = principal_inertia(model)
-        q_inertial = _matrix_to_wxyz(R_obj_inertial)
-        T_obj_inertial = pose_matrix(np.zeros(3), q_inertial)
+        q_inertial = matrix_to_quat_wxyz(R_obj_inertial)
+        T_obj_inertial = pose_to_matrix(np.zeros(3), q_inertial)
         body = c.createMultiBody(
             baseMass=model.mass, baseCollisionShapeIndex=shape,
-            basePosition=np.asarray(position, float).tolist(), baseOrientation=wxyz_to_xyzw(q_wxyz),
-            baseInertialFramePosition=[0, 0, 0], baseInertialFrameOrientation=wxyz_to_xyzw(q_inertial))
+            basePosition=np.asarray(position, float).tolist(), baseOrientation=wxyz_to_xyzw(q_wxyz).tolist(),
+            baseInertialFramePosition=[0, 0, 0], baseInertialFrameOrientation=wxyz_to_xyzw(q_inertial).tolist())
         c.changeDynamics(body, -1, lateralFriction=model.friction, localInertiaDiagonal=inertia.tolist(),
                          rollingFriction=self.rolling_friction, spinningFriction=SPINNING_FRICTION,
                          angularDamping=self.angular_damping)
@@ -173,15 +149,15 @@ class BinPhysics:
     def object_pose(self, instance: int) -> tuple[np.ndarray, np.ndarray]:
         """World position [m] and quaternion (w, x, y, z) of the object frame."""
         p, q = self.client.getBasePositionAndOrientation(self.bodies[instance])
-        T = pose_matrix(np.asarray(p), xyzw_to_wxyz(q)) @ np.linalg.inv(self._T_obj_inertial[instance])
-        return T[:3, 3].copy(), _matrix_to_wxyz(T[:3, :3])
+        T = pose_to_matrix(np.asarray(p), xyzw_to_wxyz(q)) @ np.linalg.inv(self._T_obj_inertial[instance])
+        return T[:3, 3].copy(), matrix_to_quat_wxyz(T[:3, :3])
 
     def set_object_pose(self, instance: int, position: np.ndarray, q_wxyz: np.ndarray) -> None:
         """Teleport the object frame to a pose, zero velocity."""
-        T = pose_matrix(np.asarray(position, float), q_wxyz) @ self._T_obj_inertial[instance]
+        T = pose_to_matrix(np.asarray(position, float), q_wxyz) @ self._T_obj_inertial[instance]
         body = self.bodies[instance]
         self.client.resetBasePositionAndOrientation(body, T[:3, 3].tolist(),
-                                                    wxyz_to_xyzw(_matrix_to_wxyz(T[:3, :3])))
+                                                    wxyz_to_xyzw(matrix_to_quat_wxyz(T[:3, :3])).tolist())
         self.client.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0])
 
     def max_speed(self) -> tuple[float, float]:
@@ -245,25 +221,18 @@ def _angle_between(q1: np.ndarray, q2: np.ndarray) -> float:
     return float(2 * np.arccos(min(1.0, abs(float(np.dot(q1, q2))))))
 
 
-def _matrix_to_wxyz(R: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    x, y, z, w = Rotation.from_matrix(R).as_quat()
-    return np.array([w, x, y, z])
-
-
 def principal_inertia(model: ObjectModel) -> tuple[np.ndarray, np.ndarray]:
     """Principal moments [kg m^2] (3,) and axes (3, 3), columns in the object frame, of
     the model's convex pieces at uniform density (overlaps counted once per piece)."""
     hulls = [trimesh.convex.convex_hull(v) for v in model.collision_parts]
     volume = sum(h.volume for h in hulls)
     density = model.mass / volume
-    I = np.zeros((3, 3))
+    inertia = np.zeros((3, 3))
     for h in hulls:
         # moment_inertia is about the piece's own centre of mass at unit density
         d = h.center_mass
-        I += density * (h.moment_inertia + h.volume * (np.dot(d, d) * np.eye(3) - np.outer(d, d)))
-    moments, axes = np.linalg.eigh(I)
+        inertia += density * (h.moment_inertia + h.volume * (np.dot(d, d) * np.eye(3) - np.outer(d, d)))
+    moments, axes = np.linalg.eigh(inertia)
     if np.linalg.det(axes) < 0:
         axes[:, 2] *= -1
     return np.maximum(moments, 1e-9), axes

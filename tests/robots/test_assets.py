@@ -34,7 +34,7 @@ from robots.assets import (
     write_combined_urdf,
 )
 from robots.errors import AssetError
-from robots.transforms import pybullet_pose_to_matrix, rot_z, translation
+from scenes.transforms import pybullet_pose_to_matrix, rot_z, translation
 
 PAD_SIZE = (0.022, 0.00635, 0.0375)  # [m], box of each finger pad (x, y, z in the pad frame)
 

@@ -26,7 +26,7 @@ from robots.dh import (
 )
 from robots.errors import InvalidPose, RobotError, Unreachable
 from robots.kinematics import HOME_Q, ArmKinematics, IkResult
-from robots.transforms import pose_error, pybullet_pose_to_matrix, rot_z, translation
+from scenes.transforms import pose_error, pybullet_pose_to_matrix, rot_z, translation
 
 POS_TOL = 1e-3  # [m]
 ROT_TOL = math.radians(0.1)  # [rad]

@@ -30,7 +30,7 @@ def written(tmp_path_factory: pytest.TempPathFactory):
 
 
 def test_view_round_trip(written) -> None:
-    folder, scene, view = written
+    folder, _, view = written
     back = read_view(folder, 0)
     np.testing.assert_array_equal(back.instances, view.instances)
     np.testing.assert_allclose(back.depth, view.depth, rtol=1e-6)
@@ -68,8 +68,8 @@ def test_scene_json_rebuilds_scene(written) -> None:
     assert np.asarray(d["views"][0]["occlusion_fractions"]).shape == (3, 3)
 
 
-def test_half_written_scene_is_ignored(written, tmp_path: Path) -> None:
-    folder, scene, view = written
+def test_half_written_scene_is_ignored(written) -> None:
+    folder = written[0]
     (folder.parent / "scene9.partial-123").mkdir()
     assert [p.name for p in scene_folders(folder.parent)] == ["scene5"]
 
@@ -100,7 +100,7 @@ def test_order_ids_must_match_masks(written, tmp_path: Path) -> None:
     with pytest.raises(DatasetError, match="don't match the masks"):
         read_view(bad, 0)
     (bad / "0_order.csv").write_text("1,2\n3\n")
-    with pytest.raises(DatasetError, match="0_order.csv"):
+    with pytest.raises(DatasetError, match=r"0_order\.csv"):
         read_view(bad, 0)
 
 

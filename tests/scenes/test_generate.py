@@ -8,7 +8,8 @@ import pytest
 from scenes.catalog import class_names
 from scenes.errors import SceneGenerationError
 from scenes.generate import GenerationConfig, generate_scene, sample_objects
-from scenes.physics import BinPhysics, quat_to_matrix, random_quaternion, wxyz_to_xyzw, xyzw_to_wxyz
+from scenes.physics import BinPhysics, random_quaternion
+from scenes.transforms import quat_wxyz_to_matrix, wxyz_to_xyzw, xyzw_to_wxyz
 from scenes.views import observe
 
 
@@ -77,8 +78,8 @@ def test_quaternion_conversions(rng: np.random.Generator) -> None:
         q = random_quaternion(rng)
         assert np.linalg.norm(q) == pytest.approx(1.0)
         np.testing.assert_allclose(xyzw_to_wxyz(wxyz_to_xyzw(q)), q)
-        R_pb = np.asarray(pybullet.getMatrixFromQuaternion(wxyz_to_xyzw(q))).reshape(3, 3)
-        np.testing.assert_allclose(quat_to_matrix(q), R_pb, atol=1e-9)
+        R_pb = np.asarray(pybullet.getMatrixFromQuaternion(wxyz_to_xyzw(q).tolist())).reshape(3, 3)
+        np.testing.assert_allclose(quat_wxyz_to_matrix(q), R_pb, atol=1e-9)
 
 
 def test_generated_view_has_consistent_truth(scene) -> None:

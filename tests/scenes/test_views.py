@@ -11,7 +11,7 @@ from conftest import box_scene
 from scenes.camera import Camera, Intrinsics
 from scenes.generate import Scene
 from scenes.ground_truth import Difficulty
-from scenes.physics import wxyz_to_xyzw
+from scenes.transforms import wxyz_to_xyzw
 from scenes.views import default_camera, observe
 
 S = 0.06  # cube size [m]
@@ -83,7 +83,7 @@ def _pybullet_masks(scene: Scene, camera: Camera, only: set[int]) -> np.ndarray:
                                              indices=m.mesh.faces.reshape(-1).tolist(), physicsClientId=c)
             pose = scene.poses[o.instance]
             pybullet.createMultiBody(0, -1, vis, basePosition=pose.position,
-                                     baseOrientation=wxyz_to_xyzw(pose.quaternion),
+                                     baseOrientation=wxyz_to_xyzw(pose.quaternion).tolist(),
                                      physicsClientId=c)
         # OpenGL view: camera looks down -z with y up = OpenCV frame flipped in y and z
         view = (np.diag([1.0, -1.0, -1.0, 1.0]) @ camera.T_cam_world).T.reshape(-1).tolist()

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from robots.errors import InvalidPose
+from scenes.errors import InvalidPose
 
 Array = NDArray[np.float64]
 

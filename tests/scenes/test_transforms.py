@@ -9,7 +9,7 @@ import pybullet as p
 import pytest
 
 from robots.errors import InvalidPose
-from robots.transforms import (
+from scenes.transforms import (
     check_transform,
     matrix_to_pose,
     matrix_to_pybullet_pose,

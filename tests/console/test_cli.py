@@ -1,0 +1,52 @@
+"""The ``freegrasp`` CLI: every subcommand explains itself; errors exit cleanly."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from console.cli import build_parser, main
+
+COMMANDS = [["scenes", "build"], ["scenes", "show"], ["scenes", "generate"], ["bench", "scenes"],
+            ["bench", "ik"], ["robot", "urdf"], ["console"]]
+
+
+@pytest.mark.parametrize("cmd", COMMANDS, ids=" ".join)
+def test_help_explains_each_subcommand(cmd: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as e:
+        build_parser().parse_args([*cmd, "--help"])
+    assert e.value.code == 0
+    text = capsys.readouterr().out
+    assert f"usage: freegrasp {' '.join(cmd)}" in text and len(text) > 150
+
+
+def test_entry_point_is_installed() -> None:
+    exe = Path(sys.executable).with_name("freegrasp")
+    r = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "scenes" in r.stdout and "console" in r.stdout
+
+
+def test_dataset_errors_exit_2_with_a_message(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["scenes", "show", str(tmp_path / "missing"), "3", "--out", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("freegrasp: error:") and "does not exist" in err
+
+
+def test_generate_then_show(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["scenes", "generate", "--seed", "2", "--objects", "5", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "scene2" / "0_order.json").exists()
+    assert main(["scenes", "show", str(tmp_path), "2", "--out", str(tmp_path / "s.png")]) == 0
+    assert (tmp_path / "s.png").stat().st_size > 10_000
+
+
+def test_console_refuses_remote_bind_without_flag() -> None:
+    from console.scene_viewer import check_host
+
+    with pytest.raises(SystemExit, match="--allow-remote"):
+        check_host("0.0.0.0", allow_remote=False)
+    with pytest.warns(UserWarning, match="anyone who can reach it"):
+        check_host("0.0.0.0", allow_remote=True)
+    check_host("127.0.0.1", allow_remote=False)
