@@ -107,3 +107,30 @@ def observe(scene: Scene, camera: Camera | None = None, rng: np.random.Generator
             raise ValueError("depth noise needs an rng (np.random.Generator)")
         depth = add_depth_noise(depth, rng, depth_noise, dropout)
     return SceneView(scene, camera, r.rgb, depth, r.instances, np.isfinite(object_depth), ids, F, stats)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a perception pipeline receives from a world (simulated or a real camera).
+
+    ``rgb`` (H, W, 3) uint8; ``depth`` (H, W) float32 [m], NaN = none; ``camera`` with
+    ``T_world_cam``; ``truth`` the exact ground truth when the world is simulated, else
+    None (real cameras). Backends that need truth (the ``oracle`` ones) must check it.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    camera: Camera
+    truth: SceneView | None = None
+
+    @property
+    def K(self) -> np.ndarray:
+        return self.camera.intrinsics.K
+
+    @property
+    def T_world_cam(self) -> np.ndarray:
+        return self.camera.T_world_cam
+
+    @classmethod
+    def from_view(cls, view: SceneView) -> Observation:
+        return cls(view.rgb, view.depth, view.camera, view)

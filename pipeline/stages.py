@@ -1,0 +1,64 @@
+"""The stages of one step, as protocols. Each has embedded offline backends and slots
+for the real models (Molmo, GPT-4o / any OpenAI-compatible VLM, LangSAM, GraspNet),
+chosen by name in ``pipeline.backends``."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from pipeline.records import Decision, GraspCandidate, Mark, Mask
+from scenes.views import Observation
+
+
+@dataclass(frozen=True)
+class ReasonContext:
+    """What the episode tells the reasoner beyond the image: the step index, marks of
+    objects removed so far, and the target remembered from earlier steps (its last 3D
+    position in the world [m] and class), so a relation to a removed object still works."""
+
+    step: int = 0
+    remembered_target: tuple[float, float, float] | None = None
+    remembered_class: str | None = None
+    removed: tuple[str, ...] = ()
+    extra: dict[str, object] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Localizer(Protocol):
+    """Points at every object: marks numbered 1..N."""
+
+    name: str
+
+    def locate(self, obs: Observation) -> list[Mark]: ...
+
+
+@runtime_checkable
+class Reasoner(Protocol):
+    """Chooses the next object to grasp from the marked image and the instruction."""
+
+    name: str
+
+    def decide(self, obs: Observation, marked: np.ndarray, marks: Sequence[Mark], instruction: str,
+               context: ReasonContext) -> Decision: ...
+
+
+@runtime_checkable
+class Segmenter(Protocol):
+    """Segments the decided object; all marks are given so neighbours can compete."""
+
+    name: str
+
+    def segment(self, obs: Observation, decision: Decision, marks: Sequence[Mark]) -> Mask: ...
+
+
+@runtime_checkable
+class GraspEstimator(Protocol):
+    """Grasp candidates on the masked object, best first (possibly none)."""
+
+    name: str
+
+    def estimate(self, obs: Observation, mask: Mask) -> list[GraspCandidate]: ...
