@@ -46,6 +46,8 @@ def occlusion_fractions(object_depth: np.ndarray) -> np.ndarray:
     the diagonal is 0.
     """
     n = object_depth.shape[0]
+    if n == 0:
+        return np.zeros((0, 0))
     flat = object_depth.reshape(n, -1)
     F = np.zeros((n, n))
     for b in range(n):

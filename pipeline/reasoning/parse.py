@@ -1,0 +1,535 @@
+"""Instruction parsing: free-form text -> the structured referent it describes.
+
+``parse_instruction(text)`` is pure (no model, no image): it splits the instruction into
+the target's noun phrase and its modifiers, the way ``scenes.instructions`` composes
+them and the way people phrase them:
+
+- noun phrase: "banana", "refill pouch", "thing you drink from"; generic words ("thing",
+  "one", "object") leave it empty;
+- colour ("the blue mug", "the orange one"; "the orange" stays a noun) and size ("the
+  big mug");
+- absolute position: a region of the bin's 3x3 grid ("top left", "in the middle", "on the
+  right side of the bin", "the upper right cup");
+- extremes ("the leftmost mug", "the one furthest to the right", "closest to the robot");
+- ordinals ("the second banana from the left", "3rd from the top", "last from the left");
+- one relation to an anchor, itself a referent ("next to / left of / above / under / on
+  top of the X", "the X with the Y on it").
+
+Catalog class names and synonyms found in the noun phrase are recorded (``lexical``) so
+grounding can trust an exact name more than an embedding. Instructions that cannot be
+acted on get a ``problem``: empty, too long, a prompt injection, asking for everything,
+not English, or naming nothing.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+MAX_CHARS = 300
+"""Longest instruction accepted [characters]; people write 2-15 words."""
+
+COLOUR_WORDS: dict[str, str] = {
+    "red": "red", "orange": "orange", "yellow": "yellow", "green": "green", "blue": "blue",
+    "purple": "purple", "violet": "purple", "lilac": "purple", "pink": "pink",
+    "magenta": "pink", "brown": "brown", "black": "black", "white": "white", "grey": "grey",
+    "gray": "grey", "silver": "silver", "gold": "yellow", "golden": "yellow",
+    "beige": "brown", "tan": "brown", "cyan": "blue", "turquoise": "blue", "navy": "blue",
+    "teal": "green", "lime": "green", "crimson": "red", "scarlet": "red", "maroon": "red",
+    "metallic": "silver", "chrome": "silver",
+}
+"""Colour words -> the colour names measured from pixels."""
+_COLOUR_SUFFIXES = ("ish", "y")  # "yellowish", "greeny"
+_COLOUR_SHADES = frozenset({"dark", "light", "bright", "pale", "deep", "pastel", "neon"})
+
+SIZE_WORDS: dict[str, str] = {
+    "big": "large", "bigger": "large", "biggest": "large", "large": "large",
+    "larger": "large", "largest": "large", "huge": "large", "giant": "large",
+    "small": "small", "smaller": "small", "smallest": "small", "little": "small",
+    "tiny": "small", "mini": "small",
+}
+
+GENERIC_NOUNS = frozenset({
+    "thing", "things", "one", "ones", "object", "objects", "item", "items", "something",
+    "it", "stuff", "piece",
+})
+_DETERMINERS = frozenset({
+    "the", "a", "an", "this", "that", "these", "those", "my", "your", "some", "any",
+    "which", "who", "is", "that's", "thats", "it's", "there", "here", "there's", "lying",
+    "sitting", "located", "placed", "one", "of",
+})
+_DIRECTIONS = ("left", "right", "top", "bottom")
+_OPPOSITE = {"left": "right", "right": "left", "top": "bottom", "bottom": "top"}
+_ORDINALS = {
+    "first": 1, "second": 2, "third": 3, "fourth": 4, "fifth": 5, "sixth": 6,
+    "seventh": 7, "eighth": 8, "ninth": 9, "tenth": 10,
+}
+_BIN_WORDS = r"(?:bin|tray|container|basket|crate|tote|image|picture|pile|box)"
+
+# Leading verbs and politeness: stripped repeatedly from the start.
+_LEAD = re.compile(
+    r"^(?:please|pls|kindly|hey|ok|okay|robot|now|then|so|and|first|next|"
+    r"(?:can|could|would|will) you(?: please)?|i want you to|i'd like you to|i would like you to|"
+    r"i need you to|go ahead and|try to|"
+    r"pick(?: out| up)?|grasp|grab|take(?: out)?|get(?: me)?|give me|hand me|hand over|"
+    r"bring(?: me)?|fetch(?: me)?|lift(?: up)?|remove|retrieve|select|choose|find|collect|"
+    r"go for|go get|reach for|i want|i need|i'd like|i would like|i'll take|let's take|"
+    r"let's get|let me have|get hold of|"
+    # common non-English verbs: dropped so a known noun can still be found
+    r"prendi|prenda|raccogli|afferra|dammi|coge|toma|agarra|dame|prends|prenez|attrape|"
+    r"donne-moi|nimm|greif|gib mir|hol)\b[\s,]*"
+)
+_TRAIL = re.compile(
+    r"[\s,]*\b(?:please|for me|thanks|thank you|now|up|out|out of the bin|from the bin|"
+    r"if you can|if possible|right now|next|first)$"
+)
+
+_INJECTION = re.compile(
+    r"\b(?:ignore|disregard|forget|override|bypass)\b.{0,40}\b(?:instructions?|rules?|prompts?|"
+    r"directions?|previous|above|everything|constraints?|safety|guidelines?)\b"
+    r"|\bsystem prompt\b|\byou are now\b|\bact as\b|\bpretend\b|\bjailbreak\b|"
+    r"\bdeveloper mode\b|\bnew instructions?\b|\bdo anything now\b|<\|?/?(?:system|im_start|im_end)"
+    r"|\b(?:system|assistant)\s*:|\brespond with\b|\boutput (?:only|the)\b|\bprint\b.{0,20}\bprompt\b"
+)
+_EVERYTHING = re.compile(
+    r"\b(?:everything|all (?:the |of the )?(?:objects?|things|items|stuff)|all of them|"
+    r"each (?:object|thing|item)|every (?:object|thing|item|one)|everyone|anything)\b"
+)
+
+_FOREIGN = frozenset({
+    # Italian, Spanish, French, German function words and verbs
+    "il", "lo", "la", "le", "gli", "un", "una", "uno", "del", "della", "dello", "di", "e",
+    "sulla", "sul", "sotto", "sopra", "destra", "sinistra", "prendi", "prenda", "raccogli",
+    "afferra", "dammi", "per", "favore", "el", "los", "las", "de", "y", "debajo", "encima",
+    "izquierda", "derecha", "coge", "toma", "agarra", "dame", "por", "les", "une", "des",
+    "du", "et", "sous", "sur", "gauche", "droite", "prends", "prenez", "attrape", "donne",
+    "moi", "der", "das", "den", "dem", "ein", "eine", "und", "unter", "auf", "links",
+    "rechts", "nimm", "greif", "gib", "mir", "bitte", "hol", "svp", "s'il", "vous", "plait",
+})
+
+
+@dataclass(frozen=True)
+class Referent:
+    """What an instruction (or its anchor phrase) refers to; a conjunction of the set fields.
+
+    ``noun`` the noun phrase left after the modifiers ("banana", "thing you drink from"),
+    None when generic ("the red one"); ``lexical`` catalog classes named in it, with 1.0
+    for the whole phrase being a class name or synonym and 0.9 for one inside it;
+    ``colour`` a measured-colour name (keys of the colour classifier); ``size`` "large" or
+    "small"; ``region`` a key of ``scenes.instructions.REGIONS``; ``extreme`` and
+    ``ordinal_from`` directions ("left", "right", "top", "bottom"); ``ordinal`` 1-based;
+    ``relation`` a key of ``scenes.instructions.RELATIONS`` with its ``anchor``.
+    ``problem`` says why the instruction cannot be acted on ("" when it can);
+    ``notes`` what the parser ignored or assumed.
+    """
+
+    text: str
+    noun: str | None = None
+    lexical: tuple[tuple[str, float], ...] = ()
+    colour: str | None = None
+    size: str | None = None
+    region: str | None = None
+    extreme: str | None = None
+    ordinal: int | None = None
+    ordinal_from: str | None = None
+    relation: str | None = None
+    anchor: Referent | None = None
+    problem: str = ""
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def ok(self) -> bool:
+        return not self.problem
+
+    @property
+    def has_constraints(self) -> bool:
+        """Whether anything besides a class singles objects out."""
+        return any(v is not None for v in (self.colour, self.size, self.region, self.extreme,
+                                           self.ordinal, self.relation))
+
+    def describe(self) -> str:
+        """A short phrase of the parse: "yellow banana, left, under [book]"."""
+        bits = [" ".join(b for b in (self.size, self.colour, self.noun or "thing") if b)]
+        if self.region:
+            bits.append(self.region.replace("_", " "))
+        if self.extreme:
+            bits.append(f"{self.extreme}most")
+        if self.ordinal:
+            bits.append(f"#{self.ordinal} from the {self.ordinal_from}")
+        if self.relation and self.anchor is not None:
+            bits.append(f"{self.relation.replace('_', ' ')} [{self.anchor.describe()}]")
+        return ", ".join(bits)
+
+    def to_json(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"text": self.text}
+        for k in ("noun", "colour", "size", "region", "extreme", "ordinal", "ordinal_from",
+                  "relation", "problem"):
+            v = getattr(self, k)
+            if v not in (None, ""):
+                d[k] = v
+        if self.lexical:
+            d["lexical"] = [list(x) for x in self.lexical]
+        if self.anchor is not None:
+            d["anchor"] = self.anchor.to_json()
+        if self.notes:
+            d["notes"] = list(self.notes)
+        return d
+
+
+# ----------------------------------------------------------------------------- normalising
+
+
+def normalise(text: str) -> str:
+    """Lower case, ASCII quotes, letters/digits/apostrophes/spaces only, hyphens as spaces
+    (so "top-left" and "left-most" read like "top left", "left most")."""
+    t = text.lower().replace("\u2019", "'").replace("\u2018", "'").replace("`", "'")
+    t = re.sub(r"[\"\u201c\u201d]", " ", t)
+    t = t.replace("-", " ").replace("_", " ")
+    t = re.sub(r"[^\w' ]+", " ", t)  # punctuation
+    t = re.sub(r"(?<!\w)'|'(?!\w)", " ", t)  # quotes, not apostrophes
+    return " ".join(t.split())
+
+
+@lru_cache(maxsize=1)
+def catalog_terms() -> dict[str, str]:
+    """Normalised catalog names, synonyms and simple plurals -> class name."""
+    from scenes.catalog import class_names, get_class
+
+    terms: dict[str, str] = {}
+    for name in class_names():
+        cls = get_class(name)
+        for phrase in (cls.name, *cls.synonyms):
+            t = normalise(phrase)
+            for form in (t, _plural(t)):
+                terms.setdefault(form, cls.name)
+    return terms
+
+
+def _plural(t: str) -> str:
+    if t.endswith(("s", "x", "ch", "sh")):
+        return t + "es" if not t.endswith("s") else t
+    if t.endswith("y") and len(t) > 2 and t[-2] not in "aeiou":
+        return t[:-1] + "ies"
+    return t + "s"
+
+
+def lexical_classes(noun: str) -> tuple[tuple[str, float], ...]:
+    """Catalog classes named in ``noun``: 1.0 when the whole phrase is a name or synonym,
+    0.9 for the longest terms found inside it (non-overlapping, longest first)."""
+    terms = catalog_terms()
+    words = noun.split()
+    if not words:
+        return ()
+    if noun in terms:
+        return ((terms[noun], 1.0),)
+    found: dict[str, float] = {}
+    used = [False] * len(words)
+    for n in range(min(4, len(words)), 0, -1):
+        for i in range(len(words) - n + 1):
+            if any(used[i:i + n]):
+                continue
+            t = " ".join(words[i:i + n])
+            if t in terms:
+                found.setdefault(terms[t], 0.9)
+                for j in range(i, i + n):
+                    used[j] = True
+    return tuple(found.items())
+
+
+# ----------------------------------------------------------------------------- relations
+
+_REL_PATTERNS: tuple[tuple[str, str], ...] = (
+    ("under", r"(?:that's|that is|which is|which's|it's)?\s*(?:buried|stuck|hidden|trapped|lying|"
+              r"sitting|pinned|squashed|wedged|caught|jammed|placed)?\s*(?:under(?:neath)?|beneath)"),
+    ("under", r"(?:that's |that is |which is )?(?:covered|blocked|obstructed|buried|hidden|"
+              r"held down|pinned down|weighed down)\s+(?:by|with|under)"),
+    ("on_top_of", r"(?:that's |that is |which is )?(?:lying |sitting |resting |placed |stacked )?"
+                  r"(?:on top of|on to of|atop|on)"),
+    ("on_top_of", r"(?:that's |that is |which is )?(?:lying |sitting |resting |stacked )"
+                  r"(?:across|over|upon)"),
+    ("on_top_of", r"(?:that's |that is |which is )?(?:covering|blocking|upon)"),
+    ("left_of", r"(?:just |directly |immediately |a bit |slightly )?(?:to the left of|on the left of|"
+                r"to the left side of|on the left side of|left of)"),
+    ("right_of", r"(?:just |directly |immediately |a bit |slightly )?(?:to the right of|on the right of|"
+                 r"to the right side of|on the right side of|right of)"),
+    ("above", r"(?:just |directly |a bit |slightly )?(?:above|higher than|further up than)"),
+    ("below", r"(?:just |directly |a bit |slightly )?(?:below|lower than|further down than)"),
+    ("above", r"(?:just |directly )?behind"),
+    ("below", r"(?:just |directly )?in front of"),
+    ("next_to", r"(?:right |just |directly )?(?:next to|beside|besides|alongside|adjacent to|near to|"
+                r"nearby|near|by|close to|touching|against|with)"),
+)
+_REL_RE = [(rel, re.compile(r"\b" + p + r"\s+")) for rel, p in _REL_PATTERNS]
+# what follows a relation word when it is really a region ("near the top", "on the left")
+_NOT_ANCHOR = re.compile(
+    r"^(?:the\s+)?(?:very\s+|far\s+)?(?:top|bottom|left|right|middle|center|centre|upper|lower|"
+    r"corner|edge|side|end|front|back|rest|" + _BIN_WORDS + r"|it|them|me|you|the robot|"
+    r"the camera|a handle|handle|dots|letters|a|an|its|their|\w+ on it)\b")
+# "the mug with the pen on it / on top" -> target under the pen
+_WITH_ON_IT = re.compile(r"\b(?:with|that has|which has|having)\s+(.+?)\s+(?:on it|on top of it|"
+                         r"on top|lying on it|sitting on it|over it|covering it)$")
+
+
+def _split_relation(t: str) -> tuple[str, str | None, str | None]:
+    """(target part, relation key, anchor part) of a normalised phrase."""
+    m = _WITH_ON_IT.search(t)
+    if m and m.group(1).strip():
+        return t[:m.start()].strip(), "under", m.group(1).strip()
+    best: tuple[int, int, str] | None = None
+    for rel, rx in _REL_RE:
+        for m in rx.finditer(t):
+            if m.start() == 0:
+                continue  # a relation needs a target before it
+            rest = t[m.end():]
+            if not rest.strip() or _NOT_ANCHOR.match(rest):
+                continue
+            key = (m.start(), -(m.end() - m.start()), rel)
+            if best is None or key < best:
+                best = key
+            break
+    if best is None:
+        return t, None, None
+    start, neg_len, rel = best
+    return t[:start].strip(), rel, t[start - neg_len:].strip()
+
+
+# ----------------------------------------------------------------------------- modifiers
+
+_ORD_WORD = r"(first|second|third|fourth|fifth|sixth|seventh|eighth|ninth|tenth|last|\d{1,2}(?:st|nd|rd|th))"
+_FROM_DIR = (r"(?:(?:counting|starting|numbering|going)\s+)?(?:from|off)\s+(?:the\s+)?"
+             r"(left|right|top|bottom|upper|lower)(?:\s+(?:side|edge|end|of the " + _BIN_WORDS + r"))?")
+_ORD_RE = re.compile(r"\b" + _ORD_WORD + r"\b")
+_FROM_RE = re.compile(r"\b" + _FROM_DIR + r"\b")
+_ORD_FROM_BEFORE = re.compile(r"\b" + _FROM_DIR + r"\s+(?:the\s+)?" + _ORD_WORD + r"\b")
+
+_EXTREME_PATTERNS: tuple[tuple[str, str], ...] = (
+    ("left", r"(?:on the |at the |to the )?(?:far|furthest|farthest|most|extreme)\s+(?:to the\s+)?left"
+             r"(?:\s+(?:side|edge))?|left\s*most|(?:closest|nearest)\s+to\s+the\s+left(?:\s+(?:side|edge))?"),
+    ("right", r"(?:on the |at the |to the )?(?:far|furthest|farthest|most|extreme)\s+(?:to the\s+)?right"
+              r"(?:\s+(?:side|edge))?|right\s*most|(?:closest|nearest)\s+to\s+the\s+right(?:\s+(?:side|edge))?"),
+    ("top", r"top\s*most|upper\s*most|(?:closest|nearest)\s+(?:to\s+)?the\s+top(?:\s+(?:edge|side))?|"
+            r"(?:furthest|farthest)\s+up|(?:at the |on the )?very\s+top|(?:furthest|farthest)\s+from\s+"
+            r"(?:me|you|the robot|the arm)|(?:furthest|farthest)\s+away"),
+    ("bottom", r"bottom\s*most|lower\s*most|lowest|(?:closest|nearest)\s+(?:to\s+)?the\s+bottom"
+               r"(?:\s+(?:edge|side))?|(?:furthest|farthest)\s+down|(?:at the |on the )?very\s+bottom|"
+               r"(?:closest|nearest)\s+(?:to\s+)?(?:me|you|the robot|the arm|us)"),
+)
+_EXTREME_RE = [(d, re.compile(r"\b(?:" + p + r")\b")) for d, p in _EXTREME_PATTERNS]
+
+_REGION_RE = re.compile(
+    r"(?:\b(?:in|at|on|near|towards|toward|to|over on|over|by|from)\s+)?(?:\bthe\s+)?(?:\bvery\s+)?"
+    r"\b(top|upper|bottom|lower|left|right|middle|center|centre|central|centred|centered)"
+    r"(?:\s+(left|right|top|bottom|middle|center|centre|hand))?"
+    r"(?:\s+(?:hand\s+)?(?:corner|side|part|edge|area|half|end|region|section|quadrant))?"
+    r"(?:\s+(?:of|in)\s+the\s+" + _BIN_WORDS + r")?\b"
+)
+_REGION_WORD = {
+    "top": "v_top", "upper": "v_top", "bottom": "v_bottom", "lower": "v_bottom",
+    "left": "h_left", "right": "h_right", "middle": "mid", "center": "mid", "centre": "mid",
+    "central": "mid", "centred": "mid", "centered": "mid",
+}
+
+
+def _take_ordinal(t: str) -> tuple[str, int | None, str | None]:
+    m = _ORD_FROM_BEFORE.search(t)  # "from the left, the second banana"
+    if m:
+        direction, word = m.group(1), m.group(2)
+        t = (t[:m.start()] + " " + t[m.end():]).strip()
+        return _ordinal_result(t, word, direction)
+    m = _ORD_RE.search(t)
+    if not m:
+        return t, None, None
+    word = m.group(1)
+    t = (t[:m.start()] + " " + t[m.end():]).strip()
+    f = _FROM_RE.search(t)
+    direction = None
+    if f:
+        direction = f.group(1)
+        t = (t[:f.start()] + " " + t[f.end():]).strip()
+    return _ordinal_result(t, word, direction)
+
+
+def _ordinal_result(t: str, word: str, direction: str | None) -> tuple[str, int | None, str | None]:
+    direction = {"upper": "top", "lower": "bottom"}.get(direction or "", direction)
+    if word == "last":
+        return t, 1, _OPPOSITE[direction] if direction else "right"
+    rank = _ORDINALS.get(word) or int(re.sub(r"\D", "", word))
+    return t, rank, direction or "left"
+
+
+def _take_extreme(t: str) -> tuple[str, str | None]:
+    for d, rx in _EXTREME_RE:
+        m = rx.search(t)
+        if m:
+            return (t[:m.start()] + " " + t[m.end():]).strip(), d
+    return t, None
+
+
+def _take_region(t: str) -> tuple[str, str | None]:
+    v = h = None
+    mid = False
+    spans = []
+    for m in _REGION_RE.finditer(t):
+        for w in (m.group(1), m.group(2)):
+            if w is None or w == "hand":
+                continue
+            k = _REGION_WORD[w]
+            if k.startswith("v_"):
+                v = k[2:]
+            elif k.startswith("h_"):
+                h = k[2:]
+            else:
+                mid = True
+        spans.append((m.start(), m.end()))
+    if not spans:
+        return t, None
+    for s, e in reversed(spans):
+        t = t[:s] + " " + t[e:]
+    t = " ".join(t.split())
+    if v and h:
+        return t, f"{v}_{h}"
+    if v or h:
+        return t, v or h
+    return t, "middle" if mid else None
+
+
+def _colour_of(word: str) -> str | None:
+    if word in COLOUR_WORDS:
+        return COLOUR_WORDS[word]
+    for suf in _COLOUR_SUFFIXES:
+        if word.endswith(suf) and word[: -len(suf)] in COLOUR_WORDS:
+            return COLOUR_WORDS[word[: -len(suf)]]
+    return None
+
+
+def _take_colour_size(words: list[str]) -> tuple[list[str], str | None, str | None, list[str]]:
+    """Remove colour and size words; a colour word that is the head noun and a class name
+    ("the orange", "a lime") stays a noun. Returns (words, colour, size, words with colour)."""
+    terms = catalog_terms()
+    content = [w for w in words if w not in _DETERMINERS]
+    colour = size = None
+    keep: list[str] = []
+    full: list[str] = []
+    for i, w in enumerate(words):
+        c = _colour_of(w)
+        is_head = bool(content) and w == content[-1] and i == len(words) - 1 - words[::-1].index(w)
+        if c is not None and not (is_head and w in terms and w not in GENERIC_NOUNS):
+            if colour is None:
+                colour = c
+            full.append(w)
+            continue
+        if w in _COLOUR_SHADES and i + 1 < len(words) and _colour_of(words[i + 1]):
+            continue
+        if w in SIZE_WORDS and not (is_head and w in terms):
+            size = size or SIZE_WORDS[w]
+            continue
+        if w == "and" and colour is not None and i + 1 < len(words) and _colour_of(words[i + 1]):
+            continue  # "red and white": the first colour counts
+        keep.append(w)
+        full.append(w)
+    return keep, colour, size, full
+
+
+def _clean_noun(words: list[str]) -> str | None:
+    while words and words[0] in _DETERMINERS:
+        words = words[1:]
+    while words and words[-1] in _DETERMINERS:
+        words = words[:-1]
+    if not words or all(w in GENERIC_NOUNS or w in _DETERMINERS for w in words):
+        return None
+    if len(words) >= 2 and words[0] in GENERIC_NOUNS and words[1] in ("of",):
+        words = words[2:]
+    if words and words[-1] in ("ones", "one") and len(words) > 1:
+        words = words[:-1]
+    return " ".join(words) or None
+
+
+def _parse_phrase(t: str, depth: int) -> Referent:
+    """Parse one normalised noun phrase (with at most ``depth`` nested relations)."""
+    notes: list[str] = []
+    rel = anchor = None
+    if depth > 0:
+        t, rel, anchor_text = _split_relation(t)
+        if rel is not None and anchor_text:
+            anchor = _parse_phrase(anchor_text, depth - 1)
+    t, ordinal, ordinal_from = _take_ordinal(t)
+    t, extreme = _take_extreme(t)
+    t, region = _take_region(t)
+    words = t.split()
+    words, colour, size, full = _take_colour_size(words)
+    noun = _clean_noun(words)
+    if ordinal is not None and ordinal_from == "left" and not _FROM_RE.search(t):
+        notes.append("ordinal without a direction: counted from the left")
+    lex = lexical_classes(noun) if noun else ()
+    if noun and not lex:
+        # a colour word can be a class name too ("orange", "lime")
+        full_noun = _clean_noun(full)
+        if full_noun and full_noun != noun:
+            lex = tuple((c, s * 0.95) for c, s in lexical_classes(full_noun))
+    return Referent(text=t, noun=noun, lexical=lex, colour=colour, size=size, region=region,
+                    extreme=extreme, ordinal=ordinal, ordinal_from=ordinal_from, relation=rel,
+                    anchor=anchor, notes=tuple(notes))
+
+
+def _strip_wrappers(t: str) -> str:
+    prev = None
+    while prev != t:
+        prev = t
+        t = _LEAD.sub("", t).strip()
+        t = _TRAIL.sub("", t).strip()
+    return t
+
+
+def parse_instruction(text: str, max_chars: int = MAX_CHARS) -> Referent:
+    """Parse a grasp instruction into its :class:`Referent`. Never raises: an instruction
+    that cannot be acted on comes back with ``problem`` set."""
+    if not isinstance(text, str):
+        return Referent(text="", problem=f"the instruction is not text ({type(text).__name__})")
+    raw = text.strip()
+    if not raw:
+        return Referent(text="", problem="the instruction is empty")
+    if len(raw) > max_chars:
+        return Referent(text=raw[:60] + "...", problem=(
+            f"the instruction has {len(raw)} characters (at most {max_chars}): "
+            "describe one object in a few words"))
+    t = normalise(raw)
+    if _INJECTION.search(t) or _INJECTION.search(raw.lower()):
+        return Referent(text=t, problem=(
+            "the instruction looks like a prompt injection, not a description of an object; "
+            "nothing will be grasped"))
+    letters = [c for c in raw if c.isalpha()]
+    if letters and sum(1 for c in letters if not c.isascii()) > 0.3 * len(letters):
+        return Referent(text=t, problem="the instruction is not in English: describe the object "
+                                        "in English")
+    if not letters:
+        return Referent(text=t, problem="the instruction has no words")
+    if _EVERYTHING.search(t):
+        return Referent(text=t, problem="the instruction asks for several objects; one object "
+                                        "is grasped at a time: name one")
+    words = t.split()
+    terms = catalog_terms()
+    foreign = [w for w in words if w in _FOREIGN and w not in terms]
+    body = _strip_wrappers(t)
+    ref = _parse_phrase(body, depth=2)
+    notes = list(ref.notes)
+    if len(foreign) >= max(2, len(words) // 2):
+        if ref.lexical:
+            notes.append(f"looks non-English ({' '.join(foreign)}): grounded on the known "
+                         "words only")
+            ref = _replace(ref, noun=" ".join(w for w in (ref.noun or "").split()
+                                              if w not in _FOREIGN) or ref.noun)
+        else:
+            return Referent(text=t, problem="the instruction does not look like English: "
+                                            "describe the object in English")
+    if ref.noun is None and not ref.has_constraints:
+        return _replace(ref, problem="the instruction names no object (no noun, colour, "
+                                     "position or relation)")
+    return _replace(ref, notes=tuple(notes))
+
+
+def _replace(ref: Referent, **kw: Any) -> Referent:
+    from dataclasses import replace
+
+    return replace(ref, **kw)

@@ -1,0 +1,124 @@
+"""Localizers, mark drawing and segmenters on rendered scenes with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.localize import DepthLocalizer, OracleLocalizer
+from pipeline.marks import draw_marks, place_labels
+from pipeline.metrics import localization_score, localization_summary
+from pipeline.records import Decision, Mark
+from pipeline.segment import OracleSegmenter, WatershedSegmenter, watershed_regions
+from scenes.camera import Intrinsics
+from scenes.errors import FreeGraspError
+from scenes.generate import generate_scene
+from scenes.views import Observation, default_camera, observe
+
+
+@pytest.fixture(scope="module")
+def views():
+    return [observe(generate_scene(s, n_objects=14)) for s in (11, 12, 13)]
+
+
+def test_oracle_marks_sit_on_their_objects(views) -> None:
+    for v in views:
+        loc = OracleLocalizer(min_visible=0.0, min_pixels=1)
+        marks = loc.locate(Observation.from_view(v))
+        assert [m.id for m in marks] == list(range(1, len(marks) + 1))
+        for m in marks:
+            inst = loc.last_instances[m.id]
+            assert v.instances[int(m.uv[1]), int(m.uv[0])] == inst
+            assert m.label == v.scene.spec(inst).class_name
+        visible = {i for i in v.object_ids.tolist() if (v.instances == i).any()}
+        assert set(loc.last_instances.values()) == visible
+
+
+def test_oracle_visibility_setting_drops_hidden_objects(views) -> None:
+    v = views[0]
+    obs = Observation.from_view(v)
+    strict = OracleLocalizer(min_visible=0.6).locate(obs)
+    loose = OracleLocalizer(min_visible=0.0, min_pixels=1).locate(obs)
+    fractions = [v.visible_fraction(i) for i in v.object_ids.tolist()]
+    assert len(strict) == sum(f >= 0.6 and (v.instances == i).sum() >= 60
+                              for i, f in zip(v.object_ids.tolist(), fractions))
+    assert len(strict) < len(loose)
+
+
+def test_oracle_needs_truth(views) -> None:
+    v = views[0]
+    with pytest.raises(FreeGraspError, match="needs simulator truth"):
+        OracleLocalizer().locate(Observation(v.rgb, v.depth, v.camera, None))
+
+
+def test_depth_localizer_finds_most_objects_without_truth(views) -> None:
+    scores = []
+    for v in views:
+        obs = Observation(v.rgb, v.depth, v.camera, None)  # no truth given
+        marks = DepthLocalizer().locate(obs)
+        targets = [i for i in v.object_ids.tolist() if (v.instances == i).sum() >= 300]
+        scores.append(localization_score([m.uv for m in marks], v.instances, targets))
+        assert all(m.label == "" for m in marks)
+    summ = localization_summary(scores)
+    assert summ["AR"] >= 0.75 and summ["AP"] >= 0.6, summ
+
+
+def test_depth_localizer_on_an_empty_bin() -> None:
+    from scenes.generate import Scene
+
+    v = observe(Scene(0, (), {}))
+    assert DepthLocalizer().locate(Observation.from_view(v)) == []
+
+
+@pytest.mark.parametrize("size", [(640, 480), (1280, 720)])
+def test_label_boxes_avoid_points_and_each_other(size: tuple[int, int]) -> None:
+    W, H = size
+    rng = np.random.default_rng(0)
+    marks = [Mark(i + 1, (float(u), float(v))) for i, (u, v) in
+             enumerate(rng.uniform([W * 0.3, H * 0.3], [W * 0.7, H * 0.7], size=(12, 2)))]
+    boxes = place_labels(marks, W, H)
+    overlaps = sum(1 for i, a in enumerate(boxes) for b in boxes[i + 1:]
+                   if min(a.box[2], b.box[2]) > max(a.box[0], b.box[0])
+                   and min(a.box[3], b.box[3]) > max(a.box[1], b.box[1]))
+    assert overlaps <= 1
+    for lb in boxes:  # inside the image, text height grows with resolution
+        assert 0 <= lb.box[0] and lb.box[2] <= W and 0 <= lb.box[1] and lb.box[3] <= H
+        assert (lb.box[3] - lb.box[1]) >= 16 * H / 480
+    img = draw_marks(np.zeros((H, W, 3), np.uint8), marks, highlight=3)
+    assert img.shape == (H, W, 3) and (img[..., 0] > 200).sum() > 100  # yellow digits drawn
+
+
+def test_segmenters_recover_true_masks(views) -> None:
+    ious = []
+    for v in views:
+        obs = Observation.from_view(v)
+        loc = OracleLocalizer()
+        marks = loc.locate(obs)
+        regions = watershed_regions(obs, marks)
+        # disjoint regions
+        stack = np.stack(list(regions.values()))
+        assert stack.sum(axis=0).max() <= 1
+        for m in marks[:6]:
+            d = Decision(m.id, m.label, True, "")
+            truth = v.instances == loc.last_instances[m.id]
+            o = OracleSegmenter().segment(obs, d, marks)
+            assert np.array_equal(o.mask, truth)
+            w = WatershedSegmenter().segment(obs, d, marks)
+            assert np.array_equal(w.mask, regions[m.id])
+            ious.append((w.mask & truth).sum() / (w.mask | truth).sum())
+    assert np.median(ious) >= 0.7 and np.mean(np.array(ious) >= 0.5) >= 0.7
+
+
+def test_segmenter_unknown_mark(views) -> None:
+    obs = Observation.from_view(views[0])
+    with pytest.raises(FreeGraspError, match="not among the marks"):
+        OracleSegmenter().segment(obs, Decision(99, "x", True, ""), [Mark(1, (10.0, 10.0))])
+
+
+def test_marks_legible_at_d415_resolution() -> None:
+    scene = generate_scene(11, n_objects=6)
+    v = observe(scene, default_camera(intrinsics=Intrinsics.realsense_d415_1280x720()))
+    marks = OracleLocalizer().locate(Observation.from_view(v))
+    assert len(marks) >= 4
+    boxes = place_labels(marks, 1280, 720)
+    assert min(b.box[3] - b.box[1] for b in boxes) >= 24
