@@ -82,7 +82,7 @@ def test_label_boxes_avoid_points_and_each_other(size: tuple[int, int]) -> None:
                    and min(a.box[3], b.box[3]) > max(a.box[1], b.box[1]))
     assert overlaps <= 1
     for lb in boxes:  # inside the image, text height grows with resolution
-        assert 0 <= lb.box[0] and lb.box[2] <= W and 0 <= lb.box[1] and lb.box[3] <= H
+        assert lb.box[0] >= 0 and lb.box[2] <= W and lb.box[1] >= 0 and lb.box[3] <= H
         assert (lb.box[3] - lb.box[1]) >= 16 * H / 480
     img = draw_marks(np.zeros((H, W, 3), np.uint8), marks, highlight=3)
     assert img.shape == (H, W, 3) and (img[..., 0] > 200).sum() > 100  # yellow digits drawn
