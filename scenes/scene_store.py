@@ -104,3 +104,23 @@ def load_scene(folder: Path) -> tuple[Scene, list[Camera]]:
     scene = scene_from_json(d, str(Path(folder) / "scene.json"))
     cams = [Camera.from_json(v["camera"]) for v in d.get("views", [])]
     return scene, cams
+
+
+def load_view(folder: Path, index: int = 0) -> SceneView:
+    """The SceneView of viewpoint ``index`` as stored (no re-rendering): images, masks,
+    camera and the unpruned fractions from ``scene.json``."""
+    import numpy as np
+
+    from scenes.metagraspnet import read_view
+
+    folder = Path(folder)
+    d = read_scene_json(folder)
+    scene = scene_from_json(d, str(folder / "scene.json"))
+    v = read_view(folder, index)
+    stored = [sv for sv in d.get("views", []) if int(sv["index"]) == index]
+    if not stored or v.amodal is None or v.rgb is None or v.camera is None:
+        raise DatasetError(f"{folder}: viewpoint {index} lacks what a FreeGrasp scene stores "
+                           "(scene.json view entry, amodal masks, rgb, camera)")
+    fractions = np.asarray(stored[0]["occlusion_fractions"], dtype=float)
+    return SceneView(scene, v.camera, v.rgb, v.depth, v.instances, v.amodal, v.object_ids,
+                     fractions, {})

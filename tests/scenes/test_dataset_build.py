@@ -20,12 +20,8 @@ N = 12  # two scenarios per category
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
-    out = tmp_path_factory.mktemp("ds")
-    lines: list[str] = []
-    report = build_dataset(out, N, seed=5, workers=1, progress=lines.append)
-    assert lines and "scenes 1 " in lines[0]
-    return out, report
+def built(small_dataset) -> tuple[Path, object]:
+    return small_dataset
 
 
 def test_quotas_split_evenly() -> None:

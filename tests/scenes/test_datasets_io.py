@@ -151,3 +151,14 @@ def test_parquet_missing_columns_and_garbage(tmp_path: Path) -> None:
         FreeGraspDataset(tmp_path / "no-parquet-here")
     with pytest.raises(DatasetError, match="does not exist"):
         FreeGraspDataset(tmp_path / "nowhere")
+
+
+def test_load_view_without_rerendering(written) -> None:
+    from scenes.scene_store import load_view
+
+    folder, _, view = written
+    back = load_view(folder)
+    np.testing.assert_array_equal(back.instances, view.instances)
+    np.testing.assert_allclose(back.fractions, view.fractions, atol=1e-6)
+    assert [e[:2] for e in back.graph.edges()] == [e[:2] for e in view.graph.edges()]
+    assert back.visible_fraction(1) == pytest.approx(view.visible_fraction(1))
