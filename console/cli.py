@@ -90,12 +90,31 @@ def _add_console(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_console)
 
 
+def _add_backend_flags(p: argparse.ArgumentParser, localizer: str = "oracle") -> None:
+    p.add_argument("--localizer", default=localizer, help=f"oracle | depth (default {localizer})")
+    p.add_argument("--reasoner", default="geometric", help="geometric | oracle (default geometric)")
+    p.add_argument("--segmenter", default="watershed", help="watershed | oracle (default watershed)")
+
+
+def _add_eval(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("eval", help="the paper's RSR / SSR table on a dataset (no arm)",
+                       description="Localize, mark, reason and segment every row of a dataset "
+                       "built by `freegrasp scenes build`; print RSR and SSR per category "
+                       "(mean +- std over the three instruction splits) and localization "
+                       "AP / AR / F1, then one JSON line.")
+    p.add_argument("--dataset", type=Path, required=True, help="dataset folder")
+    p.add_argument("--limit", type=int, default=None, help="evaluate at most this many rows")
+    _add_backend_flags(p)
+    p.set_defaults(func=_cmd_eval)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="freegrasp", description=__doc__ or "")
     sub = parser.add_subparsers(dest="cmd", required=True)
     _add_scenes(sub)
     _add_bench(sub)
     _add_robot(sub)
+    _add_eval(sub)
     _add_console(sub)
     return parser
 
@@ -133,6 +152,17 @@ def _cmd_generate(a: argparse.Namespace) -> None:
     g = view.graph
     print(f"wrote {folder}: {len(scene.objects)} objects, {len(g.edges())} occlusion edges, "
           f"free {g.free_objects()}")
+
+
+def _cmd_eval(a: argparse.Namespace) -> None:
+    from pipeline.evaluate import evaluate_dataset
+    from scenes.dataset_build import print_progress
+
+    r = evaluate_dataset(a.dataset, a.localizer, a.reasoner, a.segmenter, a.limit, print_progress)
+    sys.stderr.write("\n")
+    print(r.format())
+    print(json.dumps({"backends": r.backends, "table": r.table(), "localization": r.localization,
+                      "rows": len(r.rows), "median_row_s": r.median_seconds()}))
 
 
 def _cmd_bench_scenes(a: argparse.Namespace) -> None:

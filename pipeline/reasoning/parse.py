@@ -115,7 +115,8 @@ class Referent:
     """What an instruction (or its anchor phrase) refers to; a conjunction of the set fields.
 
     ``noun`` the noun phrase left after the modifiers ("banana", "thing you drink from"),
-    None when generic ("the red one"); ``lexical`` catalog classes named in it, with 1.0
+    None when generic ("the red one"); ``noun_full`` the same with its colour and size
+    words ("curved yellow fruit") when they differ; ``lexical`` catalog classes named in it, with 1.0
     for the whole phrase being a class name or synonym and 0.9 for one inside it;
     ``colour`` a measured-colour name (keys of the colour classifier); ``size`` "large" or
     "small"; ``region`` a key of ``scenes.instructions.REGIONS``; ``extreme`` and
@@ -127,6 +128,7 @@ class Referent:
 
     text: str
     noun: str | None = None
+    noun_full: str | None = None
     lexical: tuple[tuple[str, float], ...] = ()
     colour: str | None = None
     size: str | None = None
@@ -164,7 +166,7 @@ class Referent:
 
     def to_json(self) -> dict[str, Any]:
         d: dict[str, Any] = {"text": self.text}
-        for k in ("noun", "colour", "size", "region", "extreme", "ordinal", "ordinal_from",
+        for k in ("noun", "noun_full", "colour", "size", "region", "extreme", "ordinal", "ordinal_from",
                   "relation", "problem"):
             v = getattr(self, k)
             if v not in (None, ""):
@@ -259,14 +261,14 @@ _REL_PATTERNS: tuple[tuple[str, str], ...] = (
     ("above", r"(?:just |directly )?behind"),
     ("below", r"(?:just |directly )?in front of"),
     ("next_to", r"(?:right |just |directly )?(?:next to|beside|besides|alongside|adjacent to|near to|"
-                r"nearby|near|by|close to|touching|against|with)"),
+                r"nearby|near|by|close to|touching|against)"),
 )
 _REL_RE = [(rel, re.compile(r"\b" + p + r"\s+")) for rel, p in _REL_PATTERNS]
 # what follows a relation word when it is really a region ("near the top", "on the left")
 _NOT_ANCHOR = re.compile(
     r"^(?:the\s+)?(?:very\s+|far\s+)?(?:top|bottom|left|right|middle|center|centre|upper|lower|"
     r"corner|edge|side|end|front|back|rest|" + _BIN_WORDS + r"|it|them|me|you|the robot|"
-    r"the camera|a handle|handle|dots|letters|a|an|its|their|\w+ on it)\b")
+    r"the camera|its|their)\b")
 # "the mug with the pen on it / on top" -> target under the pen
 _WITH_ON_IT = re.compile(r"\b(?:with|that has|which has|having)\s+(.+?)\s+(?:on it|on top of it|"
                          r"on top|lying on it|sitting on it|over it|covering it)$")
@@ -405,25 +407,29 @@ def _colour_of(word: str) -> str | None:
 
 
 def _take_colour_size(words: list[str]) -> tuple[list[str], str | None, str | None, list[str]]:
-    """Remove colour and size words; a colour word that is the head noun and a class name
-    ("the orange", "a lime") stays a noun. Returns (words, colour, size, words with colour)."""
+    """Remove colour and size words. A colour word that ends the phrase and is a class name
+    ("the orange", "a lime", "the orange orange") stays the noun; before a generic noun
+    ("the orange one") it is a colour. Returns (words, colour, size, words with colour and
+    size kept)."""
     terms = catalog_terms()
-    content = [w for w in words if w not in _DETERMINERS]
+    last = len(words) - 1
+    while last >= 0 and words[last] in _DETERMINERS and words[last] not in GENERIC_NOUNS:
+        last -= 1
     colour = size = None
     keep: list[str] = []
     full: list[str] = []
     for i, w in enumerate(words):
         c = _colour_of(w)
-        is_head = bool(content) and w == content[-1] and i == len(words) - 1 - words[::-1].index(w)
-        if c is not None and not (is_head and w in terms and w not in GENERIC_NOUNS):
-            if colour is None:
-                colour = c
+        head = i == last and w in terms
+        if c is not None and not head:
+            colour = colour or c
             full.append(w)
             continue
         if w in _COLOUR_SHADES and i + 1 < len(words) and _colour_of(words[i + 1]):
             continue
-        if w in SIZE_WORDS and not (is_head and w in terms):
+        if w in SIZE_WORDS and not head:
             size = size or SIZE_WORDS[w]
+            full.append(w)
             continue
         if w == "and" and colour is not None and i + 1 < len(words) and _colour_of(words[i + 1]):
             continue  # "red and white": the first colour counts
@@ -432,45 +438,94 @@ def _take_colour_size(words: list[str]) -> tuple[list[str], str | None, str | No
     return keep, colour, size, full
 
 
+_RISKY = frozenset({"on", "with", "by", "near", "under", "over", "from", "at", "in", "to", "of",
+                    "for", "top", "bottom", "left", "right", "end", "one", "little", "small"})
+
+
+@lru_cache(maxsize=1)
+def protected_phrases() -> tuple[str, ...]:
+    """Catalog descriptions and synonyms whose words would read as modifiers ("the cube with
+    letters on it", "the thing you draw on a whiteboard with"), longest first; they are kept
+    whole as noun phrases. Phrases with colour words are not protected ("red apple")."""
+    from scenes.catalog import class_names, get_class
+
+    out = set()
+    for name in class_names():
+        cls = get_class(name)
+        for phrase in (*cls.synonyms, *cls.descriptions):
+            t = _strip_article(normalise(phrase))
+            words = t.split()
+            if len(words) < 2 or any(_colour_of(w) for w in words):
+                continue
+            if set(words) & _RISKY:
+                out.add(t)
+    return tuple(sorted(out, key=lambda x: (-len(x), x)))
+
+
+def _strip_article(t: str) -> str:
+    for a in ("the ", "a ", "an "):
+        if t.startswith(a):
+            return t[len(a):]
+    return t
+
+
+def _protect(t: str) -> tuple[str, dict[str, str]]:
+    saved: dict[str, str] = {}
+    for k, phrase in enumerate(protected_phrases()):
+        if phrase in t:
+            token = f"zzprot{k}zz"
+            new = re.sub(r"\b" + re.escape(phrase) + r"\b", token, t)
+            if new != t:
+                saved[token] = phrase
+                t = new
+    return t, saved
+
+
+def _restore(t: str | None, saved: dict[str, str]) -> str | None:
+    if t is None:
+        return None
+    for token, phrase in saved.items():
+        t = t.replace(token, phrase)
+    return t
+
+
 def _clean_noun(words: list[str]) -> str | None:
     while words and words[0] in _DETERMINERS:
         words = words[1:]
-    while words and words[-1] in _DETERMINERS:
+    while words and words[-1] in _DETERMINERS and words[-1] not in GENERIC_NOUNS:
         words = words[:-1]
     if not words or all(w in GENERIC_NOUNS or w in _DETERMINERS for w in words):
         return None
-    if len(words) >= 2 and words[0] in GENERIC_NOUNS and words[1] in ("of",):
-        words = words[2:]
-    if words and words[-1] in ("ones", "one") and len(words) > 1:
+    if len(words) > 1 and words[-1] in ("ones", "one"):
         words = words[:-1]
     return " ".join(words) or None
 
 
 def _parse_phrase(t: str, depth: int) -> Referent:
     """Parse one normalised noun phrase (with at most ``depth`` nested relations)."""
+    t, saved = _protect(t)
     notes: list[str] = []
     rel = anchor = None
     if depth > 0:
         t, rel, anchor_text = _split_relation(t)
         if rel is not None and anchor_text:
-            anchor = _parse_phrase(anchor_text, depth - 1)
+            anchor = _parse_phrase(_restore(anchor_text, saved) or "", depth - 1)
+    had_from = bool(_FROM_RE.search(t))
     t, ordinal, ordinal_from = _take_ordinal(t)
+    if ordinal is not None and not had_from:
+        notes.append(f"ordinal without a direction: counted from the {ordinal_from}")
     t, extreme = _take_extreme(t)
     t, region = _take_region(t)
-    words = t.split()
-    words, colour, size, full = _take_colour_size(words)
-    noun = _clean_noun(words)
-    if ordinal is not None and ordinal_from == "left" and not _FROM_RE.search(t):
-        notes.append("ordinal without a direction: counted from the left")
+    words, colour, size, full = _take_colour_size(t.split())
+    noun = _restore(_clean_noun(words), saved)
+    noun_full = _restore(_clean_noun(full), saved) if noun else None
     lex = lexical_classes(noun) if noun else ()
-    if noun and not lex:
-        # a colour word can be a class name too ("orange", "lime")
-        full_noun = _clean_noun(full)
-        if full_noun and full_noun != noun:
-            lex = tuple((c, s * 0.95) for c, s in lexical_classes(full_noun))
-    return Referent(text=t, noun=noun, lexical=lex, colour=colour, size=size, region=region,
-                    extreme=extreme, ordinal=ordinal, ordinal_from=ordinal_from, relation=rel,
-                    anchor=anchor, notes=tuple(notes))
+    if not lex and noun_full and noun_full != noun:
+        lex = tuple((c, s * 0.95) for c, s in lexical_classes(noun_full))
+    return Referent(text=_restore(t, saved) or "", noun=noun,
+                    noun_full=noun_full if noun_full != noun else None, lexical=lex,
+                    colour=colour, size=size, region=region, extreme=extreme, ordinal=ordinal,
+                    ordinal_from=ordinal_from, relation=rel, anchor=anchor, notes=tuple(notes))
 
 
 def _strip_wrappers(t: str) -> str:
