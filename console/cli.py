@@ -10,6 +10,8 @@ from pathlib import Path
 
 from scenes.errors import FreeGraspError
 
+STOP_KEYS = ("SPM", "PM", "P")
+
 
 def _add_scenes(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("scenes", help="generate, build and inspect bin scenes and datasets")
@@ -108,6 +110,26 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_eval)
 
 
+def _add_run(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run one headless episode in simulation",
+                       description="Run one episode: observe, localize, mark, reason, segment, "
+                       "grasp and pick with the simulated UR5e until the target is in the blue "
+                       "bin or a stop criterion fires. Prints every step; --out writes the "
+                       "episode record (episode.json plus images).")
+    p.add_argument("--dataset", type=Path, help="dataset folder (with --row)")
+    p.add_argument("--row", type=int, help="scenario row of --dataset")
+    p.add_argument("--scene", type=Path, help="a scene folder (with scene.json)")
+    p.add_argument("--instruction", help="the instruction (default: the row's annotation)")
+    p.add_argument("--target", type=int, help="1-based instance id of the target, for scoring")
+    p.add_argument("--stop", choices=sorted(STOP_KEYS), default="SPM",
+                   help="stop setting: SPM, PM or P (default SPM)")
+    p.add_argument("--max-steps", type=int, default=8, help="step limit (default 8)")
+    p.add_argument("--out", type=Path, help="folder for the episode record")
+    _add_backend_flags(p)
+    p.add_argument("--grasper", default="antipodal", help="antipodal (default)")
+    p.set_defaults(func=_cmd_run)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="freegrasp", description=__doc__ or "")
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -115,6 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_bench(sub)
     _add_robot(sub)
     _add_eval(sub)
+    _add_run(sub)
     _add_console(sub)
     return parser
 
@@ -152,6 +175,14 @@ def _cmd_generate(a: argparse.Namespace) -> None:
     g = view.graph
     print(f"wrote {folder}: {len(scene.objects)} objects, {len(g.edges())} occlusion edges, "
           f"free {g.free_objects()}")
+
+
+def _cmd_run(a: argparse.Namespace) -> None:
+    from console.run_episode import run_command
+
+    code = run_command(a)
+    if code:
+        raise SystemExit(code)
 
 
 def _cmd_eval(a: argparse.Namespace) -> None:

@@ -116,6 +116,13 @@ def run_episode(world: World, pipeline: Pipeline, instruction: str, target: int 
     oracle = None
     stop_reason = f"step limit {config.max_steps} reached"
     success = False
+
+    def emit(record: StepRecord, proposal: Proposal) -> StepRecord:
+        steps.append(record)
+        if on_step:
+            on_step(record, proposal)
+        return record
+
     for k in range(config.max_steps):
         obs = world.observe()
         if k == 0 and obs.truth is not None and target is not None and target in obs.truth.graph.ids:
@@ -126,7 +133,7 @@ def run_episode(world: World, pipeline: Pipeline, instruction: str, target: int 
         operator = "auto" if approve is auto_approve else "approved"
         if answer.action == "reject":
             outcome = Outcome(False, reason="rejected by the operator")
-            steps.append(_record(k, proposal, outcome, None, "rejected", target, None))
+            emit(_record(k, proposal, outcome, None, "rejected", target, None), proposal)
             stop_reason = "rejected by the operator"
             break
         if answer.action == "override" and answer.mark_id is not None:
@@ -135,7 +142,7 @@ def run_episode(world: World, pipeline: Pipeline, instruction: str, target: int 
         if not proposal.decision.ok:
             outcome = Outcome(False, reason=f"no grasp: {proposal.decision.status}: "
                               f"{proposal.decision.rationale}")
-            steps.append(_record(k, proposal, outcome, None, operator, target, None))
+            emit(_record(k, proposal, outcome, None, operator, target, None), proposal)
             stop_reason = f"reasoner: {proposal.decision.status}"
             break
         grasp_index = min(answer.grasp_index, len(proposal.grasps) - 1)
@@ -149,11 +156,8 @@ def run_episode(world: World, pipeline: Pipeline, instruction: str, target: int 
             outcome = Outcome(True, r.held, r.placed, r.failure, r.reason, r.stopped)
         exec_s = time.perf_counter() - t0
         proposal = replace(proposal, times=replace(proposal.times, execute=exec_s))
-        record = _record(k, proposal, outcome, grasp_index if proposal.grasps else None,
-                         operator, target, attribute(proposal, outcome, target))
-        steps.append(record)
-        if on_step:
-            on_step(record, proposal)
+        record = emit(_record(k, proposal, outcome, grasp_index if proposal.grasps else None,
+                              operator, target, attribute(proposal, outcome, target)), proposal)
         context = _remember(context, proposal, outcome)
         if outcome.stopped:
             stop_reason = "emergency stop"
