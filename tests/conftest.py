@@ -17,3 +17,10 @@ def small_dataset(tmp_path_factory: pytest.TempPathFactory):
     report = build_dataset(out, 12, seed=5, workers=1, progress=lines.append)
     assert lines and "scenes 1 " in lines[0]
     return out, report
+
+
+@pytest.fixture
+def rng():
+    import numpy as np
+
+    return np.random.default_rng(1234)

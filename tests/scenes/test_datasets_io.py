@@ -9,7 +9,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from conftest import box_scene
+from scene_builders import box_scene
 
 from scenes.errors import DatasetError
 from scenes.freegraspdata import COLUMNS, FreeGraspDataset, Scenario, read_parquet, write_parquet

@@ -7,7 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from conftest import box_scene
+from scene_builders import box_scene
 
 from scenes.errors import DatasetError
 from scenes.scene_store import write_scene_folder

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet
 import pytest
-from conftest import box_scene
+from scene_builders import box_scene
 
 from scenes.camera import Camera, Intrinsics
 from scenes.generate import Scene

@@ -1,0 +1,632 @@
+"""``antipodal`` grasp estimator: parallel-jaw grasps on a masked single-view point cloud.
+
+Two generators feed one filter chain:
+
+1. **Top-down slabs** (approach = world -z). A camera above the bin sees an object's top,
+   not its underside, so two-contact search alone finds little. For ``n_angles`` closing
+   directions, starting at the minor principal axis of the object's top-view footprint,
+   the object points are cut into slabs one pad wide (``pad_width``) across the closing
+   direction, stepped ``row_stride`` cells apart. A slab gives the object's extent along
+   the closing axis (the contacts), its top height, how much of the pad it fills, and the
+   slope of both contact edges. The fingers open to extent + 2 ``clearance`` (at most the
+   stroke) and descend beside the object as far as the scene allows: the highest surface
+   under either finger's footprint, and under the linkage above them, sets the lowest
+   fingertip height (``tip_clearance`` above it), the grasp goes at most ``max_insertion``
+   below the object's top, and at least ``min_insertion``.
+2. **Antipodal pairs** (any approach within ``max_approach_deg`` of vertical). On a
+   voxel-downsampled object cloud with open3d normals (oriented towards the camera, so
+   outward), ``n_samples`` seed points are paired with the nearest point such that both
+   normals lie within the friction cone of the line joining them (only points whose
+   normal can do so for a closing axis within ``max_approach_deg`` of horizontal take
+   part: a top face never does). The approach is world -z
+   projected perpendicular to the closing axis; the TCP goes to the contact midpoint
+   (and ``pair_lifts`` along the approach around it, to dodge collisions).
+
+**Score** (each factor in [0, 1], the product ranks candidates):
+
+* friction cone: a contact whose surface normal makes angle phi with the closing axis
+  holds if tan(phi) <= mu (Coulomb); factor ``(1 - tan(phi_1)/mu)(1 - tan(phi_2)/mu)``,
+  zero outside either cone. For slabs, tan(phi) of each contact is the least-squares slope
+  of that edge of the slab (the outline of the object's top view) along the pad: a face
+  square to the closing axis has slope 0, a convex outline (a cylinder, a sphere)
+  touched at its extreme point has symmetric rows, hence slope 0 too; a slanted face, or a
+  round object gripped off its centre line, tilts the edge and loses the factor.
+* pad cover (slabs): the fraction of the pad's width over the object.
+* width margin: ``clip((stroke - 2 min_clearance - extent) / width_margin, 0, 1)``: an
+  object close to the stroke leaves no room for error.
+* insertion: ``clip(insertion / good_insertion, 0, 1)``, how far the fingertips reach past
+  the object's top (slabs) or past the contact line (pairs): the pad's contact length.
+* gravity torque: ``exp(-r^2 / 2 com_sigma^2)``, r the horizontal distance from the
+  centroid of the object points to the closing line (the lever arm of the object's weight
+  about the axis the object would swing around).
+* principal axes: ``1 - e sin^2(delta)``, e = 1 - lambda_min/lambda_max the elongation of
+  the footprint and delta the angle of the closing axis from its minor axis: across a
+  long object, not along it (no effect on round objects).
+* pairs are multiplied by ``pair_confidence``: their contacts are single points, one of
+  them often seen at a grazing angle.
+
+**Filters**, in order: a positive score; the paper's approach within ``max_approach_deg``
+of straight down and grasp centre projecting inside the mask; then, on the
+``max_checked`` best, the collision check of :class:`GripperModel` against the cropped
+scene cloud (voxel ``voxel_size``, volumes grown by ``collision_margin``): no point in the
+fingers, linkage or approach sweep, no point outside the (dilated) mask between the
+fingers, at least ``min_inner_points`` target points between them. Survivors are
+deduplicated (``nms_distance``, ``nms_angle_deg``) and the best ``max_grasps`` returned,
+highest score first. Deterministic for a given ``seed``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+import numpy as np
+from scipy.ndimage import correlate1d, maximum_filter1d, minimum_filter1d
+
+from pipeline.grasping.clouds import HeightMap, build_clouds, voxel_representatives
+from pipeline.grasping.gripper_model import GripperModel
+from pipeline.records import GraspCandidate, Mask
+from scenes.camera import Camera
+from scenes.errors import FreeGraspError
+from scenes.views import Observation
+
+DOWN = np.array([0.0, 0.0, -1.0])
+GENERATORS = ("slabs", "pairs")
+
+
+@dataclass(frozen=True)
+class AntipodalConfig:
+    """Knobs of :class:`AntipodalGrasper`; lengths [m], angles [deg]."""
+
+    gripper: GripperModel = field(default_factory=GripperModel)
+    generators: tuple[str, ...] = ("slabs", "pairs")  # candidate sources, see the module doc
+    friction: float = 0.5  # Coulomb mu of the friction cone
+    max_approach_deg: float = 30.0  # approach within this of straight down (paper)
+    clearance: float = 0.01  # opening beyond the object, per side
+    min_clearance: float = 0.004  # at least this per side, else no grasp
+    max_object_points: int = 20000  # the paper samples 20000 points
+    min_object_points: int = 30
+    crop_margin: float = 0.08  # scene crop around the mask's box
+    scene_spacing: float = 0.002  # pixel stride of the scene crop, in metres at the object
+    mask_dilate_px: int = 1  # points this near the mask [px] may be the target's
+    # top-down slabs
+    n_angles: int = 12
+    cell: float = 0.002  # slab row and height-map cell
+    row_stride: int = 2
+    min_pad_cover: float = 0.4
+    tip_clearance: float = 0.003  # fingertips above the highest surface under them
+    max_insertion: float = 0.03
+    min_insertion: float = 0.006
+    good_insertion: float = 0.02
+    # antipodal pairs
+    n_samples: int = 128
+    normal_voxel: float = 0.003
+    normal_radius: float = 0.008
+    max_pair_targets: int = 1024
+    min_pair_width: float = 0.004
+    pair_lifts: tuple[float, ...] = (0.0, 0.006, -0.008)  # TCP offsets back along the approach
+    pair_confidence: float = 0.75
+    # scoring
+    width_margin: float = 0.01
+    com_sigma: float = 0.03
+    # collision check
+    voxel_size: float = 0.004
+    approach_distance: float = 0.05  # paper
+    collision_margin: float = 0.002
+    max_collision_points: int = 0
+    min_inner_points: int = 3
+    max_checked: int = 384
+    # output
+    nms_distance: float = 0.01
+    nms_angle_deg: float = 15.0
+    max_grasps: int = 32
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        g = self.gripper
+        problems = []
+        if self.friction <= 0:
+            problems.append(f"friction must be > 0, got {self.friction}")
+        if not 0 < self.max_approach_deg <= 90:
+            problems.append(f"max_approach_deg must be in (0, 90], got {self.max_approach_deg}")
+        if not 0 <= self.min_clearance <= self.clearance:
+            problems.append("need 0 <= min_clearance <= clearance")
+        if 2 * self.min_clearance >= g.stroke:
+            problems.append("2 min_clearance must be below the stroke")
+        if self.max_insertion >= g.finger_length:
+            problems.append("max_insertion must be below the finger length")
+        if not 0 < self.min_insertion <= self.max_insertion:
+            problems.append("need 0 < min_insertion <= max_insertion")
+        for name in ("cell", "normal_voxel", "normal_radius", "voxel_size",
+                     "good_insertion", "width_margin", "com_sigma"):
+            if getattr(self, name) <= 0:
+                problems.append(f"{name} must be > 0")
+        for name in ("n_angles", "row_stride", "max_object_points", "max_checked", "max_grasps"):
+            if getattr(self, name) < 1:
+                problems.append(f"{name} must be >= 1")
+        unknown = sorted(set(self.generators) - set(GENERATORS))
+        if unknown or not self.generators:
+            problems.append(f"generators must be a non-empty subset of {GENERATORS}, got "
+                            f"{self.generators}")
+        if problems:
+            raise FreeGraspError("invalid AntipodalConfig: " + "; ".join(problems))
+
+
+@dataclass(frozen=True)
+class GraspPlan:
+    """What :func:`plan_grasps` found: ``grasps`` best first, seconds per stage, counts."""
+
+    grasps: tuple[GraspCandidate, ...]
+    timings: dict[str, float]
+    counts: dict[str, int]
+
+
+class AntipodalGrasper:
+    """The ``antipodal`` GraspEstimator (see the module docstring).
+
+    ``AntipodalGrasper(config)``, or keyword overrides of the default config
+    (``AntipodalGrasper(n_samples=128)``), as ``pipeline.backends`` passes them.
+    ``last_plan`` keeps the latest :class:`GraspPlan` (stage timings, counts)."""
+
+    name = "antipodal"
+
+    def __init__(self, config: AntipodalConfig | None = None, **overrides: Any) -> None:
+        config = config or AntipodalConfig()
+        valid = {f.name for f in fields(AntipodalConfig)}
+        unknown = sorted(set(overrides) - valid)
+        if unknown:
+            raise FreeGraspError(f"unknown AntipodalConfig options {unknown}; valid: "
+                                 f"{', '.join(sorted(valid))}")
+        self.config = replace(config, **overrides) if overrides else config
+        self.last_plan: GraspPlan | None = None
+
+    def __repr__(self) -> str:
+        return f"AntipodalGrasper({self.config!r})"
+
+    def estimate(self, obs: Observation, mask: Mask) -> list[GraspCandidate]:
+        """Grasps on the object under ``mask``, best first (possibly none)."""
+        object_id = -1 if mask.mark_id is None else int(mask.mark_id)
+        self.last_plan = plan_grasps(obs.depth, obs.camera, mask.mask, self.config, object_id)
+        return list(self.last_plan.grasps)
+
+
+# ----------------------------------------------------------------------------- candidates
+
+
+@dataclass(frozen=True)
+class _Candidates:
+    """N grasps as arrays: TCP ``origin`` (N, 3), ``R`` (N, 3, 3) columns approach,
+    closing, binormal; ``width`` opening, ``depth`` tip beyond the TCP, ``score``."""
+
+    origin: np.ndarray
+    R: np.ndarray
+    width: np.ndarray
+    depth: np.ndarray
+    score: np.ndarray
+
+    @classmethod
+    def empty(cls) -> _Candidates:
+        z = np.zeros(0)
+        return cls(np.zeros((0, 3)), np.zeros((0, 3, 3)), z, z, z)
+
+    def __len__(self) -> int:
+        return len(self.score)
+
+    def take(self, idx: np.ndarray) -> _Candidates:
+        return _Candidates(self.origin[idx], self.R[idx], self.width[idx], self.depth[idx],
+                           self.score[idx])
+
+    @staticmethod
+    def concat(parts: list[_Candidates]) -> _Candidates:
+        return _Candidates(*(np.concatenate([getattr(p, f.name) for p in parts])
+                             for f in fields(_Candidates)))
+
+
+@dataclass(frozen=True)
+class _Footprint:
+    """The object's top-view frame: ``centroid`` xy, ``theta0`` angle of the minor
+    principal axis, ``elongation`` 1 - lambda_min / lambda_max."""
+
+    centroid: np.ndarray
+    theta0: float
+    elongation: float
+
+    @classmethod
+    def of(cls, points: np.ndarray) -> _Footprint:
+        xy = points[:, :2]
+        c = xy.mean(axis=0)
+        d = xy - c
+        evals, evecs = np.linalg.eigh(d.T @ d / max(len(d), 1))
+        minor = evecs[:, 0]
+        e = 0.0 if evals[1] <= 1e-12 else float(1.0 - max(evals[0], 0.0) / evals[1])
+        return cls(c, float(np.arctan2(minor[1], minor[0])), e)
+
+    def axis_factor(self, closing_xy: np.ndarray) -> np.ndarray:
+        """``1 - e sin^2(delta)`` for unit closing directions (N, 2) in the plane."""
+        major = np.array([-np.sin(self.theta0), np.cos(self.theta0)])
+        return 1.0 - self.elongation * (closing_xy @ major) ** 2
+
+
+def _common_factors(cfg: AntipodalConfig, fp: _Footprint, extent: np.ndarray,
+                    line_point_xy: np.ndarray, closing_xy: np.ndarray) -> np.ndarray:
+    """Width margin x gravity torque x principal-axis factors (N,)."""
+    g = cfg.gripper
+    m_w = np.clip((g.stroke - 2 * cfg.min_clearance - extent) / cfg.width_margin, 0.0, 1.0)
+    rel = fp.centroid - line_point_xy
+    lever = np.abs(closing_xy[:, 0] * rel[:, 1] - closing_xy[:, 1] * rel[:, 0])
+    m_c = np.exp(-0.5 * (lever / cfg.com_sigma) ** 2)
+    return m_w * m_c * fp.axis_factor(closing_xy)
+
+
+def _topdown_rotations(closing_xy: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) frames with approach -z and horizontal closing axes (N, 2)."""
+    n = len(closing_xy)
+    R = np.zeros((n, 3, 3))
+    R[:, 2, 0] = -1.0
+    R[:, 0, 1], R[:, 1, 1] = closing_xy[:, 0], closing_xy[:, 1]
+    R[:, 0, 2], R[:, 1, 2] = closing_xy[:, 1], -closing_xy[:, 0]  # approach x closing
+    return R
+
+
+def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: AntipodalConfig,
+                     pixel: float) -> _Candidates:
+    """Top-down grasps from slabs of the object cloud (see the module docstring)."""
+    g, r = cfg.gripper, cfg.cell
+    K = cfg.n_angles
+    theta = fp.theta0 + np.arange(K) * np.pi / K
+    C = np.stack([np.cos(theta), np.sin(theta)], axis=1)  # closing directions
+    B = np.stack([-np.sin(theta), np.cos(theta)], axis=1)  # along the pad, in the plane
+    d = obj[:, :2] - fp.centroid
+    S, T = np.einsum("nk,jk->nj", d, C), np.einsum("nk,jk->nj", d, B)  # (n, K)
+    tmin = T.min(axis=0)
+    rows = ((T - tmin) / r).astype(np.int64)
+    nr = int(rows.max()) + 1
+    flat = (rows + np.arange(K) * nr).ravel()
+    smin = np.full(K * nr, np.inf)
+    smax = np.full(K * nr, -np.inf)
+    zmax = np.full(K * nr, -np.inf)
+    np.minimum.at(smin, flat, S.ravel())
+    np.maximum.at(smax, flat, S.ravel())
+    np.maximum.at(zmax, flat, np.repeat(obj[:, 2], K))
+    smin, smax, zmax = (a.reshape(K, nr) for a in (smin, smax, zmax))
+    occ = np.isfinite(smin)
+
+    nw = max(3, int(round(g.pad_width / r)) | 1)  # rows under one pad (odd)
+    offs = (np.arange(nw) - nw // 2) * r
+    ones = np.ones(nw)
+    smin_w = minimum_filter1d(smin, nw, axis=1, mode="constant", cval=np.inf)
+    smax_w = maximum_filter1d(smax, nw, axis=1, mode="constant", cval=-np.inf)
+    ztop = maximum_filter1d(zmax, nw, axis=1, mode="constant", cval=-np.inf)
+    w = occ.astype(float)
+    cnt = correlate1d(w, ones, axis=1, mode="constant")
+    sx = correlate1d(w, offs, axis=1, mode="constant")
+    sxx = correlate1d(w, offs**2, axis=1, mode="constant")
+    den = cnt * sxx - sx**2
+
+    def edge_slope(edge: np.ndarray) -> np.ndarray:
+        y = np.where(occ, edge, 0.0)
+        sy = correlate1d(y, ones, axis=1, mode="constant")
+        sxy = correlate1d(y, offs, axis=1, mode="constant")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(den > 1e-12, (cnt * sxy - sx * sy) / np.where(den > 1e-12, den, 1.0),
+                            np.inf)
+
+    cover = cnt / nw
+    keep = (cover >= cfg.min_pad_cover) & occ
+    keep[:, (np.arange(nr) % cfg.row_stride) != 0] = False
+    kk, ii = np.nonzero(keep)
+    if len(kk) == 0:
+        return _Candidates.empty()
+    s0 = smin_w[kk, ii] - 0.5 * pixel  # sampled points lie up to half a pixel inside
+    s1 = smax_w[kk, ii] + 0.5 * pixel
+    extent = s1 - s0
+    mu = cfg.friction
+    f = (np.clip(1.0 - np.abs(edge_slope(smin)[kk, ii]) / mu, 0.0, 1.0)
+         * np.clip(1.0 - np.abs(edge_slope(smax)[kk, ii]) / mu, 0.0, 1.0))
+    tc = tmin[kk] + (ii + 0.5) * r
+    Ck, Bk = C[kk], B[kk]
+    mid_xy = fp.centroid + 0.5 * (s0 + s1)[:, None] * Ck + tc[:, None] * Bk
+    score = f * cover[kk, ii] * _common_factors(cfg, fp, extent, mid_xy, Ck)
+    score[extent + 2 * cfg.min_clearance > g.stroke] = 0.0
+    ok = score > 0
+    if not ok.any():
+        return _Candidates.empty()
+    s0, s1, extent, tc, Ck, Bk, mid_xy, score = (a[ok] for a in (s0, s1, extent, tc, Ck, Bk,
+                                                                 mid_xy, score))
+    zt = ztop[kk, ii][ok]
+    width = np.minimum(extent + 2 * cfg.clearance, g.stroke)
+    gap = 0.5 * (width - extent)
+
+    # highest surface under each finger (cell spacing) and under the linkage (2 cells)
+    def grid(n_s: int, n_t: int, t_half: float) -> tuple[np.ndarray, np.ndarray]:
+        us, ut = np.meshgrid(np.linspace(0.0, 1.0, n_s), np.linspace(-t_half, t_half, n_t),
+                             indexing="ij")
+        return us.ravel(), ut.ravel()
+
+    fu, ft = grid(int(np.ceil(g.finger_thickness / r)) + 1, int(np.ceil(g.pad_width / r)) + 1,
+                  0.5 * g.pad_width)
+    th = g.finger_thickness
+    left0, right0 = s0 - gap - th, s1 + gap
+    finger_z = np.full(len(score), HeightMap.EMPTY)
+    for start in (left0, right0):
+        s = start[:, None] + fu[None, :] * th
+        xy = (fp.centroid + s[..., None] * Ck[:, None, :]
+              + (tc[:, None] + ft[None, :])[..., None] * Bk[:, None, :])
+        finger_z = np.maximum(finger_z, hmap.lookup(xy).max(axis=1))
+    span = g.stroke + 2 * g.linkage_thickness
+    pu, pt = grid(int(np.ceil(span / (2 * r))) + 1, int(np.ceil(g.palm_width / (2 * r))) + 1,
+                  0.5 * g.palm_width)
+    p_lo = s0 - gap - g.linkage_thickness
+    p_len = (s1 + gap + g.linkage_thickness) - p_lo
+    s = p_lo[:, None] + pu[None, :] * p_len[:, None]
+    xy = (fp.centroid + s[..., None] * Ck[:, None, :]
+          + (tc[:, None] + pt[None, :])[..., None] * Bk[:, None, :])
+    palm_z = hmap.lookup(xy).max(axis=1)
+
+    z_tip = np.maximum.reduce([finger_z + cfg.tip_clearance,
+                               palm_z - g.finger_length + cfg.tip_clearance,
+                               zt - cfg.max_insertion])
+    insertion = zt - z_tip
+    score = score * np.clip(insertion / cfg.good_insertion, 0.0, 1.0)
+    ok = insertion >= cfg.min_insertion
+    depth = g.tip_offset(extent)
+    origin = np.column_stack([mid_xy, z_tip + depth])
+    return _Candidates(origin[ok], _topdown_rotations(Ck[ok]), width[ok], depth[ok], score[ok])
+
+
+def _pair_candidates(obj: np.ndarray, fp: _Footprint, cfg: AntipodalConfig,
+                     rng: np.random.Generator, camera_position: np.ndarray,
+                     pixel: float) -> tuple[_Candidates, float]:
+    """Two-contact antipodal grasps; also returns the seconds spent on normals."""
+    from scenes.o3d import open3d as o3d
+
+    g = cfg.gripper
+    pn = obj[voxel_representatives(obj, cfg.normal_voxel)]
+    if len(pn) < 10:
+        return _Candidates.empty(), 0.0
+    t0 = time.perf_counter()
+    pcd = o3d.geometry.PointCloud()
+    pcd.points = o3d.utility.Vector3dVector(pn)
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=cfg.normal_radius, max_nn=30))
+    pcd.orient_normals_towards_camera_location(np.asarray(camera_position, dtype=float))
+    nrm = np.asarray(pcd.normals)
+    t_normals = time.perf_counter() - t0
+
+    # a contact can close a pair only if its normal lies within the friction cone of a
+    # closing axis that is itself within max_approach_deg of horizontal: top faces cannot
+    nz_max = np.sin(min(np.radians(cfg.max_approach_deg) + np.arctan(cfg.friction), np.pi / 2))
+    eligible = np.nonzero(np.abs(nrm[:, 2]) <= nz_max + 1e-9)[0]
+    if len(eligible) < 2:
+        return _Candidates.empty(), t_normals
+
+    def pick(n_max: int) -> np.ndarray:
+        if len(eligible) <= n_max:
+            return eligible
+        return np.sort(rng.choice(eligible, size=n_max, replace=False))
+
+    seeds, targets = pick(cfg.n_samples), pick(cfg.max_pair_targets)
+    p, n = pn[seeds], nrm[seeds]
+    u = (pn[targets][None, :, :] - p[:, None, :]).astype(np.float32)
+    length = np.linalg.norm(u, axis=-1)
+    u /= np.maximum(length, 1e-9)[..., None]
+    c1 = -np.einsum("stk,sk->st", u, n.astype(np.float32))  # inward normal at the seed vs the line
+    c2 = (u * nrm[targets][None].astype(np.float32)).sum(-1)  # far contact's outward normal
+    cone = np.cos(np.arctan(cfg.friction))
+    max_len = g.stroke - 2 * cfg.min_clearance
+    ok = (length >= cfg.min_pair_width) & (length <= max_len) & (c1 >= cone) & (c2 >= cone)
+    has = ok.any(axis=1)
+    if not has.any():
+        return _Candidates.empty(), t_normals
+    # the nearest opposing point: where the closing line first leaves the object
+    a_i = np.nonzero(has)[0]
+    first = np.where(ok[a_i], length[a_i], np.inf).argmin(axis=1)
+    pa, pb = p[a_i], pn[targets[first]]
+    u = u[a_i, first].astype(float)
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    c1, c2 = c1[a_i, first].astype(float), c2[a_i, first].astype(float)
+    length = np.linalg.norm(pb - pa, axis=1)
+
+    # approach: world down, made perpendicular to the closing axis
+    a = DOWN[None, :] - (u @ DOWN)[:, None] * u
+    na = np.linalg.norm(a, axis=1)
+    upright = na >= np.cos(np.radians(cfg.max_approach_deg))
+    a = a / np.maximum(na, 1e-9)[:, None]
+    R = np.stack([a, u, np.cross(a, u)], axis=2)
+    mid = 0.5 * (pa + pb)
+    extent = length + pixel
+    width = np.minimum(extent + 2 * cfg.clearance, g.stroke)
+    tan1 = np.sqrt(np.clip(1 - c1**2, 0, None)) / c1
+    tan2 = np.sqrt(np.clip(1 - c2**2, 0, None)) / c2
+    f = np.clip(1 - tan1 / cfg.friction, 0, 1) * np.clip(1 - tan2 / cfg.friction, 0, 1)
+    cxy = u[:, :2] / np.maximum(np.linalg.norm(u[:, :2], axis=1), 1e-9)[:, None]
+    base = cfg.pair_confidence * f * _common_factors(cfg, fp, extent, mid[:, :2], cxy)
+    base[~upright | (extent + 2 * cfg.min_clearance > g.stroke)] = 0.0
+    depth = g.tip_offset(extent)
+    # seeds close together find the same pair: keep the best of each (finer than the
+    # final suppression, so collision-free neighbours of a colliding pair survive)
+    first = _Candidates(mid, R, width, depth, base)
+    order = np.argsort(-base, kind="stable")
+    keep = order[_nms(first.take(order), 0.5 * cfg.nms_distance, 0.5 * cfg.nms_angle_deg)]
+    mid, R, a, width, depth, base = mid[keep], R[keep], a[keep], width[keep], depth[keep], base[keep]
+    parts = []
+    for lift in cfg.pair_lifts:
+        m_d = np.clip((depth - lift) / cfg.good_insertion, 0.0, 1.0)
+        parts.append(_Candidates(mid - lift * a, R, width, depth, base * m_d))
+    return _Candidates.concat(parts), t_normals
+
+
+# ----------------------------------------------------------------------------- checks
+
+
+def _in_mask(camera: Camera, mask: np.ndarray, points: np.ndarray) -> np.ndarray:
+    uv, z = camera.project(points)
+    with np.errstate(invalid="ignore"):
+        ui = np.rint(uv[:, 0])
+        vi = np.rint(uv[:, 1])
+    h, w = mask.shape
+    ok = np.isfinite(ui) & np.isfinite(vi) & (z > 0) & (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+    out = np.zeros(len(points), dtype=bool)
+    out[ok] = mask[vi[ok].astype(int), ui[ok].astype(int)]
+    return out
+
+
+def _project(points: np.ndarray, axes: np.ndarray, origins: np.ndarray) -> np.ndarray:
+    """(M, n) coordinates ``(p_m - o_j) . axis_j``, by three outer products (faster here
+    than einsum, and than BLAS, whose threads thrash on a busy 2-core machine)."""
+    out = np.multiply.outer(points[:, 0], axes[:, 0])
+    out += np.multiply.outer(points[:, 1], axes[:, 1])
+    out += np.multiply.outer(points[:, 2], axes[:, 2])
+    out -= (origins * axes).sum(axis=1)
+    return out
+
+
+def _collision_free(c: _Candidates, pts: np.ndarray, near: np.ndarray, inside: np.ndarray,
+                    cfg: AntipodalConfig) -> np.ndarray:
+    """(N,) bool: nothing in the gripper body, nothing foreign between the fingers, and
+    at least ``min_inner_points`` target points between them.
+
+    Two culls keep this cheap: grasps go in chunks sorted by the lowest corner of their
+    volumes, and a chunk ignores points below its lowest corner (the floor, for top-down
+    grasps); every volume lies within ``binormal_reach`` of the grasp's closing plane, so
+    only point-grasp pairs near that plane are tested further."""
+    g, m = cfg.gripper, cfg.collision_margin
+    out = np.zeros(len(c), dtype=bool)
+    if len(c) == 0 or len(pts) == 0:
+        return out
+    # lowest world z of each grasp's body: the bounding box of its volumes, rotated
+    hw = 0.5 * c.width + g.linkage_thickness + m
+    hz = g.binormal_reach + m
+    x_ends = np.stack([c.depth + m, c.depth - g.finger_length - g.palm_length
+                       - cfg.approach_distance - m], axis=1)
+    low = ((c.origin[:, 2][:, None] + x_ends * c.R[:, 2, 0][:, None]).min(axis=1)
+           - np.abs(c.R[:, 2, 1]) * hw - np.abs(c.R[:, 2, 2]) * hz)
+    order = np.argsort(-low, kind="stable")
+    P = pts.astype(np.float32)
+    z_sorted = np.argsort(P[:, 2], kind="stable")
+    Pz = P[z_sorted, 2]
+    chunk = 64
+    for s in range(0, len(c), chunk):
+        idx = order[s:s + chunk]
+        keep = z_sorted[np.searchsorted(Pz, low[idx].min(), side="left"):]
+        if len(keep) == 0:
+            out[idx] = cfg.min_inner_points <= 0
+            continue
+        Q = P[keep]
+        R = c.R[idx].astype(np.float32)
+        o = c.origin[idx].astype(np.float32)
+        n = len(idx)
+        zc = _project(Q, R[:, :, 2], o)  # (M, n) binormal coordinates
+        flat = np.flatnonzero(np.abs(zc) <= hz)
+        mi, ni = flat // n, flat % n
+        d = Q[mi] - o[ni]
+        local = np.stack([np.einsum("ik,ik->i", d, R[:, :, 0][ni]),
+                          np.einsum("ik,ik->i", d, R[:, :, 1][ni]), zc.reshape(-1)[flat]], axis=1)
+        body, closing = g.part_masks(local, c.width[idx][ni], c.depth[idx][ni],
+                                     cfg.approach_distance, m)
+        bad = np.bincount(ni[body | (closing & ~near[keep][mi])], minlength=n)
+        full = np.bincount(ni[closing & inside[keep][mi]], minlength=n)
+        out[idx] = (bad <= cfg.max_collision_points) & (full >= cfg.min_inner_points)
+    return out
+
+
+def _nms(c: _Candidates, dist: float, angle_deg: float) -> np.ndarray:
+    """Indices kept by greedy suppression, ``c`` sorted best first: a grasp within
+    ``dist`` [m] of a kept one whose approach and (unsigned) closing axes are both within
+    ``angle_deg`` of it is dropped."""
+    n = len(c)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    cos_t = np.cos(np.radians(angle_deg))
+    close = np.linalg.norm(c.origin[:, None] - c.origin[None], axis=-1) < dist
+    close &= np.einsum("ik,jk->ij", c.R[:, :, 0], c.R[:, :, 0]) > cos_t
+    close &= np.abs(np.einsum("ik,jk->ij", c.R[:, :, 1], c.R[:, :, 1])) > cos_t
+    suppressed = np.zeros(n, dtype=bool)
+    kept = []
+    for i in range(n):
+        if not suppressed[i]:
+            kept.append(i)
+            suppressed |= close[i]
+    return np.asarray(kept, dtype=np.int64)
+
+
+# ----------------------------------------------------------------------------- plan
+
+
+def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
+                config: AntipodalConfig | None = None, object_id: int = -1) -> GraspPlan:
+    """Grasps on the object under ``mask`` (H, W) bool in the view ``depth`` (H, W) [m]
+    from ``camera``; best first (maybe none). Pure: the same inputs give the same plan."""
+    cfg = config or AntipodalConfig()
+    g = cfg.gripper
+    times: dict[str, float] = {}
+    counts: dict[str, int] = {}
+    t_start = t = time.perf_counter()
+
+    def lap(name: str) -> None:
+        nonlocal t
+        now = time.perf_counter()
+        times[name] = now - t
+        t = now
+
+    mask = np.asarray(mask, dtype=bool)
+    clouds = build_clouds(depth, camera, mask, cfg.crop_margin, cfg.mask_dilate_px,
+                          cfg.scene_spacing)
+    if clouds is None or len(clouds.object_points) < cfg.min_object_points:
+        counts["object_points"] = 0 if clouds is None else len(clouds.object_points)
+        times["total"] = time.perf_counter() - t_start
+        return GraspPlan((), times, counts)
+    rng = np.random.default_rng(cfg.seed)
+    obj = clouds.object_points
+    if len(obj) > cfg.max_object_points:
+        obj = obj[np.sort(rng.choice(len(obj), size=cfg.max_object_points, replace=False))]
+    fp = _Footprint.of(obj)
+    reach = cfg.clearance + g.linkage_thickness + 0.5 * g.palm_width + 4 * cfg.cell
+    lo, hi = obj[:, :2].min(axis=0) - reach, obj[:, :2].max(axis=0) + reach
+    hmap = HeightMap.build(clouds.scene_points, lo, hi, cfg.cell)
+    vox = voxel_representatives(clouds.scene_points, cfg.voxel_size)
+    counts.update(object_points=len(obj), scene_points=len(clouds.scene_points),
+                  collision_points=len(vox))
+    lap("clouds")
+
+    slabs = pairs = _Candidates.empty()
+    if "slabs" in cfg.generators:
+        slabs = _slab_candidates(obj, fp, hmap, cfg, clouds.pixel_size)
+    lap("slabs")
+    times["normals"] = 0.0
+    if "pairs" in cfg.generators:
+        pairs, times["normals"] = _pair_candidates(obj, fp, cfg, rng, camera.position,
+                                                   clouds.pixel_size)
+    lap("pairs")
+    cand = _Candidates.concat([slabs, pairs])
+    counts.update(slab_candidates=len(slabs), pair_candidates=len(pairs))
+
+    upright = cand.R[:, :, 0] @ DOWN >= np.cos(np.radians(cfg.max_approach_deg)) - 1e-9
+    ok = (cand.score > 0) & upright
+    ok[ok] = _in_mask(camera, mask, cand.origin[ok])
+    cand = cand.take(np.nonzero(ok)[0])
+    order = np.argsort(-cand.score, kind="stable")[: cfg.max_checked]
+    cand = cand.take(order)
+    counts["checked"] = len(cand)
+    lap("filters")
+
+    free = _collision_free(cand, clouds.scene_points[vox], clouds.scene_near_mask[vox],
+                           clouds.scene_in_mask[vox], cfg)
+    cand = cand.take(np.nonzero(free)[0])
+    counts["collision_free"] = len(cand)
+    lap("collision")
+
+    cand = cand.take(_nms(cand, cfg.nms_distance, cfg.nms_angle_deg)[: cfg.max_grasps])
+    T_cam_world = camera.T_cam_world
+    grasps = []
+    for k in range(len(cand)):
+        T = np.eye(4)
+        T[:3, :3] = cand.R[k]
+        T[:3, 3] = cand.origin[k]
+        grasps.append(GraspCandidate(T, T_cam_world @ T, float(cand.width[k]),
+                                     float(cand.depth[k]), float(cand.score[k]),
+                                     float(g.pad_width), int(object_id)))
+    counts["grasps"] = len(grasps)
+    lap("nms")
+    times["total"] = time.perf_counter() - t_start
+    return GraspPlan(tuple(grasps), times, counts)

@@ -1,0 +1,463 @@
+"""Grounding: which marks fit a parsed referent.
+
+Each constraint of the :class:`~pipeline.reasoning.parse.Referent` filters the candidate
+marks in turn, the way ``scenes.instructions.refers_to`` resolves a structured referent,
+but on what the image shows instead of ground truth:
+
+1. noun: the mark's label against the noun phrase (catalog class scores from the
+   embedding, exact names trusted); marks within ``tie_margin`` of the best fit stay;
+2. colour: the fraction of the mark's region in that colour (measured, soft);
+3. region: the region's centroid in the bin's 3x3 grid (generous thirds);
+4. relation: to the anchor's marks, by image geometry or the estimated occlusion graph;
+5. extreme / ordinal along an image axis; 6. size by region area.
+
+When a step leaves nothing, the answer is "not found" with that step's reason; when
+several marks survive every step, they are tied.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import networkx as nx
+import numpy as np
+
+from pipeline.reasoning.colour import colour_score, dominant
+from pipeline.reasoning.embedding import CatalogMatcher, ClassMatch
+from pipeline.reasoning.obstruction import touching
+from pipeline.reasoning.parse import (
+    GENERIC_NOUNS,
+    Referent,
+    catalog_terms,
+    lexical_classes,
+    normalise,
+)
+from scenes.instructions import (
+    CONE_LOOSE,
+    EXTREME_MARGIN,
+    NEAR_LOOSE,
+    ORDINAL_GAP,
+    REGION_MARGIN,
+)
+
+_GENERIC_LABELS = GENERIC_NOUNS | {"", "none", "unknown", "obj", "thing", "shape", "blob"}
+_BANDS: dict[str, tuple[str | None, str | None]] = {
+    "top_left": ("low", "low"), "top": (None, "low"), "top_right": ("high", "low"),
+    "left": ("low", None), "middle": ("mid", "mid"), "right": ("high", None),
+    "bottom_left": ("low", "high"), "bottom": (None, "high"), "bottom_right": ("high", "high"),
+}
+
+
+@dataclass(frozen=True)
+class GroundingConfig:
+    """Thresholds of grounding (cosines of "a {phrase}" embeddings, 0..1 fractions).
+
+    ``min_noun``: a noun whose best catalog class scores below this names nothing known;
+    ``min_present``: the best mark must fit at least this well; ``absent_margin``: how much
+    better an absent class may fit before the noun is taken to name it ("no screwdriver in
+    the bin"); ``tie_margin``: marks this close to the best noun fit stay candidates;
+    ``min_colour`` and ``colour_ratio``: a colour fit needs ``min_colour`` and
+    ``colour_ratio`` of the best candidate's; ``size_ratio``: area ratio for "big/small";
+    ``nearest_ratio``: a relation keeps only the nearest candidate when it is this much
+    nearer than the next; ``memory_radius`` [m] for the remembered target."""
+
+    min_noun: float = 0.6
+    min_present: float = 0.55
+    absent_margin: float = 0.25
+    tie_margin: float = 0.05
+    min_colour: float = 0.15
+    colour_ratio: float = 0.6
+    size_ratio: float = 1.25
+    nearest_ratio: float = 0.6
+    memory_radius: float = 0.08
+
+
+@dataclass
+class MarkFacts:
+    """What the reasoner knows of one mark, none of it from ground truth."""
+
+    id: int
+    uv: tuple[float, float]
+    label: str
+    label_class: str | None
+    label_conf: float
+    centroid: tuple[float, float]
+    pos: tuple[float, float]
+    area: int
+    colours: dict[str, float] = field(default_factory=dict)
+    world: tuple[float, float, float] | None = None
+
+    @property
+    def colour(self) -> str | None:
+        return dominant(self.colours)
+
+    @property
+    def name(self) -> str:
+        """What to call it in a rationale: class, label, or colour + "object"."""
+        if self.label_class:
+            return self.label_class
+        if self.label:
+            return self.label
+        c = self.colour
+        return f"{c} object" if c else "object"
+
+
+@dataclass
+class Resolution:
+    """Outcome of grounding: ``ids`` the marks that fit (ascending), ``status`` "ok",
+    "not_found" or "ambiguous", ``reason`` for the operator, ``steps`` (constraint, ids
+    left), ``scores`` per mark id, ``notes``."""
+
+    ids: list[int]
+    status: str
+    reason: str = ""
+    steps: list[tuple[str, list[int]]] = field(default_factory=list)
+    scores: dict[int, dict[str, Any]] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    noun_class: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        return {"ids": self.ids, "status": self.status, "reason": self.reason,
+                "steps": [[s, ids] for s, ids in self.steps],
+                "scores": {str(k): v for k, v in self.scores.items()}, "notes": self.notes,
+                "noun_class": self.noun_class}
+
+
+def label_class(label: str, matcher: CatalogMatcher | None) -> tuple[str | None, float]:
+    """The catalog class a localizer label names (exact name/synonym, a name inside it, or
+    the embedding's best class above 0.75) and how sure that is."""
+    t = normalise(label)
+    if t in _GENERIC_LABELS:
+        return None, 0.0
+    terms = catalog_terms()
+    if t in terms:
+        return terms[t], 1.0
+    lex = lexical_classes(t)
+    if len(lex) == 1:
+        return lex[0][0], 0.9
+    if matcher is not None:
+        c, s = matcher.match(t).best
+        if s >= 0.75:
+            return c, s
+    return None, 0.0
+
+
+class Grounder:
+    """Resolves referents against the marks of one observation."""
+
+    def __init__(self, facts: Sequence[MarkFacts], graph: nx.DiGraph, matcher: CatalogMatcher,
+                 config: GroundingConfig | None = None, colours=None) -> None:
+        self.facts = {f.id: f for f in facts}
+        self.graph = graph
+        self.matcher = matcher
+        self.cfg = config or GroundingConfig()
+        self._colours = colours  # callable(mark_id) -> profile, measured on demand
+
+    # ------------------------------------------------------------------ helpers
+
+    def profile(self, mid: int) -> dict[str, float]:
+        f = self.facts[mid]
+        if not f.colours and self._colours is not None:
+            f.colours = self._colours(mid)
+        return f.colours
+
+    @property
+    def labelled(self) -> bool:
+        return any(f.label_class or f.label for f in self.facts.values())
+
+    def noun_match(self, ref: Referent) -> tuple[ClassMatch | None, dict[str, float]]:
+        """Class scores of the referent's noun: embedding (noun and noun with colour),
+        raised to the lexical scores of names found in it."""
+        if ref.noun is None:
+            return None, {}
+        phrases = [ref.noun] + ([ref.noun_full] if ref.noun_full else [])
+        matches = self.matcher.match_many(phrases)
+        scores = dict(matches[0].scores)
+        for m in matches[1:]:
+            for c, s in m.scores.items():
+                scores[c] = max(scores[c], s)
+        for c, s in ref.lexical:
+            scores[c] = max(scores.get(c, 0.0), s)
+        return matches[0], scores
+
+    def mark_noun_score(self, f: MarkFacts, noun: str, scores: dict[str, float]) -> float | None:
+        if f.label_class is not None:
+            s = scores.get(f.label_class, 0.0)
+            if f.label_conf < 1.0 and f.label:
+                s = max(s * f.label_conf, self.matcher.embedder.similarity(noun, f.label))
+            return s
+        if f.label:
+            return self.matcher.embedder.similarity(noun, f.label)
+        return None
+
+    # ------------------------------------------------------------------ resolution
+
+    def resolve(self, ref: Referent, exclude: Sequence[int] = (), depth: int = 0,
+                allow_drop_relation: bool = False) -> Resolution:
+        res = Resolution(ids=sorted(i for i in self.facts if i not in exclude), status="ok")
+        what = ref.describe()
+        if not res.ids:
+            return self._fail(res, "there are no marks to choose from")
+        # 1. noun
+        if ref.noun is not None:
+            cm, scores = self.noun_match(ref)
+            assert cm is not None
+            best_cls, best_all = max(scores.items(), key=lambda x: (x[1], x[0]))
+            res.noun_class = best_cls
+            neg_word, neg = cm.negative
+            lex = bool(ref.lexical)
+            if not lex and (best_all < self.cfg.min_noun or neg > best_all + 0.02):
+                closest = ", ".join(f"{c} {s:.2f}" for c, s in cm.ranked(2))
+                why = (f"'{ref.noun}' is like '{neg_word}' ({neg:.2f}), which the bin cannot "
+                       f"hold" if neg > best_all + 0.02 else
+                       f"'{ref.noun}' names none of the known objects")
+                return self._fail(res, f"{why} (closest classes: {closest})")
+            if self.labelled:
+                fits = {}
+                for i in res.ids:
+                    s = self.mark_noun_score(self.facts[i], ref.noun, scores)
+                    if s is not None:
+                        fits[i] = s
+                        res.scores.setdefault(i, {})["noun"] = round(s, 3)
+                if not fits:
+                    return self._fail(res, f"no labelled mark to match '{ref.noun}'")
+                top = max(fits.values())
+                present_best = max(fits, key=lambda i: fits[i])
+                if top < self.cfg.min_present or (
+                        best_cls != self.facts[present_best].label_class
+                        and top < best_all - self.cfg.absent_margin):
+                    seen = sorted({self.facts[i].name for i in fits})
+                    return self._fail(res, (
+                        f"no {best_cls if best_all >= 0.9 else repr(ref.noun)} in the bin "
+                        f"(best fit here: {present_best} ({self.facts[present_best].name}) "
+                        f"{top:.2f}; seen: {', '.join(seen[:8])})"))
+                res.ids = sorted(i for i, s in fits.items() if s >= top - self.cfg.tie_margin)
+                res.steps.append((f"noun '{ref.noun}'", list(res.ids)))
+            else:
+                # no labels (a depth localizer): the class cannot be checked; its usual
+                # colours can narrow the field
+                from scenes.catalog import get_class
+
+                allowed = {c.name for c in get_class(best_cls).colours}
+                keep = [i for i in res.ids if any(
+                    colour_score(self.profile(i), c) >= 0.3 for c in allowed)]
+                res.notes.append(f"marks carry no labels: '{ref.noun}' (~{best_cls}) only "
+                                 f"narrowed by its usual colours ({', '.join(sorted(allowed))})")
+                if keep and ref.colour is None:
+                    res.ids = keep
+                res.steps.append((f"noun '{ref.noun}' (colours of {best_cls}, unlabelled)",
+                                  list(res.ids)))
+        elif not self.labelled:
+            res.notes.append("marks carry no labels: grounded by colour, position and "
+                             "relations only")
+        # 2. colour
+        if ref.colour is not None:
+            cs = {i: colour_score(self.profile(i), ref.colour) for i in res.ids}
+            for i, s in cs.items():
+                res.scores.setdefault(i, {})["colour"] = round(s, 3)
+            best = max(cs.values())
+            if best < self.cfg.min_colour:
+                seen = ", ".join(f"{i} {self.facts[i].colour or '?'}" for i in res.ids[:8])
+                return self._fail(res, f"nothing {ref.colour} among {self._names(res.ids)} "
+                                       f"(colours seen: {seen})")
+            res.ids = [i for i, s in cs.items()
+                       if s >= max(self.cfg.min_colour, self.cfg.colour_ratio * best)]
+            res.steps.append((f"colour {ref.colour}", list(res.ids)))
+        # 3. region
+        if ref.region is not None:
+            for margin in (REGION_MARGIN, 0.15):
+                keep = [i for i in res.ids if _in_region(self.facts[i].pos, ref.region, margin)]
+                if keep:
+                    break
+            if not keep:
+                where = ", ".join(f"{i} at {_where(self.facts[i].pos)}" for i in res.ids[:6])
+                return self._fail(res, f"no {self._names(res.ids)} in the "
+                                       f"{ref.region.replace('_', ' ')} ({where})")
+            if margin > REGION_MARGIN:
+                res.notes.append(f"'{ref.region}' read generously (margin {margin})")
+            res.ids = keep
+            res.steps.append((f"region {ref.region}", list(res.ids)))
+        # 4. relation
+        if ref.relation is not None and ref.anchor is not None:
+            anchors = self.resolve(ref.anchor, depth=depth + 1)
+            anchor_ids = anchors.ids if anchors.status in ("ok", "ambiguous") else []
+            res.scores.update({k: v for k, v in anchors.scores.items() if k not in res.scores})
+            if not anchor_ids:
+                if allow_drop_relation:
+                    res.notes.append(f"anchor '{ref.anchor.describe()}' not found "
+                                     f"({anchors.reason}); relation ignored")
+                else:
+                    return self._fail(res, f"the anchor '{ref.anchor.describe()}' is not "
+                                           f"found: {anchors.reason}")
+            else:
+                res.steps.append((f"anchor '{ref.anchor.describe()}'", list(anchor_ids)))
+                keep, note = self._relate(res.ids, anchor_ids, ref.relation)
+                if note:
+                    res.notes.append(note)
+                if not keep:
+                    rel = ref.relation.replace("_", " ")
+                    return self._fail(res, f"no {self._names(res.ids)} is {rel} "
+                                           f"{self._names(anchor_ids, with_ids=True)}")
+                res.ids = keep
+                res.steps.append((f"{ref.relation} {anchor_ids}", list(res.ids)))
+        # 5. extreme / ordinal
+        if ref.extreme is not None and len(res.ids) > 1:
+            keys = {i: _key(self.facts[i].pos, ref.extreme) for i in res.ids}
+            b = min(keys.values())
+            res.ids = sorted(i for i, k in keys.items() if k - b < EXTREME_MARGIN)
+            res.steps.append((f"extreme {ref.extreme}", list(res.ids)))
+        if ref.ordinal is not None and ref.ordinal_from is not None:
+            ranked = sorted(res.ids, key=lambda i: (_key(self.facts[i].pos, ref.ordinal_from), i))
+            if ref.ordinal > len(ranked):
+                return self._fail(res, f"asked for number {ref.ordinal} from the "
+                                       f"{ref.ordinal_from} but only {len(ranked)} fit: "
+                                       f"{self._names(ranked, with_ids=True)}")
+            k = _key(self.facts[ranked[ref.ordinal - 1]].pos, ref.ordinal_from)
+            res.ids = sorted(i for i in ranked
+                             if abs(_key(self.facts[i].pos, ref.ordinal_from) - k) < ORDINAL_GAP)
+            res.steps.append((f"#{ref.ordinal} from the {ref.ordinal_from}", list(res.ids)))
+        # 6. size
+        if ref.size is not None and len(res.ids) > 1:
+            areas = sorted(((self.facts[i].area, i) for i in res.ids),
+                           reverse=ref.size == "large")
+            (a0, i0), (a1, _) = areas[0], areas[1]
+            big, small = max(a0, a1), max(min(a0, a1), 1)
+            if big / small >= self.cfg.size_ratio:
+                res.ids = [i0]
+            res.steps.append((f"size {ref.size}", list(res.ids)))
+        if len(res.ids) > 1:
+            res.status = "ambiguous"
+            res.reason = (f"{len(res.ids)} marks fit '{what}' equally: "
+                          f"{self._names(res.ids, with_ids=True)}")
+        return res
+
+    # ------------------------------------------------------------------ relations
+
+    def _relate(self, cands: list[int], anchors: list[int], relation: str
+                ) -> tuple[list[int], str]:
+        cands = [c for c in cands if c not in anchors]
+        g = self.graph
+        if relation in ("under", "on_top_of"):
+            def on(a: int, b: int) -> bool:
+                return g.has_edge(a, b)
+
+            if relation == "under":
+                direct = [c for c in cands if any(on(a, c) for a in anchors)]
+                deep = [c for c in cands if any(a in g and c in g and nx.has_path(g, a, c)
+                                                for a in anchors)]
+            else:
+                direct = [c for c in cands if any(on(c, a) for a in anchors)]
+                deep = [c for c in cands if any(a in g and c in g and nx.has_path(g, c, a)
+                                                for a in anchors)]
+            if direct:
+                return self._prefer_strong(direct, anchors, relation), ""
+            if deep:
+                return deep, f"{relation} through a chain of objects"
+            touch = [c for c in cands if any(touching(g, a, c) for a in anchors)]
+            if touch:
+                return self._nearest(touch, anchors), (
+                    f"no depth step seen for '{relation}'; took the one touching the anchor")
+            return [], ""
+        for cone, near in ((CONE_LOOSE, NEAR_LOOSE), (0.3, 0.5)):
+            keep = [c for c in cands if any(self._geo(c, a, relation, cone, near)
+                                            for a in anchors)]
+            if keep:
+                note = "" if cone == CONE_LOOSE else f"'{relation}' read generously"
+                return self._nearest(keep, anchors), note
+        return [], ""
+
+    def _geo(self, c: int, a: int, relation: str, cone: float, near: float) -> bool:
+        (cx, cy), (ax, ay) = self.facts[c].pos, self.facts[a].pos
+        dx, dy = cx - ax, cy - ay
+        if relation == "next_to":
+            return math.hypot(dx, dy) <= near or touching(self.graph, a, c)
+        if math.hypot(dx, dy) > near:
+            return False
+        if relation == "left_of":
+            return dx < 0 and -dx >= cone * abs(dy)
+        if relation == "right_of":
+            return dx > 0 and dx >= cone * abs(dy)
+        if relation == "above":
+            return dy < 0 and -dy >= cone * abs(dx)
+        return dy > 0 and dy >= cone * abs(dx)  # below
+
+    def _nearest(self, keep: list[int], anchors: list[int]) -> list[int]:
+        if len(keep) < 2:
+            return keep
+        d = sorted((min(math.dist(self.facts[c].pos, self.facts[a].pos) for a in anchors), c)
+                   for c in keep)
+        if d[0][0] <= self.cfg.nearest_ratio * d[1][0]:
+            return [d[0][1]]
+        return sorted(keep)
+
+    def _prefer_strong(self, keep: list[int], anchors: list[int], relation: str) -> list[int]:
+        if len(keep) < 2:
+            return keep
+
+        def strength(c: int) -> float:
+            edges = [(a, c) if relation == "under" else (c, a) for a in anchors]
+            return max((self.graph.edges[e]["strength"] for e in edges
+                        if self.graph.has_edge(*e)), default=0.0)
+
+        s = sorted(((strength(c), c) for c in keep), reverse=True)
+        if s[1][0] <= 0.4 * s[0][0]:
+            return [s[0][1]]
+        return sorted(keep)
+
+    # ------------------------------------------------------------------ text
+
+    def _names(self, ids: Sequence[int], with_ids: bool = False) -> str:
+        return _names(self.facts, ids, with_ids)
+
+    def _fail(self, res: Resolution, reason: str) -> Resolution:
+        res.ids = []
+        res.status = "not_found"
+        res.reason = reason
+        return res
+
+
+def _names(facts: dict[int, MarkFacts], ids: Sequence[int], with_ids: bool = False) -> str:
+    if not ids:
+        return "nothing"
+    if with_ids:
+        return ", ".join(f"{i} ({facts[i].name})" for i in ids)
+    names = sorted({facts[i].name for i in ids})
+    return " / ".join(names) if len(names) <= 3 else "object"
+
+
+def _band(v: float, band: str, margin: float) -> bool:
+    if band == "low":
+        return v < 1 / 3 + margin
+    if band == "high":
+        return v > 2 / 3 - margin
+    return 1 / 3 - margin <= v <= 2 / 3 + margin
+
+
+def _in_region(pos: tuple[float, float], region: str, margin: float) -> bool:
+    bx, by = _BANDS[region]
+    return (bx is None or _band(pos[0], bx, margin)) and (by is None or _band(pos[1], by, margin))
+
+
+def _where(pos: tuple[float, float]) -> str:
+    x = "left" if pos[0] < 1 / 3 else "right" if pos[0] > 2 / 3 else "centre"
+    y = "top" if pos[1] < 1 / 3 else "bottom" if pos[1] > 2 / 3 else "middle"
+    return f"{y} {x}" if (x, y) != ("centre", "middle") else "middle"
+
+
+def _key(pos: tuple[float, float], direction: str) -> float:
+    return {"left": pos[0], "right": -pos[0], "top": pos[1], "bottom": -pos[1]}[direction]
+
+
+def nearest_to(facts: Sequence[MarkFacts], point: np.ndarray, radius: float) -> int | None:
+    """The mark whose 3D position is nearest ``point`` [m], if within ``radius``."""
+    best = None
+    for f in facts:
+        if f.world is None:
+            continue
+        d = float(np.linalg.norm(np.asarray(f.world) - point))
+        if d <= radius and (best is None or d < best[0]):
+            best = (d, f.id)
+    return None if best is None else best[1]
