@@ -60,6 +60,13 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                    help="scenarios of the timed dataset build (0 skips it)")
     b.add_argument("--workers", type=int, default=2)
     b.set_defaults(func=_cmd_bench_scenes)
+    st = s.add_parser("step", help="seconds per decision step with the embedded backends",
+                      description="Median seconds per decision step (localize + mark + reason + "
+                      "segment + grasp) at 640x480 over generated scenes, with the oracle and the "
+                      "depth localizer, the per-stage split, grasp estimation alone on 20 000 "
+                      "points, and the peak memory of the process.")
+    st.add_argument("--scenes", type=int, default=10, help="scenes per localizer (default 10)")
+    st.set_defaults(func=_cmd_bench_step)
     ik = s.add_parser("ik", help="our IK vs PyBullet's calculateInverseKinematics on the same poses",
                       description="Solve the same reachable UR5e TCP poses with our pinocchio IK "
                       "and with PyBullet's calculateInverseKinematics; print median time per "
@@ -206,6 +213,20 @@ def _cmd_bench_scenes(a: argparse.Namespace) -> None:
     if "dataset_build_s" in r:
         print(f"dataset of {r['dataset_scenarios']} scenarios ({r['dataset_scenes']} scenes, "
               f"{r['dataset_workers']} workers): {r['dataset_build_s']:.1f} s")
+    print(json.dumps(r))
+
+
+def _cmd_bench_step(a: argparse.Namespace) -> None:
+    from pipeline.bench import STAGES, bench_all
+
+    r = bench_all(a.scenes)
+    for loc in ("oracle", "depth"):
+        split = " ".join(f"{s} {r[f'{loc}_{s}_s']:.3f}" for s in STAGES)
+        print(f"{loc:6s} localizer: step {r[f'{loc}_step_s']:.3f} s (median of "
+              f"{r[f'{loc}_steps']}) = {split}; start-up {r[f'{loc}_startup_s']:.1f} s")
+    print(f"grasp estimation on 20 000 points: {r['grasp_20k_points_s']:.3f} s "
+          "(the paper's GraspNet on a GPU: 0.10 s)")
+    print(f"peak memory: {r['peak_rss_mb']:.0f} MB")
     print(json.dumps(r))
 
 

@@ -44,12 +44,12 @@ def bench_step(n_scenes: int = 10, seed: int = 100, localizer: str = "oracle",
     return out
 
 
-def bench_all() -> dict[str, Any]:
+def bench_all(n_scenes: int = 10) -> dict[str, Any]:
     from pipeline.grasping.bench import benchmark_grasping
 
     out: dict[str, Any] = {}
     for loc in ("oracle", "depth"):
-        r = bench_step(localizer=loc)
+        r = bench_step(n_scenes, localizer=loc)
         out.update({f"{loc}_{k}": v for k, v in r.items() if k != "localizer"})
     g = benchmark_grasping(20000)
     out["grasp_20k_points_s"] = g.get("median_s", g.get("estimate_median_s"))

@@ -2,10 +2,11 @@
 arrays written beside them (``pipeline.storage``).
 
 Frames: ``T_world_cam`` maps camera to world coordinates (``p_world = T_world_cam @
-p_cam``). A grasp pose follows graspnetAPI: rotation column 0 is the approach axis (from
-the gripper into the object), column 1 the jaw-closing axis, origin at the centre between
-the fingertips; lengths in [m]. The executor's TCP frame has z = approach and x = closing:
-``GraspCandidate.T_world_tcp`` converts.
+p_cam``). A grasp pose follows graspnetAPI's axes: rotation column 0 is the approach axis
+(from the gripper into the object), column 1 the jaw-closing axis; its origin is the
+executor's TCP, the centre between the finger pads, with the fingertips ``depth`` further
+along the approach; lengths in [m]. The executor's TCP frame has z = approach and
+x = closing: ``GraspCandidate.T_world_tcp`` converts.
 """
 
 from __future__ import annotations
@@ -71,9 +72,9 @@ class Mask:
 @dataclass(frozen=True)
 class GraspCandidate:
     """A parallel-jaw grasp. ``T_world_grasp`` / ``T_cam_grasp`` (4, 4) in graspnetAPI's
-    convention (column 0 approach, column 1 closing); ``width`` opening [m]; ``depth`` how
-    far the fingertips go past the grasp point along the approach [m]; ``height`` finger
-    height [m]; ``score`` higher is better."""
+    axes (column 0 approach, column 1 closing), origin at the TCP between the pads;
+    ``width`` opening to command [m]; ``depth`` TCP-to-fingertip distance along the
+    approach [m]; ``height`` pad width [m]; ``score`` higher is better."""
 
     T_world_grasp: np.ndarray
     T_cam_grasp: np.ndarray

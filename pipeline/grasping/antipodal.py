@@ -18,9 +18,14 @@ Two generators feed one filter chain:
    outward), ``n_samples`` seed points are paired with the nearest point such that both
    normals lie within the friction cone of the line joining them (only points whose
    normal can do so for a closing axis within ``max_approach_deg`` of horizontal take
-   part: a top face never does). The approach is world -z
-   projected perpendicular to the closing axis; the TCP goes to the contact midpoint
-   (and ``pair_lifts`` along the approach around it, to dodge collisions).
+   part: a top face never does). The approach is world -z projected perpendicular to the
+   closing axis; the TCP goes to the contact midpoint (and ``pair_lifts`` along the
+   approach around it, to dodge collisions).
+
+Poses follow ``pipeline.records`` (graspnetAPI axes) with the origin at the executor's
+TCP, the pad centres: ``GraspCandidate.T_world_tcp`` is the checked pose. ``depth`` is the
+TCP-to-fingertip distance at the object's width (:meth:`GripperModel.tip_offset`),
+``height`` the pad width, ``object_id`` the mask's mark id (-1 if none).
 
 **Score** (each factor in [0, 1], the product ranks candidates):
 
@@ -49,8 +54,8 @@ Two generators feed one filter chain:
 of straight down and grasp centre projecting inside the mask; then, on the
 ``max_checked`` best, the collision check of :class:`GripperModel` against the cropped
 scene cloud (voxel ``voxel_size``, volumes grown by ``collision_margin``): no point in the
-fingers, linkage or approach sweep, no point outside the (dilated) mask between the
-fingers, at least ``min_inner_points`` target points between them. Survivors are
+fingers, linkage or approach sweep, no point outside the mask (dilated by
+``mask_dilate_px``) between the fingers, at least ``min_inner_points`` target points between them. Survivors are
 deduplicated (``nms_distance``, ``nms_angle_deg``) and the best ``max_grasps`` returned,
 highest score first. Deterministic for a given ``seed``.
 """

@@ -11,7 +11,7 @@ import pytest
 from console.cli import build_parser, main
 
 COMMANDS = [["scenes", "build"], ["scenes", "show"], ["scenes", "generate"], ["bench", "scenes"],
-            ["bench", "ik"], ["robot", "urdf"], ["eval"], ["run"], ["console"]]
+            ["bench", "ik"], ["bench", "step"], ["robot", "urdf"], ["eval"], ["run"], ["console"]]
 
 
 @pytest.mark.parametrize("cmd", COMMANDS, ids=" ".join)
