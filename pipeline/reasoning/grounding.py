@@ -9,7 +9,8 @@ but on what the image shows instead of ground truth:
 2. colour: the fraction of the mark's region in that colour (measured, soft);
 3. region: the region's centroid in the bin's 3x3 grid (generous thirds);
 4. relation: to the anchor's marks, by image geometry or the estimated occlusion graph;
-5. extreme / ordinal along an image axis; 6. size by region area.
+5. extreme / ordinal along an image axis; 6. size by region area; 7. a tie left after
+   all that goes to a clearly better colour fit.
 
 When a step leaves nothing, the answer is "not found" with that step's reason; when
 several marks survive every step, they are tied.
@@ -62,7 +63,9 @@ class GroundingConfig:
     ``min_colour`` and ``colour_ratio``: a colour fit needs ``min_colour`` and
     ``colour_ratio`` of the best candidate's; ``size_ratio``: area ratio for "big/small";
     ``nearest_ratio``: a relation keeps only the nearest candidate when it is this much
-    nearer than the next; ``memory_radius`` [m] for the remembered target."""
+    nearer than the next; ``memory_radius`` [m] for the remembered target;
+    ``colour_tie_ratio``: marks still tied at the end go to the one whose colour fits this
+    many times better than the next."""
 
     min_noun: float = 0.6
     min_present: float = 0.55
@@ -73,6 +76,7 @@ class GroundingConfig:
     size_ratio: float = 1.25
     nearest_ratio: float = 0.6
     memory_radius: float = 0.08
+    colour_tie_ratio: float = 1.3
 
 
 @dataclass
@@ -328,6 +332,12 @@ class Grounder:
             if big / small >= self.cfg.size_ratio:
                 res.ids = [i0]
             res.steps.append((f"size {ref.size}", list(res.ids)))
+        # 7. a colour that fits one of the survivors clearly best settles a tie
+        if ref.colour is not None and len(res.ids) > 1:
+            cs = sorted(((res.scores[i]["colour"], i) for i in res.ids), reverse=True)
+            if cs[0][0] >= self.cfg.colour_tie_ratio * max(cs[1][0], 1e-6):
+                res.ids = [cs[0][1]]
+                res.steps.append((f"most {ref.colour}", list(res.ids)))
         if len(res.ids) > 1:
             res.status = "ambiguous"
             res.reason = (f"{len(res.ids)} marks fit '{what}' equally: "

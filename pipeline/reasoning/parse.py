@@ -70,7 +70,7 @@ _BIN_WORDS = r"(?:bin|tray|container|basket|crate|tote|image|picture|pile|box)"
 
 # Leading verbs and politeness: stripped repeatedly from the start.
 _LEAD = re.compile(
-    r"^(?:please|pls|kindly|hey|ok|okay|robot|now|then|so|and|first|next|"
+    r"^(?:please|pls|kindly|hey|ok|okay|robot|now|then|so|and|"
     r"(?:can|could|would|will) you(?: please)?|i want you to|i'd like you to|i would like you to|"
     r"i need you to|go ahead and|try to|"
     r"pick(?: out| up)?|grasp|grab|take(?: out)?|get(?: me)?|give me|hand me|hand over|"
@@ -82,8 +82,8 @@ _LEAD = re.compile(
     r"donne-moi|nimm|greif|gib mir|hol)\b[\s,]*"
 )
 _TRAIL = re.compile(
-    r"[\s,]*\b(?:please|for me|thanks|thank you|now|up|out|out of the bin|from the bin|"
-    r"if you can|if possible|right now|next|first)$"
+    r"[\s,]*\b(?:please|for me|thanks|thank you|now|(?<!furthest )(?<!farthest )(?<!further )up|"
+    r"out|out of the bin|from the bin|if you can|if possible|right now|next)$"
 )
 
 _INJECTION = re.compile(

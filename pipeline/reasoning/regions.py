@@ -3,8 +3,8 @@ positions normalised to the bin like ``scenes.instructions`` does (x 0..1 left t
 y 0..1 top to bottom of the bin's inner floor in the image).
 
 Regions: a segmenter may already have them (``ReasonContext.extra["regions"]``); else
-``estimate_regions`` runs a marker-controlled watershed seeded at the marks on a
-depth + colour image, restricted to pixels above the bin floor.
+``estimate_regions`` runs a marker-controlled watershed seeded at the marks on the depth
+gradient, restricted to pixels above the bin floor.
 """
 
 from __future__ import annotations
@@ -48,8 +48,8 @@ def red_mask(rgb: np.ndarray) -> np.ndarray:
 
 
 def estimate_bin(rgb: np.ndarray, depth: np.ndarray, marks: Sequence[Mark] = ()) -> BinFrame:
-    """Find the red bin's floor: the most common depth among red pixels is the floor; the
-    floor pixels' extent (robust percentiles) is the rectangle. Falls back to the marks'
+    """Find the red bin's floor: the deepest common depth among red pixels is the floor;
+    the floor pixels' extent (robust percentiles) is the rectangle. Falls back to the marks'
     bounding box widened by 15% (or the whole image) when no floor is seen."""
     H, W = depth.shape
     red = red_mask(rgb) & np.isfinite(depth)
@@ -58,7 +58,9 @@ def estimate_bin(rgb: np.ndarray, depth: np.ndarray, marks: Sequence[Mark] = ())
         d = depth[red]
         hist, edges = np.histogram(d, bins=np.arange(d.min(), d.max() + 0.004, 0.002))
         if len(hist):
-            i = int(np.argmax(hist))
+            # the deepest well-filled depth: the floor, even when objects cover most of it
+            # and the wall tops (nearer, a full ring) show more red pixels
+            i = int(np.flatnonzero(hist >= 0.25 * hist.max())[-1])
             floor_depth = float(0.5 * (edges[i] + edges[i + 1]))
             floor = red & (np.abs(depth - floor_depth) < FLOOR_BAND)
             v, u = np.nonzero(floor)
@@ -92,60 +94,46 @@ def foreground(depth: np.ndarray, frame: BinFrame) -> np.ndarray:
 
 
 def estimate_regions(rgb: np.ndarray, depth: np.ndarray, marks: Sequence[Mark],
-                     frame: BinFrame | None = None) -> dict[int, np.ndarray]:
-    """A region per mark by marker-controlled watershed on depth and colour edges, over the
-    object pixels (above the floor); a mark on no object pixel gets a small disc."""
+                     frame: BinFrame | None = None, depth_weight: float = 40.0,
+                     colour_weight: float = 0.0) -> dict[int, np.ndarray]:
+    """A region per mark: a marker-controlled watershed (image foresting transform) seeded
+    at the marks over the object pixels (above the floor), on the depth gradient [mm/px]
+    times ``depth_weight`` plus the Lab colour gradient times ``colour_weight``. A mark on no
+    object pixel gets a small disc."""
+    from scipy import ndimage as ndi
+
     H, W = depth.shape
     frame = frame or estimate_bin(rgb, depth, marks)
     fg = foreground(depth, frame)
     ref = frame.floor_depth if frame.floor_depth is not None else float(np.nanmax(depth))
-    height = np.where(np.isfinite(depth), ref - depth, 0.0)
-    d8 = np.clip(height / 0.12 * 255.0, 0, 255).astype(np.uint8)
-    grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
-    hsv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV)
-    img = np.dstack([d8, grey, hsv[..., 1]])
+    d = np.where(np.isfinite(depth), depth, ref).astype(np.float32)
+    gx = cv2.Sobel(d, cv2.CV_32F, 1, 0, ksize=3) / 8.0
+    gy = cv2.Sobel(d, cv2.CV_32F, 0, 1, ksize=3) / 8.0
+    G = depth_weight * 1000.0 * np.hypot(gx, gy)
+    if colour_weight > 0:
+        lab = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2LAB).astype(np.float32)
+        for c in range(3):
+            cx = cv2.Sobel(lab[..., c], cv2.CV_32F, 1, 0, ksize=3) / 8.0
+            cy = cv2.Sobel(lab[..., c], cv2.CV_32F, 0, 1, ksize=3) / 8.0
+            G = np.maximum(G, colour_weight * np.hypot(cx, cy))
+    cost = np.clip(G, 0, 60000).astype(np.uint16)
+    cost[~fg] = 65535
     markers = np.zeros((H, W), dtype=np.int32)
-    markers[~cv2.dilate(fg.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)] = 1
-    ids = [m.id for m in marks]
     for k, m in enumerate(marks):
         u, v = int(round(m.uv[0])), int(round(m.uv[1]))
-        if 0 <= u < W and 0 <= v < H:
-            cv2.circle(markers, (u, v), 3, k + 2, -1)
-    cv2.watershed(np.ascontiguousarray(img), markers)
-    markers = _fill_lines(markers, depth)
+        if 0 <= u < W and 0 <= v < H and fg[v, u]:
+            cv2.circle(markers, (u, v), 2, k + 1, -1)
+    labels = ndi.watershed_ift(cost, markers) if markers.any() else markers
     out: dict[int, np.ndarray] = {}
-    for k, mid in enumerate(ids):
-        region = (markers == k + 2) & fg
+    for k, m in enumerate(marks):
+        region = (labels == k + 1) & fg
         if region.sum() < 10:
             disc = np.zeros((H, W), dtype=np.uint8)
-            u, v = int(round(marks[k].uv[0])), int(round(marks[k].uv[1]))
+            u, v = int(round(m.uv[0])), int(round(m.uv[1]))
             cv2.circle(disc, (u, v), 6, 1, -1)
             region = disc.astype(bool)
-        out[mid] = region
+        out[m.id] = region
     return out
-
-
-def _fill_lines(markers: np.ndarray, depth: np.ndarray) -> np.ndarray:
-    """Give each watershed line pixel (-1) the label of its 4-neighbour of nearest depth,
-    so neighbouring regions touch (the occlusion estimate compares pixels across borders)."""
-    line = markers == -1
-    if not line.any():
-        return markers
-    H, W = markers.shape
-    M = np.pad(markers, 1, constant_values=-1)
-    Dp = np.pad(np.where(np.isfinite(depth), depth, np.inf), 1, constant_values=np.inf)
-    d0 = Dp[1:-1, 1:-1]
-    best = np.full((H, W), np.inf)
-    lab = markers.copy()
-    for dy, dx in ((0, 1), (1, 0), (0, -1), (-1, 0)):
-        m = M[1 + dy:1 + dy + H, 1 + dx:1 + dx + W]
-        d = np.abs(Dp[1 + dy:1 + dy + H, 1 + dx:1 + dx + W] - d0)
-        d = np.where(np.isnan(d), np.inf, d)
-        take = line & (m > 0) & ((d < best) | ((lab == -1) & (m > 0)))
-        lab[take] = m[take]
-        best[take] = d[take]
-    lab[lab == -1] = 0
-    return lab
 
 
 def label_image(regions: Mapping[int, np.ndarray], shape: tuple[int, int]) -> np.ndarray:
