@@ -4,7 +4,9 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test install lint clean
+CHROMIUM := /usr/bin/chromium
+
+.PHONY: run test install lint clean browser
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -14,12 +16,23 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-install: $(STAMP)
+# Debian's chromium for the console's browser tests (tests/e2e, driven by Playwright with
+# executable_path; `playwright install` is never run). Installed only where it is missing
+# and apt-get can run as root; elsewhere those tests skip and say why.
+browser:
+	@if [ ! -x $(CHROMIUM) ] && command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+		echo "installing Debian chromium for the browser tests"; \
+		(DEBIAN_FRONTEND=noninteractive apt-get update -qq && \
+		 DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium \
+		 >/dev/null) || echo "warning: chromium could not be installed; browser tests will skip"; \
+	fi
+
+install: $(STAMP) browser
 
 run: $(STAMP)
 	$(BIN)/freegrasp console
 
-test: $(STAMP)
+test: $(STAMP) browser
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)

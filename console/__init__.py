@@ -1,1 +1,18 @@
-"""The operator surfaces: the `freegrasp` CLI and the viser console."""
+"""The operator surfaces: the ``freegrasp`` CLI and the viser web console.
+
+Modules (imported on demand; this package imports nothing heavy):
+
+* :mod:`console.cli` — the ``freegrasp`` command line;
+* :mod:`console.controller` — the console's actions without a browser (one action at a
+  time, worker thread, errors as notifications); :mod:`console.state` its data (the
+  snapshot views read, annotations); :mod:`console.worlds` how worlds are made;
+* :mod:`console.app` — the viser web app over the controller (``freegrasp console``);
+* :mod:`console.panels` — the GUI folders (Instruction, Decision, Grasps, Execute, Scene,
+  Dataset, Backends, Annotate);
+* :mod:`console.scene_draw` / :mod:`console.robot_view` — the 3D scene and the animated
+  UR5e + 2F-85;
+* :mod:`console.session` / :mod:`console.annotations` — session records (JSONL + images)
+  and their export as FreeGraspData rows (``freegrasp annotations export``);
+* :mod:`console.bench` — ``freegrasp bench console``;
+* :mod:`console.run_episode` — ``freegrasp run``, one headless episode.
+"""

@@ -74,6 +74,17 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     ik.add_argument("--poses", type=int, default=1000, help="number of target poses (default 1000)")
     ik.add_argument("--seed", type=int, default=0, help="seed of the pose sampler (default 0)")
     ik.set_defaults(func=_cmd_bench_ik)
+    c = s.add_parser("console", help="console latencies: decision shown, first motion, animation rate, memory",
+                     description="Start the console on a free port with the embedded backends and "
+                     "time, against the live server: 'Run step' until the decision is shown, "
+                     "'Approve' (run to target) until the arm first moves, robot animation "
+                     "updates per second during the pick, and the server's resident memory.")
+    c.add_argument("--seed", type=int, default=4, help="scene seed (default 4)")
+    c.add_argument("--objects", type=int, default=5, help="objects in the scene (default 5)")
+    c.add_argument("--instruction", default=None,
+                   help="instruction (default: 'the <class>' of a free, unambiguous object)")
+    c.add_argument("--repeats", type=int, default=5, help="timed 'Run step' clicks (default 5)")
+    c.set_defaults(func=_cmd_bench_console)
 
 
 def _add_robot(sub: argparse._SubParsersAction) -> None:
@@ -88,15 +99,45 @@ def _add_robot(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_console(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("console", help="start the web console (for now: a 3D scene viewer)",
-                       description="Serve the viser console on HOST:PORT. Until the operator "
-                       "console lands it shows a generated scene's point cloud and labels.")
+    p = sub.add_parser("console", help="start the operator web console (viser) on 127.0.0.1:8080",
+                       description="Serve the viser operator console on HOST:PORT: type an "
+                       "instruction, run a step, see the marks, the reasoner's decision and the "
+                       "grasp candidates, approve or override, execute with the simulated UR5e + "
+                       "2F-85, annotate failures. Every step is saved to the session folder "
+                       "(steps.jsonl plus images). Starts with a generated scene (--seed), or a "
+                       "scenario of --dataset (--row).")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8080, help="port (default 8080)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first scene (default 0)")
+    p.add_argument("--objects", type=int, default=None,
+                   help="objects in generated scenes (default: random 4-20)")
+    p.add_argument("--dataset", type=Path, default=None,
+                   help="a dataset folder to open (our build or the real FreeGraspData)")
+    p.add_argument("--row", type=int, default=None, help="start with this scenario row of --dataset")
+    p.add_argument("--session", type=Path, default=None,
+                   help="session folder (default out/sessions/YYYYmmdd-HHMMSS)")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="execution playback: 1 = real time, 2 = twice as fast, 0 = as fast as "
+                   "the simulation runs (default 1)")
+    _add_backend_flags(p)
+    p.add_argument("--grasper", default="antipodal", help="antipodal (default)")
     p.add_argument("--allow-remote", action="store_true",
                    help="allow binding beyond loopback (the console moves a robot)")
     p.set_defaults(func=_cmd_console)
+
+
+def _add_annotations(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("annotations", help="operator annotations of console sessions")
+    s = p.add_subparsers(dest="annotations_cmd", required=True)
+    e = s.add_parser("export", help="a session's instructions and corrected answers as FreeGraspData rows",
+                     description="Write the steps of a console session folder whose correct "
+                     "answer is known (the operator's correct mark, or an approved step that "
+                     "succeeded) as FreeGraspData parquet rows: image, sceneId, queryObjId, "
+                     "annotation (the instruction), groundTruthObjIds (the answer, 0-based), "
+                     "difficulty, ambiguious, split.")
+    e.add_argument("session", type=Path, help="session folder (with steps.jsonl)")
+    e.add_argument("--out", type=Path, required=True, help="output .parquet file")
+    e.set_defaults(func=_cmd_annotations_export)
 
 
 def _add_backend_flags(p: argparse.ArgumentParser, localizer: str = "oracle") -> None:
@@ -146,6 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_eval(sub)
     _add_run(sub)
     _add_console(sub)
+    _add_annotations(sub)
     return parser
 
 
@@ -243,12 +285,58 @@ def _cmd_robot_urdf(a: argparse.Namespace) -> None:
 
 
 def _cmd_console(a: argparse.Namespace) -> None:
-    from console.scene_viewer import SceneViewer, check_host
+    import logging
+    import time
 
+    from console.app import ConsoleApp, check_host
+    from console.controller import Controller
+    from console.session import SessionRecorder, default_session_folder
+    from pipeline.backends import BackendChoice
+
+    t0 = time.perf_counter()
     check_host(a.host, a.allow_remote)
-    viewer = SceneViewer(a.host, a.port, a.seed)
-    print(f"FreeGrasp console: http://{a.host}:{a.port}  (Ctrl+C to stop)", flush=True)
-    viewer.serve_forever()
+    if a.row is not None and a.dataset is None:
+        raise FreeGraspError("--row needs --dataset DIR")
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    choice = BackendChoice(a.localizer, a.reasoner, a.segmenter, a.grasper)
+    recorder = SessionRecorder(a.session or default_session_folder(),
+                               {"backends": choice.__dict__, "seed": a.seed})
+    ctl = Controller(choice, recorder, speed=a.speed)
+    app = ConsoleApp(ctl, a.host, a.port, seed=a.seed, dataset=str(a.dataset or ""))
+    print(f"FreeGrasp console: {app.url}  (Ctrl+C to stop); session folder {recorder.folder}",
+          flush=True)
+    try:
+        app.start(a.seed, a.objects, a.dataset, a.row)
+        ctl.wait()
+        ok = ctl.obs is not None or ctl.image_only is not None
+        print(f"console {'ready' if ok else 'started with errors'} in "
+              f"{time.perf_counter() - t0:.1f} s: {app.url}", flush=True)
+        ctl.wait_backends()
+        print(f"backends {'warm' if ctl.pipeline is not None else 'failed (see the log)'} after "
+              f"{time.perf_counter() - t0:.1f} s", flush=True)
+    except BaseException:
+        app.close()
+        raise
+    app.serve_forever()
+
+
+def _cmd_annotations_export(a: argparse.Namespace) -> None:
+    from console.annotations import export_annotations
+
+    r = export_annotations(a.session, a.out)
+    print(f"wrote {a.out}: {len(r.rows)} rows from steps {r.step_ids}; "
+          f"{len(r.skipped)} steps skipped")
+    for sid, why in r.skipped:
+        print(f"  #{sid}: {why}")
+
+
+def _cmd_bench_console(a: argparse.Namespace) -> None:
+    from console.bench import bench_console, format_bench
+
+    r = bench_console(seed=a.seed, n_objects=a.objects, instruction=a.instruction,
+                      repeats=a.repeats)
+    print(format_bench(r))
+    print(json.dumps(r))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

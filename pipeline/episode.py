@@ -133,7 +133,7 @@ def run_episode(world: World, pipeline: Pipeline, instruction: str, target: int 
         operator = "auto" if approve is auto_approve else "approved"
         if answer.action == "reject":
             outcome = Outcome(False, reason="rejected by the operator")
-            emit(_record(k, proposal, outcome, None, "rejected", target, None), proposal)
+            emit(step_record(k, proposal, outcome, None, "rejected", target, None), proposal)
             stop_reason = "rejected by the operator"
             break
         if answer.action == "override" and answer.mark_id is not None:
@@ -142,7 +142,7 @@ def run_episode(world: World, pipeline: Pipeline, instruction: str, target: int 
         if not proposal.decision.ok:
             outcome = Outcome(False, reason=f"no grasp: {proposal.decision.status}: "
                               f"{proposal.decision.rationale}")
-            emit(_record(k, proposal, outcome, None, operator, target, None), proposal)
+            emit(step_record(k, proposal, outcome, None, operator, target, None), proposal)
             stop_reason = f"reasoner: {proposal.decision.status}"
             break
         grasp_index = min(answer.grasp_index, len(proposal.grasps) - 1)
@@ -151,14 +151,14 @@ def run_episode(world: World, pipeline: Pipeline, instruction: str, target: int 
             outcome = Outcome(False, failure="P", reason="no grasp candidate on the chosen object")
         else:
             g = proposal.grasps[grasp_index]
-            expected = _expected_instance(proposal)
+            expected = expected_instance(proposal)
             r = world.pick_and_place(g.T_world_tcp, g.width, expected)
             outcome = Outcome(True, r.held, r.placed, r.failure, r.reason, r.stopped)
         exec_s = time.perf_counter() - t0
         proposal = replace(proposal, times=replace(proposal.times, execute=exec_s))
-        record = emit(_record(k, proposal, outcome, grasp_index if proposal.grasps else None,
+        record = emit(step_record(k, proposal, outcome, grasp_index if proposal.grasps else None,
                               operator, target, attribute(proposal, outcome, target)), proposal)
-        context = _remember(context, proposal, outcome)
+        context = remember_target(context, proposal, outcome)
         if outcome.stopped:
             stop_reason = "emergency stop"
             break
@@ -175,7 +175,7 @@ def run_episode(world: World, pipeline: Pipeline, instruction: str, target: int 
                          backends=pipeline.backends)
 
 
-def _expected_instance(p: Proposal) -> int | None:
+def expected_instance(p: Proposal) -> int | None:
     """The simulator instance under the chosen mark (for the executor's P check)."""
     if p.obs.truth is None or p.mask is None or not p.mask.area:
         return None
@@ -183,7 +183,7 @@ def _expected_instance(p: Proposal) -> int | None:
     return inst or None
 
 
-def _record(k: int, p: Proposal, outcome: Outcome, grasp: int | None, operator: str,
+def step_record(k: int, p: Proposal, outcome: Outcome, grasp: int | None, operator: str,
             target: int | None, attr: StepAttribution | None) -> StepRecord:
     return StepRecord(
         index=k, instruction=p.instruction, marks=p.marks, decision=p.decision, mask=p.mask,
@@ -194,7 +194,7 @@ def _record(k: int, p: Proposal, outcome: Outcome, grasp: int | None, operator: 
         notes={"acceptable": list(attr.acceptable)} if attr else {})
 
 
-def _remember(context: ReasonContext, p: Proposal, outcome: Outcome) -> ReasonContext:
+def remember_target(context: ReasonContext, p: Proposal, outcome: Outcome) -> ReasonContext:
     """Carry the target's world position and class to the next step."""
     d = p.decision
     removed = context.removed

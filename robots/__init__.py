@@ -1,4 +1,9 @@
-"""UR5e + Robotiq 2F-85: assets, kinematics, motion, PyBullet executor."""
+"""UR5e + Robotiq 2F-85: assets, kinematics, motion, PyBullet executor.
+
+The motion and simulation names (``SimWorld``, ``PickOutcome``, planners, trajectories, the
+pick benchmark) are imported lazily on first use, so ``import robots`` stays light (they pull
+in PyBullet worlds, OMPL and the renderer).
+"""
 
 from robots.assets import (
     ARM_JOINT_NAMES,
@@ -30,7 +35,44 @@ from scenes.transforms import (
     xyzw_to_wxyz,
 )
 
+_LAZY = {
+    "SimWorld": "robots.world",
+    "IN_BIN_HEIGHT": "robots.world",
+    "PARK_Q": "robots.pick",
+    "PickConfig": "robots.pick",
+    "PickOutcome": "robots.pick",
+    "JointState": "robots.executor",
+    "Executor": "robots.executor",
+    "Stopped": "robots.executor",
+    "Gripper2F85": "robots.gripper",
+    "GraspContact": "robots.gripper",
+    "Collision": "robots.collision",
+    "CollisionChecker": "robots.collision",
+    "PlanningError": "robots.planning",
+    "plan_joint_path": "robots.planning",
+    "cartesian_path": "robots.planning",
+    "JointLimits": "robots.trajectory",
+    "Trajectory": "robots.trajectory",
+    "retime_dense": "robots.trajectory",
+    "retime_waypoints": "robots.trajectory",
+    "TopDownGrasp": "robots.grasp_oracle",
+    "top_down_grasps": "robots.grasp_oracle",
+    "bench_pick": "robots.bench_pick",
+    "main_bench_pick": "robots.bench_pick",
+}
+
+
+def __getattr__(name: str) -> object:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'robots' has no attribute {name!r}")
+    import importlib
+
+    return getattr(importlib.import_module(module), name)
+
+
 __all__ = [
+    *sorted(_LAZY),
     "ARM_JOINT_NAMES",
     "BASE_LINK",
     "FINGER_PAD_LINKS",

@@ -15,6 +15,7 @@ same mesh from them, no random state needed.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -186,6 +187,7 @@ def _build_cached(name: str, size: float, colour: Colour) -> ObjectModel:
 # ----------------------------------------------------------------------------- registry
 
 _REGISTRY: dict[str, ObjectClass] = {}
+_LOADED: list[bool] = []
 
 
 def register(cls: ObjectClass) -> ObjectClass:
@@ -196,9 +198,17 @@ def register(cls: ObjectClass) -> ObjectClass:
     return cls
 
 
+_LOAD_LOCK = threading.RLock()
+
+
 def _ensure_loaded() -> None:
-    if not _REGISTRY:
-        from scenes import objects  # noqa: F401  (registers the classes)
+    """Import ``scenes.objects`` once; the lock keeps a thread from seeing a half-filled
+    registry while another thread is importing it."""
+    with _LOAD_LOCK:
+        if not _LOADED:
+            from scenes import objects  # noqa: F401  (registers the classes)
+
+            _LOADED.append(True)
 
 
 def class_names() -> tuple[str, ...]:

@@ -102,7 +102,7 @@ class Scene:
 def sample_objects(rng: np.random.Generator, n: int, ambiguity_prob: float) -> list[ObjectSpec]:
     """Draw ``n`` instances; with ``ambiguity_prob``, one or two classes appear 2-3 times
     (same or different colours), the rest are distinct classes."""
-    names = list(class_names())
+    names = sorted(class_names())  # independent of registration order
     classes: list[str] = []
     if n >= 2 and rng.random() < ambiguity_prob:
         n_dup = 1 if n < 8 or rng.random() < 0.5 else 2

@@ -11,7 +11,8 @@ import pytest
 from console.cli import build_parser, main
 
 COMMANDS = [["scenes", "build"], ["scenes", "show"], ["scenes", "generate"], ["bench", "scenes"],
-            ["bench", "ik"], ["bench", "step"], ["robot", "urdf"], ["eval"], ["run"], ["console"]]
+            ["bench", "ik"], ["bench", "step"], ["bench", "console"], ["robot", "urdf"], ["eval"],
+            ["run"], ["console"], ["annotations", "export"]]
 
 
 @pytest.mark.parametrize("cmd", COMMANDS, ids=" ".join)
@@ -43,7 +44,7 @@ def test_generate_then_show(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
 
 
 def test_console_refuses_remote_bind_without_flag() -> None:
-    from console.scene_viewer import check_host
+    from console.app import check_host
 
     with pytest.raises(SystemExit, match="--allow-remote"):
         check_host("0.0.0.0", allow_remote=False)

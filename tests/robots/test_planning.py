@@ -55,7 +55,7 @@ def test_checker_names_link_and_body_and_restores_the_state(world, kin) -> None:
 
 
 def test_planner_goes_around_the_box(world, kin) -> None:
-    c, robot, _, chk = world
+    chk = world[3]
     qa = HOME_Q + np.array([-0.8, 0, 0, 0, 0, 0])
     qb = HOME_Q + np.array([0.8, 0, 0, 0, 0, 0])
     with chk.probing():

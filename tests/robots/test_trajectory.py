@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -78,7 +79,7 @@ def test_waypoints_limits_endpoints_continuity_and_segments() -> None:
         k = int(np.argmin(np.linalg.norm(traj.q - w, axis=1)))
         assert np.linalg.norm(traj.q[k] - w) < 1e-9 and np.linalg.norm(traj.qd[k]) < 1e-9
     for q in traj.q:
-        d = min(_dist_to_segment(q, a_, b_) for a_, b_ in zip(wp[:-1], wp[1:]))
+        d = min(_dist_to_segment(q, a_, b_) for a_, b_ in itertools.pairwise(wp))
         assert d < 1e-9
 
 

@@ -1,0 +1,321 @@
+"""The operator console: a viser web app over a :class:`console.controller.Controller`.
+
+``ConsoleApp`` owns the viser server, draws the 3D scene (:mod:`console.scene_draw`), the
+robot (:mod:`console.robot_view`) and the panels (:mod:`console.panels`), and implements
+:class:`console.controller.ConsoleView`: the controller tells it what changed, from its
+worker thread. Everything lives on ``server.scene`` / ``server.gui``, so every browser
+tab sees (and drives) the same robot.
+
+In 3D, clicking a mark's sphere (under its number; viser labels take no clicks) overrides
+the decision with that mark, and clicking a grasp's knob (at the end of its approach stem)
+selects that candidate.
+
+Run it with ``freegrasp console`` (see ``--help``), or::
+
+    app = ConsoleApp(Controller(), host="127.0.0.1", port=8080)
+    app.start(seed=0)
+    app.serve_forever()
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+import warnings
+from collections import deque
+from typing import Any
+
+import numpy as np
+import viser
+
+from console.controller import Controller
+from console.panels import (
+    AnnotatePanel,
+    BackendPanel,
+    DatasetPanel,
+    DecisionPanel,
+    ExecutePanel,
+    GraspPanel,
+    InstructionPanel,
+    ScenePanel,
+    StatusPanel,
+    guarded,
+)
+from console.scene_draw import FIRST_PICK_RGB, TARGET_RGB, SceneDrawer
+from console.state import ConsoleState
+
+log = logging.getLogger("freegrasp.console")
+
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+CAMERA_POSITION = (1.02, -0.78, 0.72)
+CAMERA_LOOK_AT = (0.34, -0.16, 0.1)
+NOTIFY_COLOUR = {"info": "blue", "warning": "yellow", "error": "red"}
+
+
+def check_host(host: str, allow_remote: bool) -> None:
+    """Refuse to bind beyond loopback unless asked: the console moves a robot."""
+    if host not in LOOPBACK and not allow_remote:
+        raise SystemExit(f"refusing to listen on {host}: the console controls a robot. "
+                         "Pass --allow-remote to bind beyond loopback.")
+    if host not in LOOPBACK:
+        warnings.warn(f"listening on {host}: anyone who can reach it can drive the robot",
+                      stacklevel=2)
+
+
+class ConsoleApp:
+    """The web console. ``port=0`` picks a free port (see :attr:`port`)."""
+
+    def __init__(self, controller: Controller, host: str = "127.0.0.1", port: int = 8080,
+                 seed: int = 0, dataset: str = "", robot: bool = True) -> None:
+        self.ctl = controller
+        if port == 0:
+            port = free_port(host)
+        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.host = host
+        self.port = self.server.get_port()
+        self.server.gui.configure_theme(control_width="large", show_share_button=False,
+                                        dark_mode=False)
+        cam = self.server.initial_camera
+        cam.position, cam.look_at, cam.up = CAMERA_POSITION, CAMERA_LOOK_AT, (0.0, 0.0, 1.0)
+        self.draw = SceneDrawer(self.server)
+        self.robot = None
+        if robot:
+            from console.robot_view import RobotView
+
+            self.robot = RobotView(self.server)
+        self.notifications: deque[tuple[float, str, str, str]] = deque(maxlen=200)
+        self.shown: deque[tuple[str, float]] = deque(maxlen=10_000)
+        self._lock = threading.RLock()
+        self._world_id: int | None = None
+        self._truth_key: Any = None
+        gui = self.server.gui
+        self.status = StatusPanel(gui, controller)
+        self.instruction = InstructionPanel(gui, controller)
+        self.decision = DecisionPanel(gui, controller, self.instruction)
+        self.grasps = GraspPanel(gui, controller)
+        self.execute = ExecutePanel(gui, controller)
+        self.scene = ScenePanel(gui, controller, seed)
+        self.dataset = DatasetPanel(gui, controller, dataset)
+        self.backends = BackendPanel(gui, controller)
+        self.annotate = AnnotatePanel(gui, controller)
+        self.panels = [self.status, self.instruction, self.decision, self.grasps, self.execute,
+                       self.scene, self.dataset, self.backends, self.annotate]
+        self.scene.truth.on_update(guarded(controller, lambda _e: self._refresh_truth(force=True)))
+        controller.add_view(self)
+        self.update(controller.state, frozenset({"busy", "backends"}))
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.host}:{self.port}"
+
+    # ------------------------------------------------------------------ ConsoleView
+
+    def update(self, state: ConsoleState, changed: frozenset[str]) -> None:
+        with self._lock:
+            if changed & {"scene", "scenario"}:
+                self._draw_scene(state)
+            if changed & {"proposal", "scene", "scenario"}:
+                self._draw_proposal(state)
+            elif "grasp" in changed:
+                self.draw.select_grasp(state.grasp_index)
+            for panel in self.panels:
+                try:
+                    panel.refresh(state, changed)
+                except Exception:
+                    log.exception("refreshing %s failed", type(panel).__name__)
+            if changed & {"scene", "scenario", "proposal"}:
+                self._refresh_truth(state)
+            now = time.perf_counter()
+            for what in changed:
+                self.shown.append((what, now))
+
+    def joint_state(self, js: Any, objects: dict[int, np.ndarray]) -> None:
+        if self.robot is not None:
+            self.robot.show(js.q, js.gripper, tuple(js.names))
+        self.draw.draw_objects(objects, self.ctl.object_model)
+
+    def notify(self, level: str, title: str, body: str) -> None:
+        self.notifications.append((time.time(), level, title, body))
+        for client in list(self.server.get_clients().values()):
+            try:
+                client.add_notification(title, body, color=NOTIFY_COLOUR.get(level, "blue"),
+                                        auto_close_seconds=None if level == "error" else 8.0)
+            except Exception:  # a tab closing mid-call
+                log.debug("notification to client %s failed", client.client_id, exc_info=True)
+
+    def progress(self, text: str | None) -> None:
+        self.status.progress(text)
+
+    # ------------------------------------------------------------------ drawing
+
+    def _draw_scene(self, state: ConsoleState) -> None:
+        world = self.ctl.world
+        if world is not None and id(world) != self._world_id:
+            self.draw.draw_workcell(world.workcell)
+            self._world_id = id(world)
+            self.draw.clear_objects()
+        if state.image_only is not None:
+            self.draw.draw_observation(None)
+            self.draw.clear_objects()
+            return
+        self.draw.draw_observation(state.obs)
+        if world is not None:
+            self.draw.draw_objects(state.objects_out, self.ctl.object_model)
+
+    def _draw_proposal(self, state: ConsoleState) -> None:
+        p = state.proposal
+        if p is None or state.image_only is not None:
+            self.draw.clear_proposal()
+            return
+        if state.executed:  # the cloud is a new observation: old marks would float
+            self.draw.clear_proposal()
+            return
+        on_mark = guarded(self.ctl, self._clicked_mark)
+        self.draw.draw_marks(p.obs, p.marks, p.decision.mark_id, on_mark)
+        self.draw.draw_grasps(p.grasps, state.grasp_index,
+                              guarded(self.ctl, self.ctl.select_grasp))
+        self.draw.highlight(p.mask.mask if p.mask is not None else None, self._overlay(state))
+
+    def _clicked_mark(self, mark_id: int) -> None:
+        p = self.ctl.proposal
+        if p is not None and p.decision.mark_id == mark_id:
+            return
+        self.ctl.override_mark(mark_id)
+
+    # ------------------------------------------------------------------ ground truth
+
+    def _truth(self, state: ConsoleState) -> tuple[Any, np.ndarray, dict[int, str], int | None] | None:
+        """(graph, instance map, class names, target) of what is shown, or None."""
+        if state.image_only is not None:
+            s = state.source.scenario if state.source else None
+            return (state.image_only.graph, state.image_only.instances, {},
+                    s.target_instance if s is not None else None)
+        obs = state.obs
+        if obs is None or obs.truth is None:
+            return None
+        t = obs.truth
+        target = state.target
+        p = state.proposal
+        if target is None and p is not None and not state.executed:
+            tid = p.decision.target_id if p.decision.target_id is not None else \
+                (p.decision.mark_id if p.decision.is_target else None)
+            m = next((m for m in p.marks if m.id == tid), None)
+            if m is not None:
+                u, v = int(round(m.uv[0])), int(round(m.uv[1]))
+                h, w = t.instances.shape
+                target = int(t.instances[min(max(v, 0), h - 1), min(max(u, 0), w - 1)]) or None
+        names = {o.instance: o.class_name for o in t.scene.objects}
+        return t.graph, t.instances, names, target
+
+    def _overlay(self, state: ConsoleState) -> list[tuple[np.ndarray, tuple[int, int, int]]]:
+        if not self.scene.truth.value:
+            return []
+        tr = self._truth(state)
+        if tr is None or state.image_only is not None:
+            return []
+        graph, inst, _, target = tr
+        if target is None or target not in graph.ids:
+            return []
+        out = [(inst == i, FIRST_PICK_RGB) for i in graph.first_picks(target) if i != target]
+        return [*out, (inst == target, TARGET_RGB)]
+
+    def _refresh_truth(self, state: ConsoleState | None = None, force: bool = False) -> None:
+        state = state or self.ctl.state
+        show = bool(self.scene.truth.value)
+        panel = self.scene
+        panel.truth_text.visible = panel.truth_image.visible = show
+        if not show:
+            self.draw.draw_truth(())
+            if force:
+                self._draw_overlay(state)
+            return
+        tr = self._truth(state)
+        if tr is None:
+            panel.truth_text.content = "*No ground truth for this view.*"
+            panel.truth_image.visible = False
+            self.draw.draw_truth(())
+            return
+        graph, inst, names, target = tr
+        key = (id(inst), target, show)
+        if key == self._truth_key and not force:
+            return
+        self._truth_key = key
+        from scenes.show import compose
+
+        rgb = state.image_only.rgb if state.image_only is not None else state.obs.rgb  # type: ignore[union-attr]
+        first = tuple(graph.first_picks(target)) if target in graph.ids else ()
+        img = compose(rgb, inst, graph, names, target, first)[..., ::-1]
+        panel.truth_image.image = np.ascontiguousarray(img)
+        edges = ", ".join(f"{a}→{b}" for a, b, _ in graph.edges()) or "none"
+
+        def name(i: int) -> str:
+            return f"{i} ({names[i]})" if i in names else str(i)
+
+        src = "scenario target" if state.source and state.source.scenario is not None \
+            else "the reasoner's target"
+        lines = []
+        if target is not None and target in graph.ids:
+            lines += [f"**Target** ({src}): object {name(target)} · "
+                      f"{graph.difficulty(target).value}",
+                      f"**Acceptable first picks**: {', '.join(name(i) for i in first)}",
+                      f"Pick order: {' → '.join(name(i) for i in graph.grasp_sequence(target))}"]
+        else:
+            lines.append("*No target known: the reasoner has not named one yet.*")
+        lines += [f"Free objects: {', '.join(name(i) for i in graph.free_objects())}",
+                  f"Occlusion edges (a hides b): {edges}"]
+        panel.truth_text.content = "  \n".join(lines)
+        labels = []
+        if state.image_only is None and state.obs is not None:
+            labels = _truth_labels(state, names, target, first)
+        self.draw.draw_truth(labels)
+        self._draw_overlay(state)
+
+    def _draw_overlay(self, state: ConsoleState) -> None:
+        p = state.proposal
+        mask = p.mask.mask if p is not None and p.mask is not None and not state.executed else None
+        self.draw.highlight(mask, self._overlay(state))
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def start(self, seed: int = 0, n_objects: int | None = None, dataset: Any = None,
+              row: int | None = None) -> bool:
+        return self.ctl.start(seed, n_objects, dataset, row)
+
+    def serve_forever(self) -> None:
+        try:
+            self.server.sleep_forever()
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        self.ctl.close()
+        self.server.stop()
+
+
+def _truth_labels(state: ConsoleState, names: dict[int, str], target: int | None,
+                  first: tuple[int, ...]) -> list[tuple[str, np.ndarray]]:
+    obs = state.obs
+    assert obs is not None and obs.truth is not None
+    inst = obs.truth.instances
+    out = []
+    for i in sorted(names):
+        ys, xs = np.nonzero(inst == i)
+        if not len(xs):
+            continue
+        z = obs.depth[ys, xs]
+        ok = np.isfinite(z)
+        if not ok.any():
+            continue
+        p = obs.camera.deproject(np.stack([xs[ok], ys[ok]], 1).astype(float), z[ok]).mean(0)
+        tag = " (target)" if i == target else " (first pick)" if i in first else ""
+        out.append((f"#{i} {names[i]}{tag}", p + np.array([0.0, 0.0, 0.03])))
+    return out
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])

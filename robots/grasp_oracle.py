@@ -1,0 +1,197 @@
+"""Top-down grasps of a known object from its geometry (for benchmarks, tests and oracles).
+
+Given an object's collision pieces at ``T_world_obj``, :func:`top_down_grasps` proposes tcp
+poses in the executor's convention (z = approach = world -z, x = closing direction, origin
+between the pads) through, or as near as possible to, the object's centre of mass:
+
+* closing directions every ``yaw_step_deg`` about world z; grasp points at the centre and
+  on a small grid around it;
+* the pads (22 mm wide) pinch the slice of the object within +-11 mm of the grasp line; the
+  grasp point is centred on that slice along the closing direction and the slice must fit
+  the open gripper with room to spare (``max_width``);
+* height: the slice's mid height, but high enough that the pads, closed on the slice, stay
+  above the floor (:func:`robots.gripper_geometry.pad_reach`),
+  the palm stays above the object, and the object stays clear of the inner knuckles, which
+  lean in past the pad faces from about 11 mm above the tcp: a point at distance ``a`` from
+  the grasp plane, in a grasp of width ``w``, may rise ``11 mm + 1.8 (w/2 - |a|)`` above the
+  tcp.
+
+Candidates come best first: those whose pad contacts are centred (``skew`` at most
+:data:`MAX_SKEW`: a contact on a pad's side edge pushes the object sideways and lets it
+twist), then by ``offset + WIDTH_WEIGHT * width + skew`` (near the centre of mass, narrow,
+contacts on the pad centre lines). Lengths [m].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+from numpy.typing import NDArray
+
+from robots.gripper_geometry import pad_reach
+from scenes.catalog import ObjectModel
+
+Array = NDArray[np.float64]
+
+PAD_HALF_WIDTH = 0.011
+"""Half the pad width [m] across the closing direction."""
+KNUCKLE_HEIGHT = 0.011
+"""Height [m] above the tcp (towards the palm) from which the inner knuckles reach inside
+the pad faces (measured on the airo-models collision hulls, 0.1-0.5 rad closed)."""
+KNUCKLE_SLOPE = 1.8
+"""Height [m] gained per metre of inward reach of the inner knuckles above ``KNUCKLE_HEIGHT``
+(their inner surface leans in by about 0.55 mm per mm; 1.8 < 1 / 0.55 is conservative)."""
+KNUCKLE_HALF_WIDTH = 0.025
+"""Half width [m] of the knuckles across the closing direction."""
+WIDTH_WEIGHT = 0.5
+"""Metres of offset from the centre of mass traded for one metre of grasp width: a narrow
+part a little off-centre (scissor blades) beats a wide one at the centre (the finger rings),
+since a grasp near the 2F-85's full opening leaves the fingers no room."""
+MAX_SKEW = 0.008
+"""Candidates whose pad contacts lie further off the pad centre lines (summed, [m]) rank last."""
+FINGER_GAP = 0.025
+"""Free gap [m] a finger needs beside the pinched part (pad, finger, pre-opening margin)."""
+PALM_HEIGHT = 0.040
+"""Height [m] above the tcp of the palm (gripper body, 46 mm) less a 6 mm clearance."""
+
+
+@dataclass(frozen=True)
+class TopDownGrasp:
+    """A proposed grasp: ``T_world_tcp`` (4x4), the pinched ``width`` [m], the distance of the
+    grasp line from the centre of mass ``offset`` [m]."""
+
+    T_world_tcp: Array
+    width: float
+    offset: float
+    skew: float = 0.0
+    """Sum over both pads of how far [m] across the pad the object's extreme point lies
+    (0: both contacts on the pad centre lines, normals along the closing direction)."""
+
+
+_POINT_CACHE: dict[tuple[str, str, float, int], Array] = {}
+
+
+def surface_points(model: ObjectModel, count: int = 2500) -> Array:
+    """Points (N, 3) [m] on and at the corners of the model's convex collision pieces
+    (object frame), spread evenly by area; deterministic, cached per class/colour/size."""
+    key = (model.class_name, model.colour.name, round(model.size, 6), count)
+    pts = _POINT_CACHE.get(key)
+    if pts is None:
+        hulls = [trimesh.convex.convex_hull(v) for v in model.collision_parts]
+        mesh = trimesh.util.concatenate(hulls)
+        sampled, _ = trimesh.sample.sample_surface(mesh, count, seed=0)
+        pts = np.vstack([np.asarray(sampled), np.asarray(mesh.vertices)])
+        _POINT_CACHE[key] = pts
+    return pts
+
+
+def top_down_grasps(model: ObjectModel, T_world_obj: Array, floor_z: float, *,
+                    max_width: float = 0.080, yaw_step_deg: float = 7.5,
+                    floor_clearance: float = 0.002, finger_gap: float = FINGER_GAP,
+                    limit: int = 8) -> list[TopDownGrasp]:
+    """Top-down grasp candidates for ``model`` at ``T_world_obj``, best first (see module)."""
+    P = surface_points(model) @ T_world_obj[:3, :3].T + T_world_obj[:3, 3]
+    com = T_world_obj[:3, 3]
+    z_floor = floor_z + floor_clearance
+    reach = float(np.max(np.linalg.norm((P - com)[:, :2], axis=1)))
+    fine = [0.0, -0.01, 0.01, -0.02, 0.02, -0.03, 0.03]
+    s_grid = fine + [v for k in np.arange(0.05, reach + 0.01, 0.02) for v in (-k, k)]
+    t_grid = [0.0, -0.005, 0.005, -0.01, 0.01, -0.02, 0.02, -0.03, 0.03]
+    out: list[TopDownGrasp] = []
+    rel = P - com
+    for yaw in np.radians(np.arange(0.0, 180.0, yaw_step_deg)):
+        d = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        e = np.array([-d[1], d[0], 0.0])
+        a0, b0 = rel @ d, rel @ e
+        for t in t_grid:
+            b = b0 - t
+            if not (np.abs(b) < PAD_HALF_WIDTH).any():
+                continue
+            for sv in s_grid:
+                g = _grasp_at(P, a0 - sv, b, com + sv * d + t * e, d, z_floor, finger_gap)
+                if g is not None and g.width <= max_width:
+                    off = float(np.linalg.norm((g.T_world_tcp[:3, 3] - com)[:2]))
+                    out.append(TopDownGrasp(g.T_world_tcp, g.width, off, g.skew))
+    out.sort(key=lambda g: (g.skew > MAX_SKEW, g.offset + WIDTH_WEIGHT * g.width + g.skew))
+    unique: list[TopDownGrasp] = []
+    for g in out:
+        if all(np.linalg.norm(g.T_world_tcp[:3, 3] - u.T_world_tcp[:3, 3]) > 0.004
+               or abs(g.T_world_tcp[:3, 0] @ u.T_world_tcp[:3, 0]) < math.cos(math.radians(20))
+               for u in unique):
+            unique.append(g)
+        if len(unique) >= limit:
+            break
+    return unique
+
+
+def _grasp_at(P: Array, a: Array, b: Array, p: Array, d: Array, z_floor: float,
+              finger_gap: float) -> TopDownGrasp | None:
+    """The grasp of closing direction ``d`` on the object slice nearest point ``p``, or None;
+    ``a``, ``b``: coordinates of the points ``P`` from ``p`` along ``d`` and across it."""
+    in_strip = np.abs(b) < PAD_HALF_WIDTH
+    if not in_strip.any():
+        return None
+    z: float | None = None
+    reach = pad_reach(None)
+    for _ in range(3):
+        # the pads reach ``reach`` past the tcp: lower points cannot block them
+        sel = in_strip if z is None else in_strip & (P[:, 2] > z - reach - 0.005)
+        if not sel.any():
+            return None
+        seg = _segment(a[sel], finger_gap)
+        if seg is None:
+            return None
+        lo, hi = seg
+        width = hi - lo
+        mid = 0.5 * (lo + hi)
+        ac = np.abs(a - mid)
+        pinched = sel & (a >= lo - 1e-9) & (a <= hi + 1e-9)
+        zs = P[pinched, 2]
+        reach = pad_reach(max(width - 0.005, 0.0))
+        z_new = max(0.5 * (float(zs.min()) + float(zs.max())), z_floor + reach)
+        knuckle = (np.abs(b) < KNUCKLE_HALF_WIDTH) & (ac < 0.5 * width + 0.03)
+        if knuckle.any():
+            slack = KNUCKLE_HEIGHT + KNUCKLE_SLOPE * np.maximum(0.5 * width - ac[knuckle], 0.0)
+            z_new = max(z_new, float(np.max(P[knuckle, 2] - slack)))
+        palm = (ac < 0.045) & (np.abs(b) < 0.045)
+        if palm.any():
+            z_new = max(z_new, float(P[palm, 2].max()) - PALM_HEIGHT)
+        if z is not None and abs(z_new - z) < 5e-4:
+            z = z_new
+            break
+        z = z_new
+    assert z is not None
+    # where the pads touch: the extreme points of the pinched slice within the pad height
+    band = pinched & (P[:, 2] > z - reach) & (P[:, 2] < z + KNUCKLE_HEIGHT)
+    skew = 0.0
+    if band.any():
+        ab, bb = a[band], b[band]
+        for extreme in (ab.min(), ab.max()):
+            near = np.abs(ab - extreme) < 0.0015
+            skew += abs(float(bb[near].mean()))
+    centre = p + mid * d
+    T = np.eye(4)
+    T[:3, 0] = d
+    T[:3, 2] = [0.0, 0.0, -1.0]
+    T[:3, 1] = np.cross(T[:3, 2], d)
+    T[:3, 3] = [centre[0], centre[1], z]
+    return TopDownGrasp(T, width, 0.0, skew)
+
+
+def _segment(a: Array, gap: float) -> tuple[float, float] | None:
+    """The run of sorted positions ``a`` (split where neighbours are more than ``gap`` apart)
+    that contains 0, else the one nearest 0."""
+    v = np.sort(a)
+    cuts = np.flatnonzero(np.diff(v) > gap)
+    starts = np.concatenate([[0], cuts + 1])
+    ends = np.concatenate([cuts, [len(v) - 1]])
+    best, best_d = None, math.inf
+    for s0, e0 in zip(starts, ends):
+        lo, hi = float(v[s0]), float(v[e0])
+        dist = 0.0 if lo <= 0.0 <= hi else min(abs(lo), abs(hi))
+        if dist < best_d:
+            best, best_d = (lo, hi), dist
+    return best

@@ -1,0 +1,576 @@
+"""One pick-and-place cycle on a :class:`robots.world.SimWorld`: plan, refuse or execute, judge.
+
+Grasp convention (what callers pass): ``T_world_tcp`` (4x4, world frame [m]) is the pose of
+the tcp frame of :mod:`robots.assets` at the grasp: **z = approach direction** (from the
+gripper into the object; straight down for a top grasp), **x = closing direction** (the
+line joining the pads), origin = the point midway between the pads at the grasp depth
+(the pad centres, averaged over the open and closed gripper). A grasp rotated by pi about
+its approach axis is the same grasp for the symmetric 2F-85; the executor uses whichever
+needs less wrist motion. ``width`` [m] is the object's width at the grasp; the gripper
+pre-opens to ``width + 2 cm`` (None: fully open, 86 mm).
+
+Cycle: park -> (joint-space plan, OMPL) pre-grasp ``pregrasp_distance`` back along the
+approach axis -> straight-line Cartesian descent -> force-limited close -> straight lift
+(world z) -> (joint-space plan with the object attached) above the blue bin -> release ->
+park. Joint moves are min-jerk under the UR5e limits of :class:`robots.trajectory.JointLimits`.
+
+Everything that can be checked is checked *before any motion* (refusal: failure "P" with a
+reason, joints untouched): a malformed / NaN pose or width, an approach more than
+``max_tilt_deg`` from straight down, a grasp point outside the red bin's footprint, an
+unreachable pre-grasp / grasp / lift / place pose, a colliding approach (the fingers may
+touch the target; the palm, wrist and arm may touch nothing), no collision-free path. The
+grasp depth is raised along the approach axis, if needed, so that the pads, closed to
+``width`` less 5 mm (fully, when no width is given), stay ``floor_clearance`` above the red
+bin floor (``PickOutcome.depth_raise``): the 2F-85's pads move forward as they close.
+
+Outcome: ``held`` is the object pinched by both fingers after closing (PyBullet contact
+points of the pads and inner fingers, not the highest body); ``kept`` whether it was still
+pinched by both fingers at the end of the transfer (how far it slid or turned in the grip
+is in the reason when it was lost); ``placed`` whether it came to rest inside the blue bin. Failure kinds (the paper):
+"P" = no reachable / safe grasp (refused), closed on nothing, or closed on another object
+than ``expected``; "M" = lost during the motion (or released but not in the blue bin).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pybullet
+from numpy.typing import ArrayLike, NDArray
+
+from robots.assets import gripper_joint_positions
+from robots.errors import InvalidPose, RobotError
+from robots.executor import JointStateCallback, Stopped
+from robots.gripper_geometry import pad_corners
+from robots.kinematics import HOME_Q
+from robots.planning import PlanningError, cartesian_path, plan_joint_path
+from robots.trajectory import JointLimits, retime_dense, retime_waypoints
+from scenes.errors import FreeGraspError
+from scenes.transforms import check_transform, describe_pose, pybullet_pose_to_matrix, rot_z
+
+if TYPE_CHECKING:
+    from robots.world import SimWorld
+
+Array = NDArray[np.float64]
+
+PARK_Q: Array = np.array([-1.534, -1.653, 1.750, -1.668, -math.pi / 2, 0.0])
+"""Parking configuration [rad]: tcp about (0.15, -0.45, 0.30) m pointing down, above the
+blue bin, every link outside the default top-down camera's view."""
+
+@dataclass(frozen=True)
+class PickConfig:
+    """Settings of a pick-and-place cycle. Lengths [m], speeds [m/s], times [s]."""
+
+    limits: JointLimits = field(default_factory=JointLimits)
+    pregrasp_distance: float = 0.15
+    approach_speed: float = 0.15
+    lift_speed: float = 0.20
+    lift_height: float = 0.30
+    min_lift: float = 0.10
+    place_clearance: float = 0.04
+    max_tilt_deg: float = 60.0
+    bin_margin: float = 0.0
+    floor_clearance: float = 0.002
+    preshape_margin: float = 0.02
+    plan_margin: float = 0.005
+    approach_margin: float = 0.0
+    close_timeout: float = 1.5
+    release_timeout: float = 1.5
+    stream_hz: float = 60.0
+    plan_time: float = 2.0
+
+
+@dataclass(frozen=True)
+class PickOutcome:
+    """What a pick-and-place did. See the module docstring for the terms.
+
+    ``held``: instance pinched after closing (None: nothing); ``expected``: the instance the
+    caller meant; ``placed``: ``held`` came to rest in the blue bin; ``kept``: it stayed in
+    the gripper through the motion; ``failure``: None, "P" or "M"; ``reason``: why (or
+    "ok"); ``refused``: refused before any motion; ``stopped``: halted by the e-stop;
+    ``final_position``: where ``held`` ended (world [m]); ``grasp``: the executed
+    ``T_world_tcp`` (after the pi flip and the depth raise); ``depth_raise`` [m];
+    ``sim_seconds`` / ``wall_seconds``: simulated and wall-clock duration; ``phases``:
+    (name, simulated seconds) of each executed phase.
+    """
+
+    held: int | None
+    placed: bool
+    kept: bool
+    failure: str | None
+    reason: str
+    stopped: bool = False
+    refused: bool = False
+    expected: int | None = None
+    final_position: tuple[float, float, float] | None = None
+    grasp: Array | None = field(default=None, repr=False)
+    depth_raise: float = 0.0
+    sim_seconds: float = 0.0
+    wall_seconds: float = 0.0
+    phases: tuple[tuple[str, float], ...] = ()
+
+    @property
+    def success(self) -> bool:
+        """Held the expected object (or any, if none was expected), kept it, placed it."""
+        return self.failure is None and not self.stopped and self.placed and self.held is not None
+
+
+class Refusal(RobotError):
+    """A pick refused before any motion (the message is the reason)."""
+
+
+@dataclass
+class _Plan:
+    T_grasp: Array
+    depth_raise: float
+    preshape: float
+    q_pre: Array
+    approach: Array
+    descent: Array
+    lift: Array
+    q_place: Array
+    target: int | None
+
+
+# ------------------------------------------------------------------------------------ API
+
+
+def pick_and_place(world: SimWorld, T_world_tcp: ArrayLike, width: float | None = None,
+                   expected: int | None = None, on_joint_state: JointStateCallback | None = None,
+                   stop: threading.Event | None = None) -> PickOutcome:
+    """Pick the object at grasp ``T_world_tcp`` and drop it in the blue bin (see module doc).
+
+    Never raises for bad input or an unsafe grasp: the outcome says why it was refused.
+    ``on_joint_state`` receives joint states at ``config.stream_hz`` of simulated time;
+    setting ``stop`` halts the robot at the next control tick (``stopped=True``).
+    """
+    run = _Run(world, on_joint_state, stop)
+    try:
+        return run.pick(T_world_tcp, width, expected)
+    finally:
+        run.close()
+
+
+def go_home(world: SimWorld, on_joint_state: JointStateCallback | None = None,
+            stop: threading.Event | None = None) -> bool:
+    """Open the gripper, back out straight up if the arm touches anything, plan to park."""
+    run = _Run(world, on_joint_state, stop)
+    try:
+        run.home()
+        return True
+    except (Stopped, PlanningError):
+        return False
+    finally:
+        run.close()
+
+
+# ------------------------------------------------------------------------------------ run
+
+
+class _Run:
+    """State of one call: timing, phases, the executor's callbacks."""
+
+    def __init__(self, world: SimWorld, cb: JointStateCallback | None,
+                 stop: threading.Event | None) -> None:
+        self.w = world
+        self.cfg = world.config
+        self.ex = world.executor
+        self.ex.on_joint_state = cb
+        self.ex.stop = stop
+        self.stop = stop
+        self.t0 = world.sim_time
+        self.wall0 = time.perf_counter()
+        self.phases: list[tuple[str, float]] = []
+
+    def close(self) -> None:
+        self.ex.on_joint_state = None
+        self.ex.stop = None
+        self.ex.phase = "idle"
+        w = self.w
+        w.checker.ignored = set()
+        w.checker.finger_ignored = set()
+        w.checker.detach()
+
+    def outcome(self, **kw: object) -> PickOutcome:
+        return PickOutcome(sim_seconds=self.w.sim_time - self.t0,
+                           wall_seconds=time.perf_counter() - self.wall0,
+                           phases=tuple(self.phases), **kw)  # type: ignore[arg-type]
+
+    def _timed(self, name: str, fn, *args, **kw):  # type: ignore[no-untyped-def]
+        t = self.w.sim_time
+        try:
+            return fn(*args, **kw)
+        finally:
+            self.phases.append((name, self.w.sim_time - t))
+
+    # -------------------------------------------------------------- motions
+
+    def move_joint_path(self, path: Array, phase: str) -> None:
+        traj = retime_waypoints(path, self.cfg.limits, self.ex.dt)
+        self._timed(phase, self.ex.follow, traj, phase)
+
+    def move_line(self, path: Array, phase: str, speed: float,
+                  every_tick=None) -> None:  # type: ignore[no-untyped-def]
+        length = float(np.linalg.norm(self.w.kin.fk(path[-1])[:3, 3] - self.w.kin.fk(path[0])[:3, 3]))
+        traj = retime_dense(path, self.cfg.limits, self.ex.dt,
+                            min_duration=1.875 * length / max(speed, 1e-6))
+        self._timed(phase, self.ex.follow, traj, phase, every_tick)
+
+    def home(self) -> None:
+        """Open, back out if touching anything, then plan to park (may raise)."""
+        w, cfg = self.w, self.cfg
+        self._timed("open", self.ex.open_gripper, None)
+        q = self.ex.q()
+        with w.checker.probing():
+            touching = w.checker.check(q, 0.0) is not None
+        if touching:
+            T = w.kin.fk(q)
+            T_up = T.copy()
+            T_up[2, 3] = max(T[2, 3] + 0.10, cfg.lift_height)
+            try:
+                path = cartesian_path(None, w.kin, q, T_up, what="back out")
+                self.move_line(path, "back out", cfg.lift_speed)
+            except PlanningError:
+                pass
+        q = self.ex.q()
+        if float(np.max(np.abs(q - PARK_Q))) < 1e-3:
+            return
+        try:
+            path = plan_joint_path(w.checker, w.kin, q, PARK_Q, margin=cfg.plan_margin,
+                                   time_limit=cfg.plan_time, what="return home")
+        except PlanningError as err:
+            # still touching an object (e.g. one left leaning on a finger): leave it be
+            hit = err.collision
+            if hit is not None and hit.body in w.sim.bodies.values():
+                w.checker.ignored = {hit.body}
+            try:
+                path = plan_joint_path(w.checker, w.kin, q, PARK_Q, margin=0.0,
+                                       time_limit=cfg.plan_time, what="return home")
+            finally:
+                w.checker.ignored = set()
+        self.move_joint_path(path, "home")
+
+    # -------------------------------------------------------------- the cycle
+
+    def pick(self, T_in: ArrayLike, width: float | None, expected: int | None) -> PickOutcome:
+        w = self.w
+        try:
+            T, reason = _validate(w, T_in, width, expected)
+        except InvalidPose as err:
+            return self.outcome(held=None, placed=False, kept=False, failure="P",
+                                reason=f"refused: {err}", refused=True, expected=expected)
+        if reason:
+            return self.outcome(held=None, placed=False, kept=False, failure="P",
+                                reason=f"refused: {reason}", refused=True, expected=expected)
+        if self.stop is not None and self.stop.is_set():
+            return self.outcome(held=None, placed=False, kept=False, failure=None,
+                                reason="emergency stop set before the motion", stopped=True,
+                                expected=expected)
+        try:
+            if float(np.max(np.abs(self.ex.q() - PARK_Q))) > 1e-2:
+                self.home()
+            plan = _plan(w, T, width, expected)
+        except Stopped as err:
+            return self._stopped(err, None, expected)
+        except (Refusal, PlanningError) as err:
+            return self.outcome(held=None, placed=False, kept=False, failure="P",
+                                reason=f"refused: {err}", refused=True, expected=expected)
+        try:
+            return self._execute(plan, expected)
+        except Stopped as err:
+            held = self._pinched(plan.target)
+            return self._stopped(err, held, expected, plan)
+        except (RobotError, FreeGraspError) as err:
+            # a plan made after the grasp failed: let go, go home, say why
+            held = self._pinched(plan.target)
+            with contextlib.suppress(RobotError, FreeGraspError):
+                self.home()
+            return self.outcome(held=held, placed=False, kept=False, failure="P",
+                                reason=f"aborted after the grasp: {err}", expected=expected,
+                                grasp=plan.T_grasp, depth_raise=plan.depth_raise)
+
+    def _stopped(self, err: Exception, held: int | None, expected: int | None,
+                 plan: _Plan | None = None) -> PickOutcome:
+        final = None
+        if held is not None:
+            final = tuple(float(v) for v in self.w.object_pose(held)[:3, 3])
+        return self.outcome(held=held, placed=False, kept=held is not None, failure=None,
+                            reason=str(err), stopped=True, expected=expected,
+                            final_position=final,  # type: ignore[arg-type]
+                            grasp=None if plan is None else plan.T_grasp,
+                            depth_raise=0.0 if plan is None else plan.depth_raise)
+
+    def _pinched(self, prefer: int | None = None) -> int | None:
+        w = self.w
+        bodies = {b: i for i, b in w.sim.bodies.items()}
+        pinched = [bodies[b] for b in w.gripper.contacts(bodies).pinched()]
+        if prefer is not None and prefer in pinched:
+            return prefer
+        return pinched[0] if pinched else None
+
+    def _execute(self, plan: _Plan, expected: int | None) -> PickOutcome:
+        w, cfg, ex = self.w, self.cfg, self.ex
+        common = dict(expected=expected, grasp=plan.T_grasp, depth_raise=plan.depth_raise)
+        w.gripper.open(plan.preshape)
+        self.move_joint_path(plan.approach, "approach")
+        self.move_line(plan.descent, "descend", cfg.approach_speed)
+        self._timed("close", ex.close_gripper, cfg.close_timeout)
+        held = self._pinched(expected)
+        if held is None:
+            reason = (f"closed on nothing (gripper closed to {w.gripper.opening() * 1e3:.1f} mm "
+                      "with no object between both fingers)")
+            self._timed("open", ex.open_gripper, None)
+            back = cartesian_path(None, w.kin, ex.q(), w.kin.fk(plan.descent[0]), what="retreat")
+            self.move_line(back, "retreat", cfg.lift_speed)
+            self.home()
+            return self.outcome(held=None, placed=False, kept=False, failure="P", reason=reason,
+                                **common)
+        wrong = expected is not None and held != expected
+        body = w.body(held)
+        T_tcp_body0 = np.linalg.inv(self._tcp()) @ self._body_pose(body)
+
+        # lift straight up, from where the arm is now
+        q = ex.q()
+        T_lift = w.kin.fk(q)
+        T_lift[2, 3] = max(T_lift[2, 3] + cfg.min_lift, cfg.lift_height)
+        lift = cartesian_path(None, w.kin, q, T_lift, what="lift")
+        self.move_line(lift, "lift", cfg.lift_speed)
+
+        if self._pinched(held) != held:  # dropped while lifting: nothing to carry
+            drift = float(np.linalg.norm((np.linalg.inv(self._tcp()) @ self._body_pose(body)
+                                          - T_tcp_body0)[:3, 3]))
+            self.home()
+            failure, reason = ("P", f"grasped object {held}, not the expected object {expected}"
+                               ) if wrong else ("M", f"object {held} was lost during the lift "
+                                                     f"(moved {drift * 1e3:.0f} mm in the gripper)")
+            return self.outcome(held=held, placed=w.in_blue_bin(held), kept=False,
+                                failure=failure, reason=reason,
+                                final_position=tuple(float(v) for v in
+                                                     w.object_pose(held)[:3, 3]),
+                                **common)  # type: ignore[arg-type]
+
+        # transfer with the object attached (fallback: the path checked without it)
+        q = ex.q()
+        T_tcp_body = np.linalg.inv(self._tcp()) @ self._body_pose(body)
+        q_place = _place_q(w, q, _hang(w, self._tcp(), body))
+        w.checker.attach(body, T_tcp_body, f"object {held}")
+        try:
+            path = plan_joint_path(w.checker, w.kin, q, q_place, margin=cfg.plan_margin,
+                                   time_limit=cfg.plan_time, what="transfer")
+        except PlanningError as first:
+            # fall back to the arm alone (the path checked before the grasp, from here)
+            w.checker.detach()
+            w.checker.ignored = {body}
+            try:
+                path = plan_joint_path(w.checker, w.kin, q, plan.q_place, margin=0.0,
+                                       time_limit=cfg.plan_time, what="transfer")
+            except PlanningError as second:
+                raise PlanningError(f"{first}; without the object: {second}") from second
+            finally:
+                w.checker.ignored = set()
+        w.checker.detach()
+        self.move_joint_path(path, "transfer")
+
+        drift = float(np.linalg.norm((np.linalg.inv(self._tcp()) @ self._body_pose(body)
+                                      - T_tcp_body0)[:3, 3]))
+        kept = self._pinched(held) == held
+        self._timed("release", ex.open_gripper, None)
+
+        def at_rest() -> bool:
+            v, _ = w.client.getBaseVelocity(body)
+            return float(np.linalg.norm(v)) < 0.02
+
+        self._timed("drop", ex.wait, cfg.release_timeout, "drop", at_rest, 0.25)
+        placed = w.in_blue_bin(held)
+        final = tuple(float(v) for v in w.object_pose(held)[:3, 3])
+        note = ""
+        try:
+            self.home()
+        except PlanningError as err:  # the pick is over; say why the arm is not parked
+            note = f"; not parked: {err}"
+        if wrong:
+            failure, reason = "P", f"grasped object {held}, not the expected object {expected}"
+        elif not kept:
+            failure, reason = "M", (f"object {held} was lost during the motion (moved "
+                                    f"{drift * 1e3:.0f} mm in the gripper)")
+        elif not placed:
+            failure, reason = "M", (f"object {held} was released but did not end in the blue "
+                                    f"bin (at {np.round(final, 3).tolist()})")
+        else:
+            failure, reason = None, "ok"
+        return self.outcome(held=held, placed=placed, kept=kept, failure=failure,
+                            reason=reason + note, final_position=final,
+                            **common)  # type: ignore[arg-type]
+
+    def _tcp(self) -> Array:
+        w = self.w
+        s = w.client.getLinkState(w.robot, w.checker.tcp, computeForwardKinematics=True)
+        return pybullet_pose_to_matrix(s[4], s[5])
+
+    def _body_pose(self, body: int) -> Array:
+        p, q = self.w.client.getBasePositionAndOrientation(body)
+        return pybullet_pose_to_matrix(p, q)
+
+
+# ------------------------------------------------------------------------------------ checks
+
+
+def _validate(w: SimWorld, T_in: ArrayLike, width: float | None,
+              expected: int | None) -> tuple[Array, str]:
+    """The grasp as a checked 4x4 and an empty string, or a reason to refuse."""
+    T = check_transform(T_in, "T_world_tcp")
+    cfg = w.config
+    if width is not None:
+        try:
+            wf = float(width)
+        except (TypeError, ValueError):
+            return T, f"width must be a number [m], got {width!r}"
+        if not math.isfinite(wf) or wf < 0:
+            return T, f"width must be finite and >= 0 [m], got {width!r}"
+        if wf > w.gripper.max_width:
+            return T, (f"width {wf * 1e3:.0f} mm exceeds the 2F-85's "
+                       f"{w.gripper.max_width * 1e3:.0f} mm opening")
+    if expected is not None and expected not in w.object_ids():
+        return T, f"expected object {expected} is not in the world {list(w.object_ids())}"
+    tilt = math.degrees(math.acos(float(np.clip(-T[2, 2], -1.0, 1.0))))
+    if tilt > cfg.max_tilt_deg:
+        return T, (f"approach {tilt:.0f} deg from straight down exceeds "
+                   f"{cfg.max_tilt_deg:.0f} deg (grasp {describe_pose(T)})")
+    b = w.workcell.red_bin
+    p = T[:3, 3]
+    if not b.contains_xy(p, cfg.bin_margin):
+        return T, (f"grasp point ({p[0]:.3f}, {p[1]:.3f}) m is outside the red bin's footprint "
+                   f"(x {b.centre[0] - b.inner_x / 2:.2f}..{b.centre[0] + b.inner_x / 2:.2f}, "
+                   f"y {b.centre[1] - b.inner_y / 2:.2f}..{b.centre[1] + b.inner_y / 2:.2f} m)")
+    if not (b.floor_z - 0.01 <= p[2] <= b.floor_z + b.wall_height + 0.3):
+        return T, f"grasp height {p[2]:.3f} m is not within the red bin"
+    return T, ""
+
+
+def _plan(w: SimWorld, T: Array, width: float | None, expected: int | None) -> _Plan:
+    """Every check and plan that can be made before moving (raises Refusal / PlanningError)."""
+    cfg, kin, chk = w.config, w.kin, w.checker
+    # depth: closed pads above the floor
+    floor = w.workcell.red_bin.floor_z + cfg.floor_clearance
+    corners = pad_corners(None if width is None else max(float(width) - 0.005, 0.0))
+    low = float(np.min((corners @ T[:3, :3].T)[:, 2] + T[2, 3]))
+    raise_by = 0.0
+    if low < floor:
+        raise_by = (floor - low) / max(-T[2, 2], 1e-6)
+        T = T.copy()
+        T[:3, 3] -= raise_by * T[:3, 2]
+    target = expected if expected is not None else _nearest_object(w, T[:3, 3])
+    preshape = (w.gripper.max_width if width is None
+                else min(w.gripper.max_width, float(width) + cfg.preshape_margin))
+
+    # both symmetric grasps; keep the one whose pre-grasp is nearest the ready pose
+    candidates = []
+    for flip in (0.0, math.pi):
+        Tg = T @ rot_z(flip)
+        T_pre = Tg.copy()
+        T_pre[:3, 3] -= cfg.pregrasp_distance * Tg[:3, 2]
+        res = kin.ik(T_pre, HOME_Q, q_current=HOME_Q, max_restarts=6, min_solutions=1)
+        if res.ok and res.q is not None:
+            candidates.append((float(np.abs(res.q - HOME_Q).sum()), flip, Tg, res.q))
+    if not candidates:
+        raise Refusal(f"the pre-grasp pose {cfg.pregrasp_distance * 100:.0f} cm back along the "
+                      f"approach of grasp {describe_pose(T)} is unreachable")
+    candidates.sort(key=lambda c: c[0])
+    body = w.sim.bodies.get(target) if target is not None else None
+    saved = w.gripper.angle()
+    errors = []
+    try:
+        _set_gripper(w, w.gripper.angle_for_width(preshape))
+        for _, _, Tg, q_pre in candidates:
+            try:
+                chk.ignored, chk.finger_ignored = set(), set()
+                with chk.probing():
+                    hit = chk.check(q_pre, cfg.plan_margin)
+                if hit is not None:
+                    raise PlanningError(f"the pre-grasp configuration collides: {hit}", hit)
+                chk.finger_ignored = {body} if body is not None else set()
+                descent = cartesian_path(chk, kin, q_pre, Tg, margin=cfg.approach_margin,
+                                         what="approach")
+                T_lift = Tg.copy()
+                T_lift[2, 3] = max(Tg[2, 3] + cfg.min_lift, cfg.lift_height)
+                lift = cartesian_path(chk, kin, descent[-1], T_lift, margin=0.0, what="lift")
+                chk.finger_ignored = set()
+                if body is not None:
+                    chk.ignored = {body}
+                q_place = _place_q(w, lift[-1], _hang(w, Tg, body))
+                plan_joint_path(chk, kin, lift[-1], q_place, margin=cfg.plan_margin,
+                                time_limit=cfg.plan_time, what="transfer")
+                chk.ignored = set()
+                approach = plan_joint_path(chk, kin, PARK_Q, q_pre, margin=cfg.plan_margin,
+                                           time_limit=cfg.plan_time, what="move to pre-grasp")
+                return _Plan(Tg, raise_by, preshape, q_pre, approach, descent, lift, q_place,
+                             target)
+            except PlanningError as err:
+                errors.append(str(err))
+    finally:
+        _set_gripper(w, saved)
+        chk.ignored, chk.finger_ignored = set(), set()
+    raise Refusal(errors[0])
+
+
+def _set_gripper(w: SimWorld, angle: float) -> None:
+    for name, q in gripper_joint_positions(angle).items():
+        w.client.resetJointState(w.robot, w.gripper.joint_index[name], q, 0.0)
+    w.gripper.command(angle)
+
+
+def _nearest_object(w: SimWorld, p: Array, within: float = 0.03) -> int | None:
+    """The object closest to world point ``p`` (within ``within`` [m]), by closest points."""
+    best, best_d = None, within
+    probe_shape = w.client.createCollisionShape(pybullet.GEOM_SPHERE, radius=1e-3)
+    probe = w.client.createMultiBody(0, probe_shape, basePosition=p.tolist())
+    w.client.setCollisionFilterGroupMask(probe, -1, 0, 0)
+    try:
+        for i, b in w.sim.bodies.items():
+            pts = w.client.getClosestPoints(probe, b, within)
+            if pts:
+                d = min(float(x[8]) for x in pts)
+                if d < best_d:
+                    best, best_d = i, d
+    finally:
+        w.client.removeBody(probe)
+    return best
+
+
+def _hang(w: SimWorld, T_world_tcp: Array, body: int | None) -> float:
+    """How far [m] the object ``body`` reaches below the tcp at ``T_world_tcp`` (0: none)."""
+    if body is None:
+        return 0.0
+    lo = w.client.getAABB(body, -1)[0]
+    return max(0.0, float(T_world_tcp[2, 3]) - float(lo[2]))
+
+
+def _place_q(w: SimWorld, q_from: Array, hang: float) -> Array:
+    """Joint angles [rad] holding the tcp above the blue bin centre, low enough for a short
+    drop (the held object's lowest point ``place_clearance`` above the floor), at the current
+    orientation, with the wrist nearest its parking angle."""
+    cfg, kin = w.config, w.kin
+    T = kin.fk(q_from)
+    b = w.workcell.blue_bin
+    z = max(b.floor_z + hang + cfg.place_clearance, b.floor_z + b.wall_height + 0.06)
+    best = None
+    for flip in (0.0, math.pi):
+        Tp = np.eye(4)
+        Tp[:3, :3] = (T @ rot_z(flip))[:3, :3]
+        Tp[:3, 3] = [b.centre[0], b.centre[1], z]
+        seed = q_from.copy()
+        seed[0] = PARK_Q[0]
+        res = kin.ik(Tp, seed, q_current=PARK_Q, max_restarts=6)
+        if res.ok and res.q is not None:
+            cost = float(np.abs(res.q - PARK_Q).sum())
+            if best is None or cost < best[0]:
+                best = (cost, res.q)
+    if best is None:
+        raise PlanningError(f"no IK solution above the blue bin at z = {z:.3f} m")
+    return best[1]

@@ -1,0 +1,81 @@
+"""Fixtures of the console tests: a controller on fakes, and the web app on a free port."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from console_fakes import FakeWorlds, fake_pipeline
+
+from console.controller import Controller
+from console.session import SessionRecorder
+
+
+class Recorder:
+    """A ConsoleView that keeps what it was told."""
+
+    def __init__(self) -> None:
+        self.changes: list[frozenset[str]] = []
+        self.notes: list[tuple[str, str, str]] = []
+        self.joint_states: list[Any] = []
+        self.progress_lines: list[str | None] = []
+
+    def update(self, state: Any, changed: frozenset[str]) -> None:
+        self.changes.append(changed)
+
+    def joint_state(self, js: Any, objects: dict) -> None:
+        self.joint_states.append(js)
+
+    def notify(self, level: str, title: str, body: str) -> None:
+        self.notes.append((level, title, body))
+
+    def progress(self, text: str | None) -> None:
+        self.progress_lines.append(text)
+
+    def titles(self, level: str | None = None) -> list[str]:
+        return [t for lv, t, _ in self.notes if level is None or lv == level]
+
+
+@pytest.fixture
+def make_controller(tmp_path: Path) -> Iterator[Callable[..., tuple[Controller, Recorder]]]:
+    made: list[Controller] = []
+
+    def make(start: bool = True, **world_kw: Any) -> tuple[Controller, Recorder]:
+        ctl = Controller(recorder=SessionRecorder(tmp_path / f"session{len(made)}"),
+                         speed=0.0, pipeline=fake_pipeline(), worlds=FakeWorlds(**world_kw))
+        rec = Recorder()
+        ctl.add_view(rec)
+        made.append(ctl)
+        if start:
+            assert ctl.start(seed=0)
+            assert ctl.wait(60) and ctl.wait_backends(60)
+            assert ctl.obs is not None and ctl.pipeline is not None, rec.notes
+        return ctl, rec
+
+    yield make
+    for c in made:
+        c.close()
+
+
+@pytest.fixture
+def make_app(tmp_path: Path) -> Iterator[Callable[..., Any]]:
+    from console.app import ConsoleApp
+
+    apps: list[Any] = []
+
+    def make(robot: bool = False, start: bool = True, **world_kw: Any) -> Any:
+        ctl = Controller(recorder=SessionRecorder(tmp_path / f"app_session{len(apps)}"),
+                         speed=0.0, pipeline=fake_pipeline(), worlds=FakeWorlds(**world_kw))
+        app = ConsoleApp(ctl, port=0, robot=robot)
+        apps.append(app)
+        if start:
+            assert app.start(seed=0)
+            assert ctl.wait(60) and ctl.wait_backends(60)
+            assert ctl.obs is not None and ctl.pipeline is not None, list(app.notifications)
+        return app
+
+    yield make
+    for a in apps:
+        a.close()

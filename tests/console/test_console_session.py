@@ -1,0 +1,112 @@
+"""Session records (JSONL + images, atomic) and the FreeGraspData export of annotations."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from console.annotations import export_annotations, session_rows
+from console.cli import main
+from console.session import SessionRecorder, read_steps
+from console.state import Annotation
+from scenes.errors import DatasetError
+from scenes.freegraspdata import COLUMNS, FreeGraspDataset, read_parquet
+
+
+def _session(make_controller):
+    """Three steps: an approved success (mug), an annotated correction, a superseded one."""
+    ctl, _ = make_controller()
+    ctl.run_step("the mug")
+    ctl.wait(30)
+    ctl.approve()
+    ctl.wait(30)
+    ctl.execute()
+    ctl.wait(30)
+    ctl.run_step("the sponge")  # the operator says: take the cube on top of it first
+    ctl.wait(30)
+    ctl.annotate(ctl.step_id, Annotation(("S",), "the cube is on it", correct_mark=3,
+                                         target_mark=2))
+    ctl.run_step("the thing")  # not found; superseded without an answer
+    ctl.wait(30)
+    ctl.rerun("the rubik's cube")
+    ctl.wait(30)
+    return ctl
+
+
+def test_every_step_is_on_disk_at_once(make_controller) -> None:
+    ctl, _ = make_controller()
+    ctl.run_step("the mug")
+    ctl.wait(30)
+    folder = ctl.recorder.folder
+    lines = read_steps(folder)
+    assert len(lines) == 1 and lines[0]["status"] == "proposed"
+    files = lines[0]["files"]
+    for key in ("rgb", "marked", "mask", "instances"):
+        assert (folder / files[key]).stat().st_size > 100, key
+    assert lines[0]["truth"]["mark_instances"] == {"1": 1, "2": 2, "3": 3, "4": 4}
+    assert lines[0]["scene"]["kind"] == "generated" and lines[0]["scene"]["seed"] == 0
+    rec = lines[0]["record"]
+    assert rec["decision"]["mark_id"] == 4 and rec["mask"]["area"] > 100
+    assert len(rec["grasps"]) == 3 and "T_world_grasp" in rec["grasps"][0]
+    assert not list(folder.glob(".*.tmp"))  # no temporary file left behind
+    ctl.approve()
+    ctl.wait(30)
+    assert read_steps(folder)[0]["status"] == "approved"
+    ctl.execute()
+    ctl.wait(30)
+    line = read_steps(folder)[0]
+    assert line["status"] == "executed" and line["record"]["outcome"]["held"] == 4
+
+
+def test_recorder_continues_a_folder_and_checks_annotations(make_controller) -> None:
+    ctl, _ = make_controller()
+    ctl.run_step("the mug")
+    ctl.wait(30)
+    again = SessionRecorder(ctl.recorder.folder)
+    assert [ln["id"] for ln in again.lines] == [0]
+    with pytest.raises(DatasetError, match="no mark 9"):
+        again.annotate(0, Annotation(correct_mark=9))
+    with pytest.raises(DatasetError, match="3 grasp candidates"):
+        again.annotate(0, Annotation(correct_grasp=5))
+    with pytest.raises(DatasetError, match="no step 4"):
+        again.annotate(4, Annotation())
+
+
+def test_rows_from_answers(make_controller) -> None:
+    ctl = _session(make_controller)
+    r = session_rows(ctl.recorder.folder)
+    assert len(r.rows) == 2, r.skipped
+    mug, cube = r.rows
+    assert (mug.annotation, mug.ground_truth, mug.target) == ("the mug", (3,), 3)
+    assert (mug.difficulty, mug.ambiguous, mug.split, mug.scene_id) == ("Easy", False, "0", 0)
+    assert (cube.annotation, cube.ground_truth, cube.target) == ("the sponge", (2,), 1)
+    assert (cube.difficulty, cube.ambiguous) == ("Medium", False)
+    assert cube.image().shape == (240, 320, 3)
+    reasons = dict(r.skipped)
+    assert any("no correct answer" in v for v in reasons.values())
+
+
+def test_export_writes_a_freegraspdata_parquet(make_controller, tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    ctl = _session(make_controller)
+    out = tmp_path / "grown" / "fg.parquet"
+    assert main(["annotations", "export", str(ctl.recorder.folder), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "2 rows" in text and "skipped" in text
+    rows = read_parquet(out)
+    assert [r.annotation for r in rows] == ["the mug", "the sponge"]
+    import pyarrow.parquet as pq
+
+    assert tuple(pq.read_table(out).column_names) == COLUMNS
+    assert len(FreeGraspDataset(out.parent)) == 2
+
+
+def test_export_of_a_session_without_answers_fails_clearly(make_controller, tmp_path: Path) -> None:
+    ctl, _ = make_controller()
+    ctl.run_step("the mug")
+    ctl.wait(30)
+    with pytest.raises(DatasetError, match="no step has a known answer"):
+        export_annotations(ctl.recorder.folder, tmp_path / "x.parquet")
+    assert main(["annotations", "export", str(tmp_path / "none"), "--out",
+                 str(tmp_path / "y.parquet")]) == 2

@@ -1,0 +1,202 @@
+"""The operator console in a real browser: headless Debian Chromium driven by Playwright
+(``executable_path`` points at the system browser; nothing is downloaded).
+
+One console (real simulation, embedded backends, four hand-placed objects) serves two tabs: type an instruction, run a step, approve, execute (with a double click), and check
+that the cup is in the blue bin, that both tabs show the decision and the outcome, and that
+the session file holds the step; annotate it in the page; then an emergency stop halts a
+second execution. Screenshots go to the test's folder and to ``out/e2e/``.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-quic",
+        "--no-first-run", "--disable-background-networking", "--disable-component-update",
+        "--disable-sync", "--disable-dev-shm-usage",
+        # a tab in the background must keep processing the server's updates
+        "--disable-background-timer-throttling", "--disable-renderer-backgrounding",
+        "--disable-backgrounding-occluded-windows"]
+OUT = Path(__file__).resolve().parents[2] / "out" / "e2e"
+
+if not CHROMIUM.exists():
+    pytest.skip(f"{CHROMIUM} is not installed (make install puts Debian's chromium there)",
+                allow_module_level=True)
+sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed "
+                               "(it is in the dev extra: make install)")
+
+
+OBJECTS = [("rubik's cube", 0.055, (0.50, 0.0, 0.04)), ("cup", 0.09, (0.43, 0.11, 0.06)),
+           ("sponge", 0.09, (0.57, -0.11, 0.03)), ("tennis ball", 0.065, (0.42, -0.12, 0.045))]
+
+
+class HandWorlds:
+    """A hand-placed scene (settled by the simulator), so the test does not depend on what
+    the scene generator draws."""
+
+    def generated(self, seed: int, n_objects: int | None, **kw: Any) -> Any:
+        from scene_builders import box_scene
+
+        from console.worlds import pick_config
+        from robots.world import SimWorld
+
+        return SimWorld(box_scene(OBJECTS, seed=seed), settle=1.0, config=pick_config())
+
+    def from_folder(self, folder: Path, **kw: Any) -> Any:
+        raise NotImplementedError
+
+
+@pytest.fixture(scope="module")
+def console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    from console.app import ConsoleApp
+    from console.controller import Controller
+    from console.session import SessionRecorder
+    from pipeline.backends import BackendChoice
+
+    session = tmp_path_factory.mktemp("e2e") / "session"
+    ctl = Controller(BackendChoice(), SessionRecorder(session), speed=0.0, worlds=HandWorlds())
+    app = ConsoleApp(ctl, port=0)
+    app.start(seed=0)
+    assert ctl.wait(120) and ctl.wait_backends(120), list(app.notifications)
+    assert ctl.obs is not None and ctl.pipeline is not None, list(app.notifications)
+    yield app
+    app.close()
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=ARGS)
+        yield b
+        b.close()
+
+
+def _open(browser: Any, url: str, size: tuple[int, int] = (1200, 760)) -> Any:
+    """A new tab on the console (software WebGL costs CPU per pixel: keep tabs small)."""
+    page = browser.new_page(viewport={"width": size[0], "height": size[1]})
+    page.goto(url, timeout=90_000)
+    _wait_text(page, "Ready", 90)
+    return page
+
+
+def _row_input(page: Any, label: str) -> Any:
+    """The input on the same row as a viser GUI label."""
+    return page.locator(f"xpath=//label[normalize-space(text())='{label}']"
+                        "/ancestor::div[contains(@class,'mantine-Flex-root')][1]//input").first
+
+
+def _wait(cond: Any, timeout: float = 30.0) -> None:
+    t0 = time.perf_counter()
+    while not cond():
+        if time.perf_counter() - t0 > timeout:
+            raise AssertionError("condition not met in time")
+        time.sleep(0.05)
+
+
+def _wait_text(page: Any, text: str, timeout: float = 30.0) -> None:
+    """Wait until the page's text contains ``text``."""
+    t0 = time.perf_counter()
+    while text not in (page.evaluate("document.body.textContent") or ""):
+        if time.perf_counter() - t0 > timeout:
+            raise AssertionError(f"{text!r} not on the page after {timeout:.0f} s")
+        time.sleep(0.2)
+
+
+def _shot(page: Any, tmp_path: Path, name: str) -> Path:
+    path = tmp_path / name
+    page.screenshot(path=str(path))
+    OUT.mkdir(parents=True, exist_ok=True)
+    shutil.copy(path, OUT / name)
+    return path
+
+
+@pytest.fixture(scope="module")
+def tabs(console: Any, browser: Any) -> Iterator[tuple[Any, Any]]:
+    """Two tabs on the same console: the operator's, and a small second one."""
+    page = _open(browser, console.url)
+    other = _open(browser, console.url, (480, 320))
+    yield page, other
+    page.close()
+    other.close()
+
+
+def test_instruct_approve_execute_annotate(console: Any, tabs: Any, tmp_path: Path) -> None:
+    ctl = console.ctl
+    page, other = tabs
+    box = _row_input(page, "Instruction")
+    box.fill("the cup")
+    box.press("Tab")
+    _wait(lambda: console.instruction.text.value == "the cup")
+    page.get_by_role("button", name="Run step").click()
+    _wait_text(page, "awaiting approval", 30)
+    d = ctl.proposal.decision
+    assert d.ok and d.class_name == "cup", d
+    _wait_text(page, f"Mark {d.mark_id} — cup — the target")  # the decision is shown
+    _wait_text(page, d.rationale[:30])
+    _wait_text(other, f"Mark {d.mark_id} — cup", 90)  # and in the other tab
+    time.sleep(1.0)  # let the labels and grasp outlines render
+    _shot(page, tmp_path, "console_decision.png")
+
+    page.get_by_role("button", name="Approve").click()
+    execute = page.get_by_role("button", name="Execute", exact=True)
+    _wait(lambda: execute.is_enabled())
+    execute.dblclick()  # a double click executes once
+    _wait_text(page, "placed in the blue bin", 180)
+    _wait(lambda: not ctl.is_busy)
+    held = ctl.last_outcome.held
+    assert held is not None and ctl.world.in_blue_bin(held)  # the simulation changed
+    assert ctl.world.model(held).class_name == "cup"
+    assert [n for n, _ in ctl.timeline].count("execute") == 1
+    time.sleep(1.0)
+    shot = _shot(page, tmp_path, "console_placed.png")
+    assert shot.stat().st_size > 20_000
+
+    steps = ctl.recorder.folder / "steps.jsonl"
+    line = json.loads(steps.read_text().splitlines()[-1])
+    assert line["status"] == "executed" and line["record"]["outcome"]["placed"]
+    assert (ctl.recorder.folder / line["files"]["rgb"]).exists()
+
+    # annotate the step in the page
+    page.get_by_text("Annotate", exact=True).first.click()
+    checkbox = _row_input(page, "Other")
+    checkbox.wait_for(timeout=10_000)
+    checkbox.check()
+    note = page.locator("xpath=//label[normalize-space(text())='Note']"
+                        "/ancestor::div[contains(@class,'mantine-Flex-root')][1]//textarea").first
+    note.fill("grasp looked off-centre")
+    note.press("Tab")
+    _wait(lambda: console.annotate.note.value == "grasp looked off-centre")
+    page.get_by_role("button", name="Save annotation").click()
+    _wait(lambda: json.loads(steps.read_text().splitlines()[-1]).get("annotation") is not None)
+    ann = json.loads(steps.read_text().splitlines()[-1])["annotation"]
+    assert ann["failures"] == ["other"] and ann["note"] == "grasp looked off-centre"
+    _wait_text(other, "placed in the blue bin", 90)  # the other tab followed
+
+
+def test_emergency_stop_from_the_page(console: Any, tabs: Any, tmp_path: Path) -> None:
+    ctl = console.ctl
+    page, other = tabs
+    page.get_by_role("button", name="Reset scene").click()
+    _wait(lambda: "end:Reset scene" in [n for n, _ in ctl.timeline], 60.0)
+    assert not any(ctl.world.in_blue_bin(i) for i in ctl.world.object_ids())  # cup is back
+    page.get_by_role("button", name="Run step").click()  # the instruction is still there
+    _wait(lambda: ctl.state.can_approve, 60.0)
+    page.get_by_role("button", name="Approve").click()
+    execute = page.get_by_role("button", name="Execute", exact=True)
+    _wait(lambda: execute.is_enabled())
+    execute.click()
+    _wait(lambda: "first_motion" in [n for n, _ in list(ctl.timeline)[-50:]], 60.0)
+    page.get_by_role("button", name="Emergency stop").click()
+    _wait(lambda: not ctl.is_busy, 60.0)
+    assert ctl.last_outcome.stopped and not ctl.last_outcome.placed
+    _wait_text(page, "The arm holds where it stopped", 20)
+    _shot(page, tmp_path, "console_stopped.png")
+    _wait_text(other, "emergency stop", 90)
