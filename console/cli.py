@@ -67,6 +67,13 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                       "points, and the peak memory of the process.")
     st.add_argument("--scenes", type=int, default=10, help="scenes per localizer (default 10)")
     st.set_defaults(func=_cmd_bench_step)
+    pk = s.add_parser("pick", help="pick-and-place success per catalog class, alone in the bin",
+                      description="For every catalog class alone in the red bin, a top-down "
+                      "grasp through its centre, picked and placed over several seeds: success "
+                      "rate per class and wall seconds per simulated second of a full cycle.")
+    pk.add_argument("--seeds", type=int, default=20, help="seeds per class (default 20)")
+    pk.add_argument("--classes", nargs="*", default=None, help="classes to run (default: all)")
+    pk.set_defaults(func=_cmd_bench_pick)
     ik = s.add_parser("ik", help="our IK vs PyBullet's calculateInverseKinematics on the same poses",
                       description="Solve the same reachable UR5e TCP poses with our pinocchio IK "
                       "and with PyBullet's calculateInverseKinematics; print median time per "
@@ -270,6 +277,12 @@ def _cmd_bench_step(a: argparse.Namespace) -> None:
           "(the paper's GraspNet on a GPU: 0.10 s)")
     print(f"peak memory: {r['peak_rss_mb']:.0f} MB")
     print(json.dumps(r))
+
+
+def _cmd_bench_pick(a: argparse.Namespace) -> None:
+    from robots.bench_pick import main_bench_pick
+
+    main_bench_pick(seeds=a.seeds, classes=a.classes)
 
 
 def _cmd_bench_ik(a: argparse.Namespace) -> None:

@@ -11,7 +11,7 @@ import pytest
 from console.cli import build_parser, main
 
 COMMANDS = [["scenes", "build"], ["scenes", "show"], ["scenes", "generate"], ["bench", "scenes"],
-            ["bench", "ik"], ["bench", "step"], ["bench", "console"], ["robot", "urdf"], ["eval"],
+            ["bench", "ik"], ["bench", "step"], ["bench", "pick"], ["bench", "console"], ["robot", "urdf"], ["eval"],
             ["run"], ["console"], ["annotations", "export"]]
 
 
