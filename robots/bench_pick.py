@@ -5,8 +5,9 @@ small offset; the object is set down near the red bin's centre in a uniformly ra
 orientation (``orientation="random"``, as scene generation drops objects) or in its catalog
 ("as built") orientation with a random yaw (``"upright"``), and settles under physics; if
 it rolls away it is moved back to the centre and settles again. When no top-down grasp
-fits the resting pose (a bowl upside down, a book lying flat), another pose of the same
-instance is drawn, up to :data:`MAX_DRAWS` times (counted in ``redrawn``). :func:`robots.grasp_oracle.top_down_grasps` proposes grasps (through the
+through (near) the centre of mass fits the resting pose (a bowl upside down, a book lying
+flat, a spray bottle on its wide side), another pose of the same instance is drawn, up to
+:data:`MAX_DRAWS` times (counted in ``redrawn``). :func:`robots.grasp_oracle.top_down_grasps` proposes grasps (through the
 centre of mass where the object allows); the first that the executor does not refuse is
 executed by :meth:`robots.world.SimWorld.pick_and_place` with ``expected`` = the object.
 Success = the outcome's ``success`` (held that object, kept it, it ended in the blue bin).
@@ -28,14 +29,17 @@ from typing import Any
 
 import numpy as np
 
-from robots.grasp_oracle import top_down_grasps
-from scenes.catalog import class_names, get_class
+from robots.grasp_oracle import TopDownGrasp, top_down_grasps
+from scenes.catalog import ObjectModel, class_names, get_class
 from scenes.generate import ObjectSpec, Pose, Scene
 from scenes.physics import BinPhysics, random_quaternion
 from scenes.transforms import matrix_to_quat_wxyz, quat_wxyz_to_matrix, rot_z
 from scenes.workcell import Workcell
 
 TARGET_SUCCESS = 0.95
+MAX_OFFSET = 0.5
+"""A grasp counts as "through the centre" when its line passes within this fraction of the
+object's size of the centre of mass (a ring's or a bowl's wall is as near as it gets)."""
 MAX_DRAWS = 5
 """Resting poses drawn per episode until one admits a top-down grasp (e.g. a bowl upside
 down admits none); the draws are reported."""
@@ -81,8 +85,8 @@ def run_one(class_name: str, seed: int, orientation: str = "random",
 
     for draw in range(max_draws):
         scene = single_object_scene(class_name, seed, orientation, draw=draw)
-        T = scene.poses[1].matrix()
-        grasps = top_down_grasps(scene.objects[0].model(), T, scene.workcell.red_bin.floor_z)
+        grasps = _central_grasps(scene.objects[0].model(), scene.poses[1].matrix(),
+                                 scene.workcell.red_bin.floor_z, scene.objects[0].size)
         if grasps:
             break
     if not grasps:
@@ -90,8 +94,8 @@ def run_one(class_name: str, seed: int, orientation: str = "random",
                 "reason": f"no top-down grasp fits any of {max_draws} resting poses",
                 "sim_s": 0.0, "wall_s": 0.0, "tried": 0, "draws": max_draws}
     with SimWorld(scene, settle=0.3) as world:
-        grasps = top_down_grasps(world.model(1), world.object_pose(1),
-                                 world.workcell.red_bin.floor_z)
+        grasps = _central_grasps(world.model(1), world.object_pose(1),
+                                 world.workcell.red_bin.floor_z, scene.objects[0].size)
         out = None
         tried = 0
         for g in grasps:
@@ -107,6 +111,13 @@ def run_one(class_name: str, seed: int, orientation: str = "random",
                 "failure": out.failure, "reason": out.reason, "sim_s": out.sim_seconds,
                 "wall_s": out.wall_seconds, "tried": tried, "refused": out.refused,
                 "draws": draw + 1}
+
+
+def _central_grasps(model: ObjectModel, T_world_obj: np.ndarray, floor_z: float,
+                    size: float) -> list[TopDownGrasp]:
+    """Oracle grasps whose line passes within ``MAX_OFFSET * size`` of the centre of mass."""
+    return [g for g in top_down_grasps(model, T_world_obj, floor_z)
+            if g.offset <= MAX_OFFSET * size]
 
 
 def _run_star(args: tuple[str, int, str]) -> dict[str, Any]:

@@ -8,7 +8,7 @@ between the pads) through, or as near as possible to, the object's centre of mas
   on a small grid around it;
 * the pads (22 mm wide) pinch the slice of the object within +-11 mm of the grasp line; the
   grasp point is centred on that slice along the closing direction and the slice must fit
-  the open gripper with room to spare (``max_width``);
+  the open gripper with room to spare (``max_width``) and not be a sliver (``min_width``);
 * height: the slice's mid height, but high enough that the pads, closed on the slice, stay
   above the floor (:func:`robots.gripper_geometry.pad_reach`),
   the palm stays above the object, and the object stays clear of the inner knuckles, which
@@ -16,10 +16,9 @@ between the pads) through, or as near as possible to, the object's centre of mas
   the grasp plane, in a grasp of width ``w``, may rise ``11 mm + 1.8 (w/2 - |a|)`` above the
   tcp.
 
-Candidates come best first: those whose pad contacts are centred (``skew`` at most
-:data:`MAX_SKEW`: a contact on a pad's side edge pushes the object sideways and lets it
-twist), then by ``offset + WIDTH_WEIGHT * width + skew`` (near the centre of mass, narrow,
-contacts on the pad centre lines). Lengths [m].
+Candidates come best first by ``offset + WIDTH_WEIGHT * width + skew``: near the centre of
+mass, narrow, and with the pad contacts on the pad centre lines (``skew``; a contact on a
+pad's side edge pushes the object sideways and lets it twist). Lengths [m].
 """
 
 from __future__ import annotations
@@ -50,8 +49,6 @@ WIDTH_WEIGHT = 0.5
 """Metres of offset from the centre of mass traded for one metre of grasp width: a narrow
 part a little off-centre (scissor blades) beats a wide one at the centre (the finger rings),
 since a grasp near the 2F-85's full opening leaves the fingers no room."""
-MAX_SKEW = 0.008
-"""Candidates whose pad contacts lie further off the pad centre lines (summed, [m]) rank last."""
 FINGER_GAP = 0.025
 """Free gap [m] a finger needs beside the pinched part (pad, finger, pre-opening margin)."""
 PALM_HEIGHT = 0.040
@@ -89,7 +86,8 @@ def surface_points(model: ObjectModel, count: int = 2500) -> Array:
 
 
 def top_down_grasps(model: ObjectModel, T_world_obj: Array, floor_z: float, *,
-                    max_width: float = 0.080, yaw_step_deg: float = 7.5,
+                    max_width: float = 0.080, min_width: float = 0.006,
+                    yaw_step_deg: float = 7.5,
                     floor_clearance: float = 0.002, finger_gap: float = FINGER_GAP,
                     limit: int = 8) -> list[TopDownGrasp]:
     """Top-down grasp candidates for ``model`` at ``T_world_obj``, best first (see module)."""
@@ -112,10 +110,10 @@ def top_down_grasps(model: ObjectModel, T_world_obj: Array, floor_z: float, *,
                 continue
             for sv in s_grid:
                 g = _grasp_at(P, a0 - sv, b, com + sv * d + t * e, d, z_floor, finger_gap)
-                if g is not None and g.width <= max_width:
+                if g is not None and min_width <= g.width <= max_width:
                     off = float(np.linalg.norm((g.T_world_tcp[:3, 3] - com)[:2]))
                     out.append(TopDownGrasp(g.T_world_tcp, g.width, off, g.skew))
-    out.sort(key=lambda g: (g.skew > MAX_SKEW, g.offset + WIDTH_WEIGHT * g.width + g.skew))
+    out.sort(key=lambda g: g.offset + WIDTH_WEIGHT * g.width + g.skew)
     unique: list[TopDownGrasp] = []
     for g in out:
         if all(np.linalg.norm(g.T_world_tcp[:3, 3] - u.T_world_tcp[:3, 3]) > 0.004
