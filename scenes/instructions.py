@@ -244,7 +244,7 @@ class _Scene:
             if ins.region not in _AXIS_BANDS:
                 raise FreeGraspError(
                     f"unknown region {ins.region!r}; valid: {', '.join(REGIONS)}")
-            cands = [o for o in cands if _in_region(o.centroid, ins.region, REGION_MARGIN)]
+            cands = [o for o in cands if in_region(o.centroid, ins.region, REGION_MARGIN)]
         if ins.relation is not None:
             if ins.anchor is None:
                 raise FreeGraspError(
@@ -313,7 +313,10 @@ def _band(v: float, band: str, margin: float) -> bool:
     return 1 / 3 - margin <= v <= 2 / 3 + margin
 
 
-def _in_region(c: tuple[float, float], region: str, margin: float) -> bool:
+def in_region(c: tuple[float, float], region: str, margin: float) -> bool:
+    """Whether a bin-normalised position (x right, y down, 0..1) lies in ``region`` (a
+    3x3 cell; edge words constrain one axis), each third widened by ``margin``. The one
+    definition shared by the instruction generator and the reasoner."""
     bx, by = _AXIS_BANDS[region]
     return (bx is None or _band(c[0], bx, margin)) and (by is None or _band(c[1], by, margin))
 
@@ -470,7 +473,7 @@ def _candidates(scene: _Scene, lex: _Lexicon, t: ObjectFacts, style: str
             out.extend(replace(base, class_name=c, colour=colour) for c in nouns)
         else:
             for region in REGIONS:
-                if _in_region(t.centroid, region, 0.0):
+                if in_region(t.centroid, region, 0.0):
                     out.extend(replace(base, class_name=c, colour=colour, region=region)
                                for c in nouns)
             out.extend(replace(base, class_name=c, colour=colour, extreme=d)

@@ -42,14 +42,10 @@ from scenes.instructions import (
     NEAR_LOOSE,
     ORDINAL_GAP,
     REGION_MARGIN,
+    in_region,
 )
 
 _GENERIC_LABELS = GENERIC_NOUNS | {"", "none", "unknown", "obj", "thing", "shape", "blob"}
-_BANDS: dict[str, tuple[str | None, str | None]] = {
-    "top_left": ("low", "low"), "top": (None, "low"), "top_right": ("high", "low"),
-    "left": ("low", None), "middle": ("mid", "mid"), "right": ("high", None),
-    "bottom_left": ("low", "high"), "bottom": (None, "high"), "bottom_right": ("high", "high"),
-}
 
 
 @dataclass(frozen=True)
@@ -273,7 +269,7 @@ class Grounder:
         # 3. region
         if ref.region is not None:
             for margin in (REGION_MARGIN, 0.15):
-                keep = [i for i in res.ids if _in_region(self.facts[i].pos, ref.region, margin)]
+                keep = [i for i in res.ids if in_region(self.facts[i].pos, ref.region, margin)]
                 if keep:
                     break
             if not keep:
@@ -436,19 +432,6 @@ def _names(facts: dict[int, MarkFacts], ids: Sequence[int], with_ids: bool = Fal
         return ", ".join(f"{i} ({facts[i].name})" for i in ids)
     names = sorted({facts[i].name for i in ids})
     return " / ".join(names) if len(names) <= 3 else "object"
-
-
-def _band(v: float, band: str, margin: float) -> bool:
-    if band == "low":
-        return v < 1 / 3 + margin
-    if band == "high":
-        return v > 2 / 3 - margin
-    return 1 / 3 - margin <= v <= 2 / 3 + margin
-
-
-def _in_region(pos: tuple[float, float], region: str, margin: float) -> bool:
-    bx, by = _BANDS[region]
-    return (bx is None or _band(pos[0], bx, margin)) and (by is None or _band(pos[1], by, margin))
 
 
 def _where(pos: tuple[float, float]) -> str:
