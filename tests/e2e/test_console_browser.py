@@ -51,7 +51,7 @@ class HandWorlds:
         return SimWorld(box_scene(OBJECTS, seed=seed), settle=1.0, config=pick_config())
 
     def from_folder(self, folder: Path, **kw: Any) -> Any:
-        raise NotImplementedError
+        raise AssertionError(f"the browser test loads no dataset folder (asked for {folder})")
 
 
 @pytest.fixture(scope="module")
