@@ -122,10 +122,7 @@ class BinPhysics:
         origin (its centre of mass) and the inertia tensor of the pieces, in principal axes.
         """
         c = self.client
-        files = hull_files(model)
-        shape = c.createCollisionShapeArray(
-            shapeTypes=[pybullet.GEOM_MESH] * len(files), fileNames=files,
-            meshScales=[[1, 1, 1]] * len(files))
+        shape = c.createCollisionShape(pybullet.GEOM_MESH, fileName=hull_file(model))
         inertia, R_obj_inertial = principal_inertia(model)
         q_inertial = matrix_to_quat_wxyz(R_obj_inertial)
         T_obj_inertial = pose_to_matrix(np.zeros(3), q_inertial)
@@ -238,21 +235,31 @@ def principal_inertia(model: ObjectModel) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(moments, 1e-9), axes
 
 
-def hull_files(model: ObjectModel) -> list[str]:
-    """OBJ files of the model's convex pieces (PyBullet builds compounds only from files),
-    cached by content under the system temp folder."""
+MAX_SHAPE_ARRAY = 16
+"""PyBullet's ``createCollisionShapeArray`` keeps only the first 16 shapes (its
+``MAX_COMPOUND_COLLISION_SHAPES``) and drops the rest without a word; an OBJ file with one
+object per piece has no such limit: PyBullet makes a compound of one convex hull per object."""
+
+
+def hull_file(model: ObjectModel) -> str:
+    """One OBJ file holding each of the model's convex pieces as its own object (``o``), so
+    that PyBullet loads it as a compound of convex hulls (every piece, however many; see
+    :data:`MAX_SHAPE_ARRAY`); cached by content under the system temp folder."""
     folder = Path(tempfile.gettempdir()) / f"freegrasp-hulls-{os.getuid()}"
     folder.mkdir(exist_ok=True)
-    out = []
+    digest = hashlib.sha1()
     for v in model.collision_parts:
-        data = np.ascontiguousarray(v, dtype=np.float64)
-        path = folder / f"{hashlib.sha1(data.tobytes()).hexdigest()[:20]}.obj"
-        if not path.exists():
-            hull = trimesh.convex.convex_hull(data)
-            verts = "".join(f"v {x:.7f} {y:.7f} {z:.7f}\n" for x, y, z in hull.vertices)
-            text = verts + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in hull.faces)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text(text)
-            os.replace(tmp, path)
-        out.append(str(path))
-    return out
+        digest.update(np.ascontiguousarray(v, dtype=np.float64).tobytes())
+    path = folder / f"{digest.hexdigest()[:20]}.obj"
+    if not path.exists():
+        lines, first = [], 1
+        for k, v in enumerate(model.collision_parts):
+            hull = trimesh.convex.convex_hull(np.asarray(v, dtype=np.float64))
+            lines.append(f"o piece{k}\n")
+            lines += [f"v {x:.7f} {y:.7f} {z:.7f}\n" for x, y, z in hull.vertices]
+            lines += [f"f {a + first} {b + first} {c + first}\n" for a, b, c in hull.faces]
+            first += len(hull.vertices)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text("".join(lines))
+        os.replace(tmp, path)
+    return str(path)
