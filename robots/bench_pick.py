@@ -5,10 +5,11 @@ small offset; the object is set down near the red bin's centre in a uniformly ra
 orientation (``orientation="random"``, as scene generation drops objects) or in its catalog
 ("as built") orientation with a random yaw (``"upright"``), and settles under physics; if
 it rolls away it is moved back to the centre and settles again. When no top-down grasp
-through (near) the centre of mass fits the resting pose (a bowl upside down, a book lying
-flat, a spray bottle on its wide side), another pose of the same instance is drawn, up to
-:data:`MAX_DRAWS` times (counted in ``redrawn``). :func:`robots.grasp_oracle.top_down_grasps` proposes grasps (through the
-centre of mass where the object allows); the first that the executor does not refuse is
+through (near) the centre of mass fits the resting pose (a bowl upside down, a spray bottle
+on its wide side), or when the executor refuses every one (the object
+against a bin wall), another pose of the same instance is drawn, up to :data:`MAX_DRAWS`
+times (counted in ``redrawn``). :func:`robots.grasp_oracle.top_down_grasps` proposes grasps
+(their closing line through, or near, the centre of mass); the first that the executor does not refuse is
 executed by :meth:`robots.world.SimWorld.pick_and_place` with ``expected`` = the object.
 Success = the outcome's ``success`` (held that object, kept it, it ended in the blue bin).
 
@@ -38,8 +39,11 @@ from scenes.workcell import Workcell
 
 TARGET_SUCCESS = 0.95
 MAX_OFFSET = 0.5
-"""A grasp counts as "through the centre" when its line passes within this fraction of the
-object's size of the centre of mass (a ring's or a bowl's wall is as near as it gets)."""
+"""A grasp counts as "through the centre" when its closing line passes within this fraction
+of the object's size of the centre of mass (horizontally) ..."""
+MAX_ALONG = 0.6
+"""... and its grasp point lies within this fraction of the size of the centre of mass
+along that line (a bowl's rim, its line through the bowl's centre, is as near as it gets)."""
 MAX_DRAWS = 5
 """Resting poses drawn per episode until one admits a top-down grasp (e.g. a bowl upside
 down admits none); the draws are reported."""
@@ -80,44 +84,40 @@ def single_object_scene(class_name: str, seed: int, orientation: str = "random",
 
 def run_one(class_name: str, seed: int, orientation: str = "random",
             max_draws: int = MAX_DRAWS) -> dict[str, Any]:
-    """One benchmark episode; returns a JSON-able record."""
+    """One benchmark episode; returns a JSON-able record. A resting pose whose every central
+    grasp the executor refuses (e.g. the object lies against a bin wall) counts as one
+    that admits none: the next pose is drawn."""
     from robots.world import SimWorld
 
+    last = "no top-down grasp fits"
     for draw in range(max_draws):
         scene = single_object_scene(class_name, seed, orientation, draw=draw)
-        grasps = _central_grasps(scene.objects[0].model(), scene.poses[1].matrix(),
-                                 scene.workcell.red_bin.floor_z, scene.objects[0].size)
-        if grasps:
-            break
-    if not grasps:
-        return {"class": class_name, "seed": seed, "success": False, "failure": "P",
-                "reason": f"no top-down grasp fits any of {max_draws} resting poses",
-                "sim_s": 0.0, "wall_s": 0.0, "tried": 0, "draws": max_draws}
-    with SimWorld(scene, settle=0.3) as world:
-        grasps = _central_grasps(world.model(1), world.object_pose(1),
-                                 world.workcell.red_bin.floor_z, scene.objects[0].size)
-        out = None
-        tried = 0
-        for g in grasps:
-            tried += 1
-            out = world.pick_and_place(g.T_world_tcp, g.width, expected=1)
-            if not out.refused:
-                break
-        if out is None:
-            return {"class": class_name, "seed": seed, "success": False, "failure": "P",
-                    "reason": "no top-down grasp fits the settled object", "sim_s": 0.0,
-                    "wall_s": 0.0, "tried": 0, "draws": draw + 1}
-        return {"class": class_name, "seed": seed, "success": out.success,
-                "failure": out.failure, "reason": out.reason, "sim_s": out.sim_seconds,
-                "wall_s": out.wall_seconds, "tried": tried, "refused": out.refused,
-                "draws": draw + 1}
+        size = scene.objects[0].size
+        if not _central_grasps(scene.objects[0].model(), scene.poses[1].matrix(),
+                               scene.workcell.red_bin.floor_z, size):
+            continue
+        with SimWorld(scene, settle=0.3) as world:
+            grasps = _central_grasps(world.model(1), world.object_pose(1),
+                                     world.workcell.red_bin.floor_z, size)
+            for tried, g in enumerate(grasps, 1):
+                out = world.pick_and_place(g.T_world_tcp, g.width, expected=1)
+                if not out.refused:
+                    return {"class": class_name, "seed": seed, "success": out.success,
+                            "failure": out.failure, "reason": out.reason,
+                            "sim_s": out.sim_seconds, "wall_s": out.wall_seconds,
+                            "tried": tried, "refused": False, "draws": draw + 1}
+                last = out.reason
+    return {"class": class_name, "seed": seed, "success": False, "failure": "P",
+            "reason": f"no executable top-down grasp in {max_draws} resting poses (last: {last})",
+            "sim_s": 0.0, "wall_s": 0.0, "tried": 0, "refused": True, "draws": max_draws}
 
 
 def _central_grasps(model: ObjectModel, T_world_obj: np.ndarray, floor_z: float,
                     size: float) -> list[TopDownGrasp]:
-    """Oracle grasps whose line passes within ``MAX_OFFSET * size`` of the centre of mass."""
+    """Oracle grasps whose closing line passes within ``MAX_OFFSET * size`` of the centre of
+    mass, at most ``MAX_ALONG * size`` from it along the line."""
     return [g for g in top_down_grasps(model, T_world_obj, floor_z)
-            if g.offset <= MAX_OFFSET * size]
+            if g.offset <= MAX_OFFSET * size and g.along <= MAX_ALONG * size]
 
 
 def _run_star(args: tuple[str, int, str]) -> dict[str, Any]:

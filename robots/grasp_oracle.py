@@ -6,19 +6,30 @@ between the pads) through, or as near as possible to, the object's centre of mas
 
 * closing directions every ``yaw_step_deg`` about world z; grasp points at the centre and
   on a small grid around it;
-* the pads (22 mm wide) pinch the slice of the object within +-11 mm of the grasp line; the
+* the pads (22 mm wide) pinch the slice of the object within +-14 mm of the grasp line (the
+  pad and a margin, :data:`STRIP_HALF_WIDTH`); the
   grasp point is centred on that slice along the closing direction and the slice must fit
   the open gripper with room to spare (``max_width``) and not be a sliver (``min_width``);
-* height: the slice's mid height, but high enough that the pads, closed on the slice, stay
-  above the floor (:func:`robots.gripper_geometry.pad_reach`),
+* height: the pad centres at the height where the slice is widest (where the pads touch;
+  an object pinched below its widest section wedges the fingers open when lifted), but high
+  enough that the pads, closed on the slice, stay above the floor
+  (:func:`robots.gripper_geometry.pad_reach`),
   the palm stays above the object, and the object stays clear of the inner knuckles, which
   lean in past the pad faces from about 11 mm above the tcp: a point at distance ``a`` from
   the grasp plane, in a grasp of width ``w``, may rise ``11 mm + 1.8 (w/2 - |a|)`` above the
   tcp.
 
-Candidates come best first by ``offset + WIDTH_WEIGHT * width + skew``: near the centre of
-mass, narrow, and with the pad contacts on the pad centre lines (``skew``; a contact on a
-pad's side edge pushes the object sideways and lets it twist). Lengths [m].
+Candidates come best first by :func:`grasp_cost`: the closing line near the centre of mass (``offset``: gravity's lever about the closing
+axis, which only the pads' torsional friction resists), the grasp point not far along that
+line from it (``along``: a lever the pads' pressure over their 37 mm length resists, so a
+bowl's rim with the line through the bowl's centre is a fair grasp), narrow but not a thin
+feature (a slice the pads cover over less than :data:`MIN_OVERLAP` of their height, a
+trigger or an ear, slips) and not near the full opening, not high above the centre of mass, and with the pad contacts on the
+pad centre lines (``skew``; a contact on a pad's side edge pushes the object sideways and
+lets it twist). Lengths [m].
+
+The search starts from the whole slice and, separately, from the object's top (pads just
+below it), so that walls (a bowl's rim) are found as well as bodies.
 """
 
 from __future__ import annotations
@@ -35,8 +46,14 @@ from scenes.catalog import ObjectModel
 
 Array = NDArray[np.float64]
 
+PAD_LENGTH = 0.0375
+"""Length [m] of a pad along the finger (along the approach axis)."""
 PAD_HALF_WIDTH = 0.011
 """Half the pad width [m] across the closing direction."""
+STRIP_HALF_WIDTH = 0.014
+"""Half width [m] of the strip whose points count as pinched or as in a finger's way: the
+pad's half width and 3 mm for the tcp's and the object's placement errors (with no margin a
+finger landed on a teddy's paw that lay 1-2 mm beside the strip)."""
 KNUCKLE_HEIGHT = 0.011
 """Height [m] above the tcp (towards the palm) from which the inner knuckles reach inside
 the pad faces (measured on the airo-models collision hulls, 0.1-0.5 rad closed)."""
@@ -45,27 +62,56 @@ KNUCKLE_SLOPE = 1.8
 (their inner surface leans in by about 0.55 mm per mm; 1.8 < 1 / 0.55 is conservative)."""
 KNUCKLE_HALF_WIDTH = 0.025
 """Half width [m] of the knuckles across the closing direction."""
+ALONG_WEIGHT = 0.25
+"""Metres of ``offset`` (closing line to centre of mass) traded for one metre of ``along``
+(grasp point to centre of mass along the closing line)."""
 WIDTH_WEIGHT = 0.5
-"""Metres of offset from the centre of mass traded for one metre of grasp width: a narrow
-part a little off-centre (scissor blades) beats a wide one at the centre (the finger rings),
-since a grasp near the 2F-85's full opening leaves the fingers no room."""
+"""Metres of offset from the centre of mass traded for one metre of grasp width ..."""
+WIDE = 0.065
+WIDE_WEIGHT = 3.0
+"""... and for each metre beyond ``WIDE``: a narrow part a little off-centre (scissor blades)
+beats a wide one at the centre (the finger rings), since a grasp near the 2F-85's full
+opening leaves the fingers no room."""
+MIN_OVERLAP = 0.02
+OVERLAP_WEIGHT = 2.0
+"""Cost per metre that the pinched slice's height within the pads falls short of
+``MIN_OVERLAP``."""
+RISE_WEIGHT = 0.5
+"""Cost per metre of tcp height above the centre of mass: held far above it, an object
+swings under the transfer's accelerations (a spray bottle by its trigger)."""
 FINGER_GAP = 0.025
 """Free gap [m] a finger needs beside the pinched part (pad, finger, pre-opening margin)."""
+MAX_ITERATIONS = 4
+"""Rounds of (slice at this height -> height for this slice) before giving up on a grasp."""
 PALM_HEIGHT = 0.040
 """Height [m] above the tcp of the palm (gripper body, 46 mm) less a 6 mm clearance."""
 
 
 @dataclass(frozen=True)
 class TopDownGrasp:
-    """A proposed grasp: ``T_world_tcp`` (4x4), the pinched ``width`` [m], the distance of the
-    grasp line from the centre of mass ``offset`` [m]."""
+    """A proposed grasp: ``T_world_tcp`` (4x4), the pinched ``width`` [m], the horizontal
+    distance ``offset`` [m] of the closing line (through the tcp along x) from the centre of
+    mass, and how far along that line the tcp is from it (``along`` [m])."""
 
     T_world_tcp: Array
     width: float
     offset: float
+    along: float = 0.0
     skew: float = 0.0
-    """Sum over both pads of how far [m] across the pad the object's extreme point lies
-    (0: both contacts on the pad centre lines, normals along the closing direction)."""
+    """How far [m] the pad contacts are from ideal: over both pads, how far across the pad the
+    object's extreme point lies, plus the height difference of the two contacts (0: both on
+    the pad centre lines, facing each other)."""
+    overlap: float = 0.0
+    """Height [m] of the pinched slice within the pads' height."""
+    rise: float = 0.0
+    """Height [m] of the tcp above the centre of mass (0 when below)."""
+
+
+def grasp_cost(g: TopDownGrasp) -> float:
+    """The ranking cost [m] of a grasp (lower is better; see the module docstring)."""
+    return (g.offset + ALONG_WEIGHT * g.along + WIDTH_WEIGHT * g.width
+            + WIDE_WEIGHT * max(0.0, g.width - WIDE) + g.skew
+            + OVERLAP_WEIGHT * max(0.0, MIN_OVERLAP - g.overlap) + RISE_WEIGHT * g.rise)
 
 
 _POINT_CACHE: dict[tuple[str, str, float, int], Array] = {}
@@ -109,11 +155,16 @@ def top_down_grasps(model: ObjectModel, T_world_obj: Array, floor_z: float, *,
             if not (np.abs(b) < PAD_HALF_WIDTH).any():
                 continue
             for sv in s_grid:
-                g = _grasp_at(P, a0 - sv, b, com + sv * d + t * e, d, z_floor, finger_gap)
-                if g is not None and min_width <= g.width <= max_width:
-                    off = float(np.linalg.norm((g.T_world_tcp[:3, 3] - com)[:2]))
-                    out.append(TopDownGrasp(g.T_world_tcp, g.width, off, g.skew))
-    out.sort(key=lambda g: g.offset + WIDTH_WEIGHT * g.width + g.skew)
+                for from_top in (False, True):
+                    g = _grasp_at(P, a0 - sv, b, com + sv * d + t * e, d, z_floor, finger_gap,
+                                  from_top)
+                    if g is None or not min_width <= g.width <= max_width:
+                        continue
+                    r = g.T_world_tcp[:3, 3] - com
+                    out.append(TopDownGrasp(g.T_world_tcp, g.width, abs(float(r @ e)),
+                                            abs(float(r @ d)), g.skew, g.overlap,
+                                            max(0.0, float(r[2]))))
+    out.sort(key=grasp_cost)
     unique: list[TopDownGrasp] = []
     for g in out:
         if all(np.linalg.norm(g.T_world_tcp[:3, 3] - u.T_world_tcp[:3, 3]) > 0.004
@@ -126,17 +177,25 @@ def top_down_grasps(model: ObjectModel, T_world_obj: Array, floor_z: float, *,
 
 
 def _grasp_at(P: Array, a: Array, b: Array, p: Array, d: Array, z_floor: float,
-              finger_gap: float) -> TopDownGrasp | None:
+              finger_gap: float, from_top: bool = False) -> TopDownGrasp | None:
     """The grasp of closing direction ``d`` on the object slice nearest point ``p``, or None;
-    ``a``, ``b``: coordinates of the points ``P`` from ``p`` along ``d`` and across it."""
-    in_strip = np.abs(b) < PAD_HALF_WIDTH
+    ``a``, ``b``: coordinates of the points ``P`` from ``p`` along ``d`` and across it.
+    ``from_top``: start with the pads just below the top of the object near ``p`` rather
+    than on the whole slice."""
+    in_strip = np.abs(b) < STRIP_HALF_WIDTH
     if not in_strip.any():
         return None
     z: float | None = None
     reach = pad_reach(None)
-    for _ in range(3):
+    if from_top:
+        near = in_strip & (np.abs(a) < finger_gap)
+        if not near.any():
+            return None
+        z = float(P[near, 2].max()) - KNUCKLE_HEIGHT
+    for _ in range(MAX_ITERATIONS):
         # the pads reach ``reach`` past the tcp: lower points cannot block them
-        sel = in_strip if z is None else in_strip & (P[:, 2] > z - reach - 0.005)
+        reach_sel = reach
+        sel = in_strip if z is None else in_strip & (P[:, 2] > z - reach_sel - 0.005)
         if not sel.any():
             return None
         seg = _segment(a[sel], finger_gap)
@@ -147,9 +206,12 @@ def _grasp_at(P: Array, a: Array, b: Array, p: Array, d: Array, z_floor: float,
         mid = 0.5 * (lo + hi)
         ac = np.abs(a - mid)
         pinched = sel & (a >= lo - 1e-9) & (a <= hi + 1e-9)
-        zs = P[pinched, 2]
         reach = pad_reach(max(width - 0.005, 0.0))
-        z_new = max(0.5 * (float(zs.min()) + float(zs.max())), z_floor + reach)
+        # centre the pads on the height where the slice is widest (where they touch): pinched
+        # below its widest section, a lifted object wedges the fingers open
+        touch = pinched & ((a <= lo + 0.0015) | (a >= hi - 0.0015))
+        z_touch = float(P[touch, 2].mean())
+        z_new = max(z_touch + reach - 0.5 * PAD_LENGTH, z_floor + reach)
         knuckle = (np.abs(b) < KNUCKLE_HALF_WIDTH) & (ac < 0.5 * width + 0.03)
         if knuckle.any():
             slack = KNUCKLE_HEIGHT + KNUCKLE_SLOPE * np.maximum(0.5 * width - ac[knuckle], 0.0)
@@ -157,26 +219,35 @@ def _grasp_at(P: Array, a: Array, b: Array, p: Array, d: Array, z_floor: float,
         palm = (ac < 0.045) & (np.abs(b) < 0.045)
         if palm.any():
             z_new = max(z_new, float(P[palm, 2].max()) - PALM_HEIGHT)
-        if z is not None and abs(z_new - z) < 5e-4:
+        if z is not None and abs(z_new - z) < 5e-4 and reach <= reach_sel + 1e-3:
             z = z_new
             break
         z = z_new
+    else:
+        # the height (or the pads' reach, which grows as they close) keeps moving: the slice
+        # pinched at the last height is not the one it was chosen for (a finger would land
+        # on the object)
+        return None
     assert z is not None
     # where the pads touch: the extreme points of the pinched slice within the pad height
     band = pinched & (P[:, 2] > z - reach) & (P[:, 2] < z + KNUCKLE_HEIGHT)
+    if not band.any():
+        return None  # the slice lies above the pads: they would close under it
+    ab, bb, zb = a[band], b[band], P[band, 2]
     skew = 0.0
-    if band.any():
-        ab, bb = a[band], b[band]
-        for extreme in (ab.min(), ab.max()):
-            near = np.abs(ab - extreme) < 0.0015
-            skew += abs(float(bb[near].mean()))
+    heights = []
+    for extreme in (ab.min(), ab.max()):
+        near = np.abs(ab - extreme) < 0.0015
+        skew += abs(float(bb[near].mean()))
+        heights.append(float(zb[near].mean()))
+    skew += abs(heights[0] - heights[1])  # contacts at different heights: a twisting couple
     centre = p + mid * d
     T = np.eye(4)
     T[:3, 0] = d
     T[:3, 2] = [0.0, 0.0, -1.0]
     T[:3, 1] = np.cross(T[:3, 2], d)
     T[:3, 3] = [centre[0], centre[1], z]
-    return TopDownGrasp(T, width, 0.0, skew)
+    return TopDownGrasp(T, width, 0.0, skew=skew, overlap=float(zb.max() - zb.min()))
 
 
 def _segment(a: Array, gap: float) -> tuple[float, float] | None:

@@ -37,17 +37,23 @@ from robots.assets import (
 from robots.errors import RobotError
 from robots.gripper_geometry import angle_for_width, width_for_angle
 
-DRIVER_FORCE = 1.2
-"""Torque limit [N m] of each knuckle's position motor (about 20 N per pad; the real 2F-85
-grips with 20-235 N)."""
+DRIVER_FORCE = 0.6
+"""Torque limit [N m] of each knuckle's position motor: 10-12 N per pad on a fixed box 20 to
+70 mm wide (1.2 N m: 20-22 N). The real 2F-85 grips with 20-235 N; in PyBullet a squeeze of
+20 N spits out gram-weight objects (a 5 g brick on its side: 3 of 8 lost at 1.2 N m with the
+pad friction below, none at 0.6 N m, ``freegrasp bench pick``), while 10 N per pad with the
+friction below can hold 16-24 N, about 2 kg (the heaviest catalog object is 0.6 kg)."""
 DRIVER_MAX_VELOCITY = 2.0
 """Speed limit [rad/s] of the driver (0.8 rad in 0.4 s, the 2F-85's ~150 mm/s)."""
 RIGHT_DRIVER_JOINT = "right_outer_knuckle_joint"
 """The right finger's knuckle, motorised like ``finger_joint`` (see the module docstring)."""
 GEAR_MAX_FORCE = 100.0
 """Force limit of each gear constraint (measured: enough, and stable with erp = 1)."""
-PAD_FRICTION = 1.0
-"""Lateral friction of the pads and fingers; PyBullet multiplies it with the object's."""
+PAD_FRICTION = 2.0
+"""Lateral friction of the pads and fingers; PyBullet multiplies it with the object's (0.4 to
+0.6 in the catalog), giving 0.8-1.2, as for rubber on plastic or steel. With 1.0 (0.4-0.6)
+rounded objects pinched a little off their widest section slid out while lifting (spoons
+3 of 6)."""
 PAD_SPINNING_FRICTION = 0.02
 """Torsional friction of the pads [m]: PyBullet combines it as ``0.02 * mu_object`` (plus the
 object's own, tiny, spinning friction times the pad's). A pad contact is a 22 x 37 mm rubber

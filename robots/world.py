@@ -8,10 +8,14 @@ base fixed at the world origin.
 
 Parking and the camera: the renderer of :func:`scenes.views.observe` draws the workcell and
 the objects only, never the robot. Between motions the arm rests at :data:`PARK_Q`, above
-the blue bin and out of the top-down camera's view (x < 0.3 m, or above the camera), so an
-observation is what a real camera would see with the arm parked; :meth:`SimWorld.arm_in_view`
-checks it for any camera. ``observe()`` renders the objects at their *current* simulated
-poses.
+the blue bin and out of the top-down camera's view (the tests check the default 640 x 480 and
+the D415 presets), so an observation is what a real camera would see with the arm parked;
+:meth:`SimWorld.arm_in_view` checks it for any camera. ``observe()`` renders the objects at
+their *current* simulated poses.
+
+Threads: every method takes one lock, so a pick running in a worker thread and an
+``observe()`` from another wait for each other (PyBullet clients are not thread-safe); only
+the ``stop`` event of :meth:`SimWorld.pick_and_place` is meant to be set from elsewhere.
 
 Frames: world = robot base, z up, table top at z = 0 (see :mod:`scenes.workcell`). Poses are
 4x4 ``T_world_x`` [m]; quaternions wxyz.
@@ -88,7 +92,7 @@ class SimWorld:
         self._scenery_names = self._name_scenery()
         self.checker = CollisionChecker(c, self.robot, {}, margin=0.0)
         self._models: dict[int, ObjectModel] = {}
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
         self._load_objects()
 
     # ------------------------------------------------------------------ construction
@@ -233,7 +237,9 @@ class SimWorld:
     def observe(self, camera: Camera | None = None) -> Observation:
         """Render the current scene (objects at their simulated poses; the arm is not drawn
         and is parked out of view between motions) with its ground truth."""
-        return Observation.from_view(observe(self.current_scene(), camera or self.camera))
+        with self._lock:
+            scene = self.current_scene()
+        return Observation.from_view(observe(scene, camera or self.camera))
 
     def arm_in_view(self, camera: Camera | None = None, pad_px: float = 0.0) -> bool:
         """Whether any corner of any robot link's bounding box projects into the image

@@ -363,23 +363,29 @@ register(
 # ----------------------------------------------------------------------------- book
 
 
+BOOK_WIDTH = 0.62
+"""Cover width / height of the book: a pocket book (A7 is 74 x 105 mm), so that lying flat
+it fits the 2F-85's 85 mm stroke across its width."""
+
+
 def _book(size: float, colour: Colour) -> Sequence[Part]:
     """A hardcover book lying flat, 1 tall along y [m, rescaled]: covers, spine, white pages."""
     c = colour.rgb
+    w = BOOK_WIDTH
     label = BLACK if colour.name == "yellow" else (245, 235, 200)
     parts = [
-        Part(box(0.72, 1.0, 0.02, at=(0, 0, 0.07)), c),
-        Part(box(0.72, 1.0, 0.02, at=(0, 0, -0.07)), c),
-        Part(box(0.025, 1.0, 0.16, at=(-0.3475, 0, 0)), mix(c, BLACK, 0.15)),
-        Part(box(0.69, 0.97, 0.12, at=(0.0, 0, 0)), (245, 242, 230)),
-        Part(box(0.44, 0.14, 0.004, at=(0.03, 0.24, 0.081)), label, collide=False),
-        Part(box(0.3, 0.03, 0.004, at=(0.03, 0.06, 0.081)), label, collide=False),
-        Part(box(0.004, 0.3, 0.05, at=(-0.361, 0.15, 0)), label, collide=False),
-        Part(box(0.2, 0.1, 0.004, at=(0.18, -0.38, -0.081)), WHITE, collide=False),
+        Part(box(w, 1.0, 0.02, at=(0, 0, 0.07)), c),
+        Part(box(w, 1.0, 0.02, at=(0, 0, -0.07)), c),
+        Part(box(0.025, 1.0, 0.16, at=(-w / 2 + 0.0125, 0, 0)), mix(c, BLACK, 0.15)),
+        Part(box(w - 0.03, 0.97, 0.12, at=(0.0, 0, 0)), (245, 242, 230)),
+        Part(box(0.6 * w, 0.14, 0.004, at=(0.03, 0.24, 0.081)), label, collide=False),
+        Part(box(0.4 * w, 0.03, 0.004, at=(0.03, 0.06, 0.081)), label, collide=False),
+        Part(box(0.004, 0.3, 0.05, at=(-w / 2 - 0.001, 0.15, 0)), label, collide=False),
+        Part(box(0.28 * w, 0.1, 0.004, at=(0.25 * w, -0.38, -0.081)), WHITE, collide=False),
     ]
     for y in np.linspace(-0.4, 0.4, 5):
         parts.append(
-            Part(box(0.004, 0.15, 0.104, at=(0.3455, y, 0)), (225, 222, 210), collide=False)
+            Part(box(0.004, 0.15, 0.104, at=(w / 2 - 0.0145, y, 0)), (225, 222, 210), collide=False)
         )
     return parts
 
@@ -387,10 +393,10 @@ def _book(size: float, colour: Colour) -> Sequence[Part]:
 register(
     ObjectClass(
         name="book",
-        synonyms=("hardcover", "novel", "textbook", "notebook", "hardback book"),
+        synonyms=("hardcover", "novel", "pocket book", "notebook", "hardback book"),
         descriptions=("the thing you read", "the rectangular thing with pages"),
-        size_range=(0.14, 0.22),
-        mass_range=(0.2, 0.6),
+        size_range=(0.10, 0.12),
+        mass_range=(0.1, 0.25),
         friction=0.6,
         colours=variants("red", "blue", "green", "black", "yellow"),
         builder=_book,

@@ -91,7 +91,7 @@ def test_mug_candidates_are_collision_free() -> None:
         assert gripper_hits(g, world_points(view, (1,)), gripper)["closing"] > 0
 
 
-@pytest.mark.parametrize(("cls", "size", "yaw"), [("book", 0.14, 15.0), ("bowl", 0.15, 0.0)])
+@pytest.mark.parametrize(("cls", "size", "yaw"), [("book", 0.16, 15.0), ("bowl", 0.15, 0.0)])
 def test_object_wider_than_the_stroke_gets_no_candidate(cls: str, size: float, yaw: float) -> None:
     ext = extents(cls, size)
     assert min(ext[0], ext[1]) > 0.09  # wider than the stroke in every horizontal direction

@@ -50,3 +50,31 @@ def test_oracle_grasps_point_down_fit_the_gripper_and_clear_the_floor() -> None:
     # the closing direction is across the marker (its narrow side), not along it
     long_axis = T[:3, int(np.argmax(model.extents))]
     assert abs(R[:, 0] @ long_axis) < 0.3
+
+
+def test_upright_bowl_is_grasped_by_its_rim_with_the_line_through_its_centre() -> None:
+    """A 15 cm bowl is wider than the stroke: the only top-down grasps pinch its wall, the
+    closing line radial (through the bowl's axis), the inner pad inside the bowl."""
+    from scenes.generate import ObjectSpec
+
+    model = ObjectSpec(1, "bowl", "white", 0.15).model()
+    floor = 0.01
+    T = np.eye(4)
+    T[2, 3] = floor - float(model.mesh.vertices[:, 2].min())
+    grasps = top_down_grasps(model, T, floor)
+    assert grasps
+    v = model.mesh.vertices
+    rim_radius = float(np.max(np.hypot(v[:, 0], v[:, 1])))
+    top = float(v[:, 2].max()) + T[2, 3]
+    for g in grasps:
+        p = g.T_world_tcp[:3, 3]
+        radial = np.hypot(p[0], p[1])
+        assert g.offset < 0.006  # the closing line passes (near) the bowl's axis
+        assert abs(abs(g.T_world_tcp[:3, 0] @ np.array([p[0], p[1], 0]) / radial) - 1) < 0.02
+        assert rim_radius - 0.05 < radial < rim_radius  # on the wall, not the middle
+        assert g.width < 0.06  # the wall, not the bowl
+    best = grasps[0]
+    p = best.T_world_tcp[:3, 3]
+    assert best.width < 0.03  # the upper wall alone
+    assert top - 0.03 < p[2] < top + 0.01  # the tcp near the rim ...
+    assert p[2] - pad_reach(best.width) < top - 0.015  # ... the pads 15+ mm down the wall

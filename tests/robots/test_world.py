@@ -204,3 +204,11 @@ def test_load_from_a_scene_folder(tmp_path, world: SimWorld) -> None:
         assert w.object_ids() == world.object_ids()
         for i in w.object_ids():
             assert np.allclose(w.object_pose(i), world.object_pose(i), atol=1e-5)
+
+
+def test_load_a_generated_scene() -> None:
+    with SimWorld.generated(5, n_objects=4) as w:
+        ids = w.object_ids()
+        assert len(ids) >= 4 and all(w.in_red_bin(i) for i in ids)
+        obs = w.observe()
+        assert obs.truth is not None and set(obs.truth.object_ids.tolist()) <= set(ids)
