@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from robots.bench_pick import single_object_scene
-from robots.gripper_geometry import pad_corners
 from robots.grasp_oracle import grasp_cost, surface_points, top_down_grasps
+from robots.gripper_geometry import pad_corners
 from scenes.catalog import get_class
 from scenes.generate import ObjectSpec
 from scenes.physics import random_quaternion
