@@ -28,7 +28,7 @@ from scenes.generate import generate_scene
 from scenes.views import Observation, SceneView, observe
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
-SEEDS = (0, 1, 2, 3, 4)
+SEEDS = tuple(range(10))  # 5 scenes gave 23 edges: one scene could swing precision by 0.1
 N_OBJECTS = 10  # settles in about 1 s a scene; full-size scenes (4-20) score alike
 
 
@@ -56,7 +56,7 @@ def test_graph_from_true_masks_matches_the_truth(views: list[SceneView]) -> None
         results.append(edge_metrics(g, _truth_edges(v, regions)))
     precision, recall = _pooled(results)
     print(f"occlusion edges, true masks: precision {precision:.2f} recall {recall:.2f}")
-    assert precision >= 0.75 and recall >= 0.7  # measured 0.94 / 0.89 (0.89 / 0.82 on 48 scenes)
+    assert precision >= 0.75 and recall >= 0.7  # measured 0.85 / 0.87 (0.90 / 0.87 on 48 scenes)
 
 
 def test_graph_from_estimated_regions_is_still_useful(views: list[SceneView]) -> None:
@@ -71,7 +71,7 @@ def test_graph_from_estimated_regions_is_still_useful(views: list[SceneView]) ->
         results.append(edge_metrics(g, _truth_edges(v, by_instance)))
     precision, recall = _pooled(results)
     print(f"occlusion edges, estimated regions: precision {precision:.2f} recall {recall:.2f}")
-    assert precision >= 0.6 and recall >= 0.3  # measured 0.81 / 0.55
+    assert precision >= 0.6 and recall >= 0.3  # measured 0.78 / 0.68
 
 
 def test_bin_floor_is_found(views: list[SceneView]) -> None:

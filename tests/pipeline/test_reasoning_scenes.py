@@ -304,7 +304,7 @@ def test_stack_of_three_takes_the_top_of_the_chain(reasoner, stack3: Case, truth
 @pytest.fixture(scope="module")
 def side_by_side() -> Case:
     # sponge (taller) touching the book's side; neither lies on the other
-    c = case([Put("book", (0.0, 0.05)), Put("sponge", (0.0, -0.077)),
+    c = case([Put("book", (0.0, 0.015)), Put("sponge", (0.0, -0.077)),
               Put("apple", (0.1, -0.12))])
     g = c.view.graph
     assert g.is_free(1) and g.is_free(2)
