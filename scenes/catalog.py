@@ -175,8 +175,18 @@ def support_points(points: np.ndarray, max_points: int = MAX_HULL_POINTS) -> np.
     phi = np.arccos(1 - 2 * k / len(k))
     theta = np.pi * (1 + 5**0.5) * k
     dirs = np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], axis=1)
-    best = np.unique(np.argmax(pts @ dirs.T, axis=0))
-    return pts[best[:max_points]] if len(best) > max_points else pts[best]
+    cand = pts[np.unique(np.argmax(pts @ dirs.T, axis=0))]
+    if len(cand) <= max_points:
+        return cand
+    # too many supports: keep a well-spread subset (farthest-point order from the point
+    # farthest from the centre). Cutting the sorted list instead once kept one side only.
+    chosen = [int(np.argmax(np.linalg.norm(cand - cand.mean(0), axis=1)))]
+    dist = np.linalg.norm(cand - cand[chosen[0]], axis=1)
+    for _ in range(max_points - 1):
+        nxt = int(np.argmax(dist))
+        chosen.append(nxt)
+        dist = np.minimum(dist, np.linalg.norm(cand - cand[nxt], axis=1))
+    return cand[np.sort(chosen)]
 
 
 @lru_cache(maxsize=512)

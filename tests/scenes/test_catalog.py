@@ -285,3 +285,24 @@ def test_registry_rejects_duplicates() -> None:
     cls = get_class("banana")
     with pytest.raises(CatalogError):
         catalog.register(cls)
+
+
+def test_collision_hulls_keep_the_shape_of_every_part() -> None:
+    """Each collider is the hull of at most MAX_HULL_POINTS support points; it must keep
+    most of the part's own convex hull (brute force: trimesh on all the part's vertices),
+    on every side: a dice once collided as a 1.4 mm plate."""
+    from scenes.catalog import MAX_HULL_POINTS, support_points
+
+    for name in class_names():
+        cls = get_class(name)
+        for part in cls.builder(0.1, cls.colours[0]):
+            if not part.collide:
+                continue
+            v = np.asarray(part.mesh.vertices)
+            kept = support_points(v)
+            assert len(kept) <= MAX_HULL_POINTS
+            full = trimesh.convex.convex_hull(v)
+            hull = trimesh.convex.convex_hull(kept)
+            assert hull.volume > 0.85 * full.volume, name
+            ext = np.ptp(v, axis=0)
+            assert np.all(np.ptp(kept, axis=0) > 0.9 * ext), name
