@@ -46,9 +46,9 @@ EASY = ("cup", "rubik's cube", "sponge", "toy block", "dice", "mug", "water bott
 """Classes tried first when the bench chooses its instruction (graspable, distinctive)."""
 
 
-def auto_instruction(obs: Any) -> str:
-    """'the {class}' of a free object whose class is unique in the scene (an easy class and
-    a large visible area first), from the simulator's truth."""
+def auto_instructions(obs: Any) -> list[str]:
+    """'the {class}' of each free object whose class is unique in the scene, best first (an
+    easy class and a large visible area first), from the simulator's truth."""
     t = obs.truth
     names = t.scene.class_names
     free = [i for i in t.graph.free_objects()
@@ -60,7 +60,7 @@ def auto_instruction(obs: Any) -> str:
         n = names.get(i, "")
         return (EASY.index(n) if n in EASY else len(EASY), -t.modal_area(i))
 
-    return f"the {names[min(free, key=rank)]}"
+    return [f"the {names[i]}" for i in sorted(free, key=rank)]
 
 
 def bench_console(seed: int = 4, n_objects: int | None = 5, instruction: str | None = None,
@@ -87,7 +87,14 @@ def bench_console(seed: int = 4, n_objects: int | None = 5, instruction: str | N
                 raise RuntimeError("the console did not start: see the log")
             out["backends"] = ctl.pipeline.backends if ctl.pipeline else {}
             if not instruction:
-                instruction = out["instruction"] = auto_instruction(ctl.obs)
+                # the first candidate the grasper finds a grasp on (the bench times a pick)
+                for instruction in auto_instructions(ctl.obs)[:4]:
+                    app.instruction.text.value = instruction
+                    app.instruction.on_run_step()
+                    ctl.wait()
+                    if ctl.proposal is not None and ctl.proposal.grasps:
+                        break
+                out["instruction"] = instruction
             app.instruction.text.value = instruction
             shown = []
             for _ in range(max(1, repeats)):
