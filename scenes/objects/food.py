@@ -361,8 +361,9 @@ register(
         name="juice box",
         synonyms=("refill pouch", "juice", "drink pouch", "juice pouch", "pouch", "capri sun"),
         descriptions=("the flat drink pouch with a spout", "the bag of juice"),
-        size_range=(0.12, 0.18),
-        mass_range=(0.1, 0.3),
+        # a 200 ml pouch: 59-77 mm wide, so lying flat it fits the 2F-85's 85 mm stroke
+        size_range=(0.10, 0.13),
+        mass_range=(0.1, 0.22),
         friction=0.6,
         colours=variants("orange", "red", "purple", "green", "silver"),
         builder=_juice_box,
