@@ -33,7 +33,7 @@ run: $(STAMP)
 	$(BIN)/freegrasp console
 
 test: $(STAMP) browser
-	$(BIN)/python -m pytest -q
+	FREEGRASP_REQUIRE_BROWSER=1 $(BIN)/python -m pytest -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check console pipeline scenes robots tests

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +19,7 @@ from pipeline.segment import OracleSegmenter
 from pipeline.step import Pipeline
 from robots.assets import ARM_JOINT_NAMES
 from robots.executor import JointState
+from robots.pick import PickOutcome
 from scenes.camera import Intrinsics
 from scenes.generate import Scene
 from scenes.transforms import pose_to_matrix
@@ -36,18 +37,6 @@ def fake_scene(seed: int = 0) -> Scene:
                       ("rubik's cube", 0.05, (0.55, 0.08, 0.08)),
                       ("mug", 0.09, (0.42, 0.10, 0.06))], seed=seed)
 
-
-@dataclass
-class FakePick:
-    held: int | None
-    placed: bool
-    kept: bool
-    failure: str | None
-    reason: str
-    stopped: bool = False
-    refused: bool = False
-    sim_seconds: float = 0.0
-    wall_seconds: float = 0.0
 
 
 class FakeWorld:
@@ -98,15 +87,15 @@ class FakeWorld:
     # motion
     def pick_and_place(self, T_world_tcp: np.ndarray, width: float | None = None,
                        expected: int | None = None, on_joint_state: Any = None,
-                       stop: threading.Event | None = None) -> FakePick:
+                       stop: threading.Event | None = None) -> PickOutcome:
         if self.refuse:
-            return FakePick(None, False, False, "P", "refused: unreachable grasp pose",
+            return PickOutcome(None, False, False, "P", "refused: unreachable grasp pose",
                             refused=True)
         for k in range(self.steps):
             if self.gate is not None:
                 self.gate.wait(10.0)
             if stop is not None and stop.is_set():
-                return FakePick(None, False, False, None, "stopped", stopped=True)
+                return PickOutcome(None, False, False, None, "stopped", stopped=True)
             self.q = self.q + 0.01
             self.t += 1 / 60
             if on_joint_state is not None:
@@ -122,14 +111,14 @@ class FakeWorld:
         self.picks.append(held)
         self.q = self.PARK.copy()
         if held is None:
-            return FakePick(None, False, False, "P", "closed on nothing")
+            return PickOutcome(None, False, False, "P", "closed on nothing")
         T = np.eye(4)
         T[:3, 3] = (0.15, -0.45, 0.03)
         self.placed[held] = T
         objs = tuple(o for o in self.scene.objects if o.instance != held)
         self.scene = replace(self.scene, objects=objs,
                              poses={k: p for k, p in self.scene.poses.items() if k != held})
-        return FakePick(held, True, True, None, "ok")
+        return PickOutcome(held, True, True, None, "ok")
 
     def go_home(self, on_joint_state: Any = None, stop: threading.Event | None = None) -> bool:
         self.q = self.PARK.copy()

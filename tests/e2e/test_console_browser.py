@@ -10,6 +10,7 @@ second execution. Screenshots go to the test's folder and to ``out/e2e/``.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import time
 from collections.abc import Iterator
@@ -28,8 +29,10 @@ ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"
 OUT = Path(__file__).resolve().parents[2] / "out" / "e2e"
 
 if not CHROMIUM.exists():
-    pytest.skip(f"{CHROMIUM} is not installed (make install puts Debian's chromium there)",
-                allow_module_level=True)
+    why = f"{CHROMIUM} is not installed (make install puts Debian's chromium there)"
+    if os.environ.get("FREEGRASP_REQUIRE_BROWSER"):  # set by make test: CI must run these
+        pytest.fail(why, pytrace=False)
+    pytest.skip(why, allow_module_level=True)
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed "
                                "(it is in the dev extra: make install)")
 
