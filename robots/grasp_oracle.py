@@ -30,6 +30,20 @@ lets it twist). Lengths [m].
 
 The search starts from the whole slice and, separately, from the object's top (pads just
 below it), so that walls (a bowl's rim) are found as well as bodies.
+
+A grasp whose pads would touch a surface that faces up more steeply than friction can hold
+is dropped: squeezed, such a surface is pushed down and out of the pads when lifted (a spoon
+lying on its back, whose domed bowl the pads, kept above the floor, can only touch on its
+45 degree flank). A contact on a surface facing ``theta`` above the horizontal holds a
+lifted object only while ``tan(theta) < mu`` (pad force ``N`` along the normal pushes it
+down by ``N sin(theta)``; friction lifts it by at most ``mu N cos(theta)``), with ``mu`` the
+pad's friction times the object's (PyBullet multiplies them). The opposite contact only
+helps when it faces down (a bowl's wall, whose inner face looks up as much as its outer face
+looks down, holds); a spoon pinched between its bowl's flank and its neck's vertical side
+slipped out as surely as one pinched on both flanks, so the measure is the steeper contact's
+angle less the other's downward one, not the wedge's half-angle.
+:data:`FRICTION_SAFETY` keeps a margin for the lift's acceleration and the contact's
+placement.
 """
 
 from __future__ import annotations
@@ -41,6 +55,7 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
+from robots.gripper import PAD_FRICTION
 from robots.gripper_geometry import pad_reach
 from scenes.catalog import ObjectModel
 
@@ -81,6 +96,11 @@ RISE_WEIGHT = 0.5
 swings under the transfer's accelerations (a spray bottle by its trigger)."""
 FINGER_GAP = 0.025
 """Free gap [m] a finger needs beside the pinched part (pad, finger, pre-opening margin)."""
+CONTACT_TOLERANCE = 0.0015
+"""How near [m] the slice's extreme a point must be to count as where a pad touches."""
+FRICTION_SAFETY = 0.5
+"""Fraction of the friction coefficient that the pinched wedge's ``tan(theta)`` may use
+(a spoon's bowl at 33-35 degrees, with mu 0.8 (tan 0.65-0.70), slipped out)."""
 MAX_ITERATIONS = 4
 """Rounds of (slice at this height -> height for this slice) before giving up on a grasp."""
 PALM_HEIGHT = 0.040
@@ -105,6 +125,9 @@ class TopDownGrasp:
     """Height [m] of the pinched slice within the pads' height."""
     rise: float = 0.0
     """Height [m] of the tcp above the centre of mass (0 when below)."""
+    slope: float = 0.0
+    """``tan`` of the angle above the horizontal that the steeper pressed surface faces,
+    less how far the opposite one faces down (0 for walls, a tilted wall, an undercut)."""
 
 
 def grasp_cost(g: TopDownGrasp) -> float:
@@ -114,21 +137,34 @@ def grasp_cost(g: TopDownGrasp) -> float:
             + OVERLAP_WEIGHT * max(0.0, MIN_OVERLAP - g.overlap) + RISE_WEIGHT * g.rise)
 
 
-_POINT_CACHE: dict[tuple[str, str, float, int], Array] = {}
+_POINT_CACHE: dict[tuple[str, str, float, int], tuple[Array, Array]] = {}
 
 
 def surface_points(model: ObjectModel, count: int = 2500) -> Array:
     """Points (N, 3) [m] on and at the corners of the model's convex collision pieces
     (object frame), spread evenly by area; deterministic, cached per class/colour/size."""
+    return _surface(model, count)[0]
+
+
+def surface_normals(model: ObjectModel, count: int = 2500) -> Array:
+    """Outward unit normals (N, 3) of :func:`surface_points` (object frame); NaN at the
+    pieces' corners, where the normal is not defined."""
+    return _surface(model, count)[1]
+
+
+def _surface(model: ObjectModel, count: int) -> tuple[Array, Array]:
     key = (model.class_name, model.colour.name, round(model.size, 6), count)
-    pts = _POINT_CACHE.get(key)
-    if pts is None:
+    cached = _POINT_CACHE.get(key)
+    if cached is None:
         hulls = [trimesh.convex.convex_hull(v) for v in model.collision_parts]
         mesh = trimesh.util.concatenate(hulls)
-        sampled, _ = trimesh.sample.sample_surface(mesh, count, seed=0)
-        pts = np.vstack([np.asarray(sampled), np.asarray(mesh.vertices)])
-        _POINT_CACHE[key] = pts
-    return pts
+        sampled, faces = trimesh.sample.sample_surface(mesh, count, seed=0)
+        corners = np.asarray(mesh.vertices)
+        cached = (np.vstack([np.asarray(sampled), corners]),
+                  np.vstack([np.asarray(mesh.face_normals)[faces],
+                             np.full(corners.shape, np.nan)]))
+        _POINT_CACHE[key] = cached
+    return cached
 
 
 def top_down_grasps(model: ObjectModel, T_world_obj: Array, floor_z: float, *,
@@ -138,6 +174,8 @@ def top_down_grasps(model: ObjectModel, T_world_obj: Array, floor_z: float, *,
                     limit: int = 8) -> list[TopDownGrasp]:
     """Top-down grasp candidates for ``model`` at ``T_world_obj``, best first (see module)."""
     P = surface_points(model) @ T_world_obj[:3, :3].T + T_world_obj[:3, 3]
+    N = surface_normals(model) @ T_world_obj[:3, :3].T
+    max_slope = FRICTION_SAFETY * PAD_FRICTION * model.friction
     com = T_world_obj[:3, 3]
     z_floor = floor_z + floor_clearance
     reach = float(np.max(np.linalg.norm((P - com)[:, :2], axis=1)))
@@ -157,13 +195,14 @@ def top_down_grasps(model: ObjectModel, T_world_obj: Array, floor_z: float, *,
             for sv in s_grid:
                 for from_top in (False, True):
                     g = _grasp_at(P, a0 - sv, b, com + sv * d + t * e, d, z_floor, finger_gap,
-                                  from_top)
-                    if g is None or not min_width <= g.width <= max_width:
+                                  from_top, N)
+                    if (g is None or not min_width <= g.width <= max_width
+                            or g.slope > max_slope):
                         continue
                     r = g.T_world_tcp[:3, 3] - com
                     out.append(TopDownGrasp(g.T_world_tcp, g.width, abs(float(r @ e)),
                                             abs(float(r @ d)), g.skew, g.overlap,
-                                            max(0.0, float(r[2]))))
+                                            max(0.0, float(r[2])), g.slope))
     out.sort(key=grasp_cost)
     unique: list[TopDownGrasp] = []
     for g in out:
@@ -177,11 +216,13 @@ def top_down_grasps(model: ObjectModel, T_world_obj: Array, floor_z: float, *,
 
 
 def _grasp_at(P: Array, a: Array, b: Array, p: Array, d: Array, z_floor: float,
-              finger_gap: float, from_top: bool = False) -> TopDownGrasp | None:
+              finger_gap: float, from_top: bool = False,
+              normals: Array | None = None) -> TopDownGrasp | None:
     """The grasp of closing direction ``d`` on the object slice nearest point ``p``, or None;
     ``a``, ``b``: coordinates of the points ``P`` from ``p`` along ``d`` and across it.
     ``from_top``: start with the pads just below the top of the object near ``p`` rather
-    than on the whole slice."""
+    than on the whole slice. ``normals``: the points' outward unit normals (NaN where
+    undefined), for the contacts' ``slope``."""
     in_strip = np.abs(b) < STRIP_HALF_WIDTH
     if not in_strip.any():
         return None
@@ -234,20 +275,47 @@ def _grasp_at(P: Array, a: Array, b: Array, p: Array, d: Array, z_floor: float,
     if not band.any():
         return None  # the slice lies above the pads: they would close under it
     ab, bb, zb = a[band], b[band], P[band, 2]
+    nb = normals[band] if normals is not None else np.full((len(ab), 3), np.nan)
     skew = 0.0
-    heights = []
-    for extreme in (ab.min(), ab.max()):
-        near = np.abs(ab - extreme) < 0.0015
+    heights: list[float] = []
+    angles: list[float] = []
+    for side in (-1.0, 1.0):
+        outward = side * ab  # distance towards this side's pad
+        near = outward > outward.max() - 0.0015
         skew += abs(float(bb[near].mean()))
         heights.append(float(zb[near].mean()))
+        angles.append(_contact_angle(outward, nb @ (side * d), nb[:, 2]))
     skew += abs(heights[0] - heights[1])  # contacts at different heights: a twisting couple
+    # an up-facing contact pushes the object down, unless the other one is an undercut
+    # facing down as much (a tilted wall); a vertical wall opposite does not help
+    up = max(angles[0] + min(angles[1], 0.0), angles[1] + min(angles[0], 0.0))
+    slope = math.tan(min(max(0.0, up), 1.5))
     centre = p + mid * d
     T = np.eye(4)
     T[:3, 0] = d
     T[:3, 2] = [0.0, 0.0, -1.0]
     T[:3, 1] = np.cross(T[:3, 2], d)
     T[:3, 3] = [centre[0], centre[1], z]
-    return TopDownGrasp(T, width, 0.0, skew=skew, overlap=float(zb.max() - zb.min()))
+    return TopDownGrasp(T, width, 0.0, skew=skew, overlap=float(zb.max() - zb.min()),
+                        slope=slope)
+
+
+def _contact_angle(outward: Array, n_out: Array, n_z: Array) -> float:
+    """The angle [rad] above the horizontal that the surface one pad presses faces
+    (negative: an undercut, facing down).
+
+    ``outward``: the pinched points' distances [m] towards the pad, ``n_out`` / ``n_z``
+    their normals' components towards the pad and up. The pad presses the surface within
+    :data:`CONTACT_TOLERANCE` of the slice's extreme that faces it (a normal within 60
+    degrees of the pad's; not a flat top beside the extreme, nor the rim of a dome's
+    undercut below the pad's edge): a wall on the pad's face, or the up-facing flank of a
+    slice widest below the pad's lower edge."""
+    near = outward > outward.max() - CONTACT_TOLERANCE
+    with np.errstate(invalid="ignore"):
+        pressed = near & (n_out > 0.5)
+    if not pressed.any():
+        return 0.0
+    return math.atan2(float(n_z[pressed].mean()), float(n_out[pressed].mean()))
 
 
 def _segment(a: Array, gap: float) -> tuple[float, float] | None:

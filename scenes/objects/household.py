@@ -473,15 +473,19 @@ _SPRAY = [
     (0.075, 0.67),
     (0, 0.67),
 ]
+_SPRAY_BODY_SCALE = (0.75, 0.5)
+"""Body cross-section scale (x, y) of the lathe: an oval 0.3 x 0.2 of the 0.875 tall model,
+62-75 x 41-50 mm at 18-22 cm (a 300 ml plant mister), so that lying flat its body fits the
+2F-85's 85 mm stroke (a 0.4-wide body, 82-101 mm, could only be taken by the head)."""
 
 
 def _spray_bottle(size: float, colour: Colour) -> Sequence[Part]:
     """A trigger spray bottle standing on +z, 1 tall [m, rescaled], nozzle toward +x."""
     c = colour.rgb
     head = (40, 110, 200) if colour.name == "white" else WHITE
-    sy = 0.68
+    sx, sy = _SPRAY_BODY_SCALE
     parts = [
-        Part(scaled(lathe(_SPRAY, sections=24), (1, sy, 1)), c),
+        Part(scaled(lathe(_SPRAY, sections=24), (sx, sy, 1)), c),
         Part(cylinder(0.085, 0.07, at=(0, 0, 0.695), sections=16), head),
         Part(
             hull(
@@ -501,14 +505,14 @@ def _spray_bottle(size: float, colour: Colour) -> Sequence[Part]:
     for a in (np.pi / 2, -np.pi / 2):
         parts.append(
             Part(
-                scaled(band(0.2005, 0.12, 0.4, a - 0.8, a + 0.8, 0.004, steps=8), (1, sy, 1)),
+                scaled(band(0.2005, 0.12, 0.4, a - 0.8, a + 0.8, 0.004, steps=8), (sx, sy, 1)),
                 WHITE if colour.name != "white" else (40, 110, 200),
                 collide=False,
             )
         )
         parts.append(
             Part(
-                scaled(band(0.2045, 0.25, 0.3, a - 0.6, a + 0.6, 0.003, steps=8), (1, sy, 1)),
+                scaled(band(0.2045, 0.25, 0.3, a - 0.6, a + 0.6, 0.003, steps=8), (sx, sy, 1)),
                 mix(c, BLACK, 0.3),
                 collide=False,
             )
