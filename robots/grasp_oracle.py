@@ -281,7 +281,7 @@ def _grasp_at(P: Array, a: Array, b: Array, p: Array, d: Array, z_floor: float,
     angles: list[float] = []
     for side in (-1.0, 1.0):
         outward = side * ab  # distance towards this side's pad
-        near = outward > outward.max() - 0.0015
+        near = outward > outward.max() - CONTACT_TOLERANCE
         skew += abs(float(bb[near].mean()))
         heights.append(float(zb[near].mean()))
         angles.append(_contact_angle(outward, nb @ (side * d), nb[:, 2]))
