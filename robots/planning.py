@@ -35,6 +35,12 @@ from scenes.transforms import check_transform, describe_pose, rotation_angle
 Array = NDArray[np.float64]
 
 ou.setLogLevel(ou.LOG_WARN)
+PLANNER_SEED = 20240917
+"""Seed of OMPL's generator of per-sampler seeds, set on import (before OMPL makes any
+generator): the same calls plan the same paths in every run (unseeded, OMPL seeds from the
+clock: a pick test failed in one clean-clone run of the suite and passed in two others).
+RRTConnect's time limit can still cut a search short on a loaded machine."""
+ou.RNG.setSeed(PLANNER_SEED)
 CHECK_STEP = 0.01
 """Largest joint change [rad] between two collision-checked configurations of a path."""
 

@@ -108,3 +108,34 @@ def test_cartesian_line_into_the_box_names_the_collision(world, kin) -> None:
     q0 = kin.ik(T_top, HOME_Q).unwrap()
     with pytest.raises(PlanningError, match="obstacle box"):
         cartesian_path(chk, kin, q0, translation(*centre) @ rot_x(np.pi))
+
+
+_PLAN_AROUND_THE_BOX = """
+import numpy as np, pybullet
+from pybullet_utils.bullet_client import BulletClient
+from robots.assets import combined_urdf_path
+from robots.collision import CollisionChecker
+from robots.kinematics import HOME_Q, ArmKinematics
+from robots.planning import plan_joint_path
+kin = ArmKinematics()
+c = BulletClient(connection_mode=pybullet.DIRECT)
+robot = c.loadURDF(str(combined_urdf_path()), useFixedBase=True)
+shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[0.06, 0.06, 0.06])
+box = c.createMultiBody(0, shape, basePosition=kin.fk(HOME_Q)[:3, 3].tolist())
+chk = CollisionChecker(c, robot, {box: "obstacle box"})
+step = np.array([0.8, 0, 0, 0, 0, 0])
+print(plan_joint_path(chk, kin, HOME_Q - step, HOME_Q + step, time_limit=5.0).round(9).tolist())
+"""
+
+
+def test_the_planner_plans_the_same_path_in_every_process() -> None:
+    """OMPL is seeded on import (``PLANNER_SEED``): two fresh processes planning around the
+    box return the same path (unseeded, OMPL seeds from the clock)."""
+    import subprocess
+    import sys
+
+    paths = [subprocess.run([sys.executable, "-c", _PLAN_AROUND_THE_BOX], check=True,
+                            capture_output=True, text=True).stdout.strip().splitlines()[-1]
+             for _ in range(2)]
+    assert len(eval(paths[0])) >= 3  # went around the box, not straight
+    assert paths[0] == paths[1]
