@@ -99,7 +99,7 @@ FINGER_GAP = 0.025
 CONTACT_TOLERANCE = 0.0015
 """How near [m] the slice's extreme a point must be to count as where a pad touches."""
 FRICTION_SAFETY = 0.5
-"""Fraction of the friction coefficient that the pinched wedge's ``tan(theta)`` may use
+"""Fraction of the friction coefficient that a grasp's ``slope`` (``tan(theta)``) may use
 (a spoon's bowl at 33-35 degrees, with mu 0.8 (tan 0.65-0.70), slipped out)."""
 MAX_ITERATIONS = 4
 """Rounds of (slice at this height -> height for this slice) before giving up on a grasp."""
@@ -216,8 +216,7 @@ def top_down_grasps(model: ObjectModel, T_world_obj: Array, floor_z: float, *,
 
 
 def _grasp_at(P: Array, a: Array, b: Array, p: Array, d: Array, z_floor: float,
-              finger_gap: float, from_top: bool = False,
-              normals: Array | None = None) -> TopDownGrasp | None:
+              finger_gap: float, from_top: bool, normals: Array) -> TopDownGrasp | None:
     """The grasp of closing direction ``d`` on the object slice nearest point ``p``, or None;
     ``a``, ``b``: coordinates of the points ``P`` from ``p`` along ``d`` and across it.
     ``from_top``: start with the pads just below the top of the object near ``p`` rather
@@ -275,7 +274,7 @@ def _grasp_at(P: Array, a: Array, b: Array, p: Array, d: Array, z_floor: float,
     if not band.any():
         return None  # the slice lies above the pads: they would close under it
     ab, bb, zb = a[band], b[band], P[band, 2]
-    nb = normals[band] if normals is not None else np.full((len(ab), 3), np.nan)
+    nb = normals[band]
     skew = 0.0
     heights: list[float] = []
     angles: list[float] = []
@@ -284,7 +283,7 @@ def _grasp_at(P: Array, a: Array, b: Array, p: Array, d: Array, z_floor: float,
         near = outward > outward.max() - CONTACT_TOLERANCE
         skew += abs(float(bb[near].mean()))
         heights.append(float(zb[near].mean()))
-        angles.append(_contact_angle(outward, nb @ (side * d), nb[:, 2]))
+        angles.append(_contact_angle(nb[near] @ (side * d), nb[near, 2]))
     skew += abs(heights[0] - heights[1])  # contacts at different heights: a twisting couple
     # an up-facing contact pushes the object down, unless the other one is an undercut
     # facing down as much (a tilted wall); a vertical wall opposite does not help
@@ -300,19 +299,17 @@ def _grasp_at(P: Array, a: Array, b: Array, p: Array, d: Array, z_floor: float,
                         slope=slope)
 
 
-def _contact_angle(outward: Array, n_out: Array, n_z: Array) -> float:
+def _contact_angle(n_out: Array, n_z: Array) -> float:
     """The angle [rad] above the horizontal that the surface one pad presses faces
     (negative: an undercut, facing down).
 
-    ``outward``: the pinched points' distances [m] towards the pad, ``n_out`` / ``n_z``
-    their normals' components towards the pad and up. The pad presses the surface within
-    :data:`CONTACT_TOLERANCE` of the slice's extreme that faces it (a normal within 60
-    degrees of the pad's; not a flat top beside the extreme, nor the rim of a dome's
-    undercut below the pad's edge): a wall on the pad's face, or the up-facing flank of a
-    slice widest below the pad's lower edge."""
-    near = outward > outward.max() - CONTACT_TOLERANCE
+    ``n_out`` / ``n_z``: the components towards the pad and up of the normals (NaN where
+    undefined) of the points within :data:`CONTACT_TOLERANCE` of the slice's extreme. The
+    pad presses those that face it (a normal within 60 degrees of the pad's; not a flat top
+    beside the extreme, nor the rim of a dome's undercut below the pad's edge): a wall on
+    the pad's face, or the up-facing flank of a slice widest below the pad's lower edge."""
     with np.errstate(invalid="ignore"):
-        pressed = near & (n_out > 0.5)
+        pressed = n_out > 0.5
     if not pressed.any():
         return 0.0
     return math.atan2(float(n_z[pressed].mean()), float(n_out[pressed].mean()))

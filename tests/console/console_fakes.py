@@ -38,7 +38,6 @@ def fake_scene(seed: int = 0) -> Scene:
                       ("mug", 0.09, (0.42, 0.10, 0.06))], seed=seed)
 
 
-
 class FakeWorld:
     """The console's world interface without physics."""
 
@@ -90,7 +89,7 @@ class FakeWorld:
                        stop: threading.Event | None = None) -> PickOutcome:
         if self.refuse:
             return PickOutcome(None, False, False, "P", "refused: unreachable grasp pose",
-                            refused=True)
+                               refused=True)
         for k in range(self.steps):
             if self.gate is not None:
                 self.gate.wait(10.0)

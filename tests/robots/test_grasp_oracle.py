@@ -77,33 +77,33 @@ def test_candidates_come_cheapest_first_and_fit_the_stroke() -> None:
         assert np.allclose(g.T_world_tcp[:3, 2], [0, 0, -1])
 
 
-def frustum(name: str, r_bottom: float, r_top: float, height: float,
-            friction: float = 0.4) -> ObjectModel:
-    """A hand-built truncated cone [m] standing on the floor plane z = 0 of its frame, its
-    flank facing up at atan((r_bottom - r_top) / height) above the horizontal."""
-    t = np.linspace(0.0, 2.0 * np.pi, 48, endpoint=False)
-    ring = np.c_[np.cos(t), np.sin(t)]
-    pts = np.vstack([np.c_[r_bottom * ring, np.zeros(48)], np.c_[r_top * ring, np.full(48, height)]])
-    mesh = trimesh.convex.convex_hull(pts)
+def hand_built(name: str, points: np.ndarray, friction: float = 0.4) -> ObjectModel:
+    """The convex hull of ``points`` [m] as a one-piece 100 g model, centred on its centre
+    of mass."""
+    mesh = trimesh.convex.convex_hull(points)
     mesh.apply_translation(-mesh.center_mass)
-    colour = get_class("bowl").colours[0]
-    return ObjectModel(name, colour, float(max(2 * r_bottom, 2 * r_top, height)), mesh,
+    return ObjectModel(name, get_class("bowl").colours[0], float(max(mesh.extents)), mesh,
                        np.zeros((len(mesh.faces), 3), np.uint8), (np.asarray(mesh.vertices),),
                        0.1, friction)
 
 
-def prism(name: str, flank_deg: float, friction: float = 0.4) -> ObjectModel:
-    """A hand-built 100 mm long bar [m] (along y), 40 mm wide at its foot and 20 mm tall,
-    with a vertical side at -x and, at +x, a flank facing ``flank_deg`` above the horizontal
+def frustum(name: str, r_bottom: float, r_top: float, height: float) -> ObjectModel:
+    """A truncated cone [m] whose flank faces up at atan((r_bottom - r_top) / height)
+    above the horizontal."""
+    t = np.linspace(0.0, 2.0 * np.pi, 48, endpoint=False)
+    ring = np.c_[np.cos(t), np.sin(t)]
+    return hand_built(name, np.vstack([np.c_[r_bottom * ring, np.zeros(48)],
+                                       np.c_[r_top * ring, np.full(48, height)]]))
+
+
+def prism(name: str, flank_deg: float) -> ObjectModel:
+    """A 100 mm long bar [m] (along y), 40 mm wide at its foot and 20 mm tall, with a
+    vertical side at -x and, at +x, a flank facing ``flank_deg`` above the horizontal
     (0: a box)."""
     top = 0.02 - 0.02 * np.tan(np.radians(flank_deg))
     xz = np.array([(-0.02, 0.0), (0.02, 0.0), (top, 0.02), (-0.02, 0.02)])
-    pts = np.vstack([np.c_[xz[:, 0], np.full(4, y), xz[:, 1]] for y in (-0.05, 0.05)])
-    mesh = trimesh.convex.convex_hull(pts)
-    mesh.apply_translation(-mesh.center_mass)
-    colour = get_class("bowl").colours[0]
-    return ObjectModel(name, colour, 0.1, mesh, np.zeros((len(mesh.faces), 3), np.uint8),
-                       (np.asarray(mesh.vertices),), 0.1, friction)
+    return hand_built(name, np.vstack([np.c_[xz[:, 0], np.full(4, y), xz[:, 1]]
+                                       for y in (-0.05, 0.05)]))
 
 
 def standing(model: ObjectModel) -> np.ndarray:

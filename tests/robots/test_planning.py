@@ -131,11 +131,12 @@ print(plan_joint_path(chk, kin, HOME_Q - step, HOME_Q + step, time_limit=5.0).ro
 def test_the_planner_plans_the_same_path_in_every_process() -> None:
     """OMPL is seeded on import (``PLANNER_SEED``): two fresh processes planning around the
     box return the same path (unseeded, OMPL seeds from the clock)."""
+    import json
     import subprocess
     import sys
 
     paths = [subprocess.run([sys.executable, "-c", _PLAN_AROUND_THE_BOX], check=True,
                             capture_output=True, text=True).stdout.strip().splitlines()[-1]
              for _ in range(2)]
-    assert len(eval(paths[0])) >= 3  # went around the box, not straight
+    assert len(json.loads(paths[0])) >= 3  # went around the box, not straight
     assert paths[0] == paths[1]
