@@ -49,10 +49,12 @@ from scenes.workcell import Bin
 Array = NDArray[np.float64]
 
 
-SOLVER_ITERATIONS = 150
+SOLVER_ITERATIONS = 300
 """PyBullet solver iterations per substep (default 50). With 50, a 20 N pinch of a light
-object (a 8 g pen) sank 3.4 mm into it and squeezed it out; with 150, under 0.7 mm, for
-about 20 % more wall time."""
+object (a 8 g pen) sank 3.4 mm into it and squeezed it out; with 150, under 0.7 mm, but a
+7 g, 19 mm die pinched face to face still turned between the pads during the lift in 2 of
+20 benchmark seeds (the contact impulses had not converged); with 300, 20 of 20 held
+(``freegrasp bench pick --classes dice``), wall/sim 0.55 instead of 0.36."""
 IN_BIN_HEIGHT = 0.15
 """Highest an object's centre may be above a bin's floor [m] to count as in the bin."""
 
