@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 from collections import Counter
 from collections.abc import Sequence
@@ -124,9 +125,32 @@ def _run_star(args: tuple[str, int, str]) -> dict[str, Any]:
     return run_one(*args)
 
 
+class _InProcess:
+    """The executor interface, run in this process (one worker: no pickling, plain tracebacks)."""
+
+    def __enter__(self) -> _InProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def map(self, fn: Any, jobs: Sequence[Any]) -> Any:
+        return map(fn, jobs)
+
+
+def _report_progress(done: int, total: int, record: dict[str, Any], t0: float) -> None:
+    """One stderr line per finished episode: count, episode, result, elapsed wall time."""
+    result = "ok" if record["success"] else f"FAIL {record['failure']}"
+    print(f"[{done}/{total}] {record['class']} seed {record['seed']}: {result} "
+          f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
+
+
 def bench_pick(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None = None,
-               orientation: str = "random", workers: int | None = None) -> dict[str, Any]:
-    """Run the benchmark; returns per-class figures and totals (see the module docstring)."""
+               orientation: str = "random", workers: int | None = None,
+               progress: bool = False) -> dict[str, Any]:
+    """Run the benchmark; returns per-class figures and totals (see the module docstring).
+
+    ``progress`` prints a line per finished episode on stderr (the full run takes an hour)."""
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
     names = list(classes) if classes else list(class_names())
     for n in names:
@@ -134,11 +158,12 @@ def bench_pick(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None = 
     jobs = [(n, s, orientation) for n in names for s in seed_list]
     n_workers = workers if workers is not None else min(len(jobs), os.cpu_count() or 1)
     t0 = time.perf_counter()
-    if n_workers <= 1:
-        records = [_run_star(j) for j in jobs]
-    else:
-        with ProcessPoolExecutor(n_workers) as pool:
-            records = list(pool.map(_run_star, jobs, chunksize=1))
+    records: list[dict[str, Any]] = []
+    with ProcessPoolExecutor(n_workers) if n_workers > 1 else _InProcess() as pool:
+        for record in pool.map(_run_star, jobs):
+            records.append(record)
+            if progress:
+                _report_progress(len(records), len(jobs), record, t0)
     per_class: dict[str, dict[str, Any]] = {}
     for n in names:
         rs = [r for r in records if r["class"] == n]
@@ -175,9 +200,10 @@ def bench_pick(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None = 
 
 
 def main_bench_pick(seeds: int = 20, classes: Sequence[str] | None = None,
-                    orientation: str = "random", workers: int | None = None) -> dict[str, Any]:
+                    orientation: str = "random", workers: int | None = None,
+                    progress: bool = True) -> dict[str, Any]:
     """Print a per-class table, then one JSON line of the figures; returns the figures."""
-    r = bench_pick(seeds, classes, orientation, workers)
+    r = bench_pick(seeds, classes, orientation, workers, progress)
     print(f"pick-and-place, {r['seeds']} seeds per class, orientation {r['orientation']}, "
           f"{r['workers']} workers")
     print(f"{'class':<18} {'success':>8} {'fail P/M':>9} {'sim s':>7} {'wall/sim':>9}")

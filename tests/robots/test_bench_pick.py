@@ -15,8 +15,10 @@ from robots.gripper_geometry import pad_reach
 
 def test_main_bench_pick_ends_with_one_json_line(capsys: pytest.CaptureFixture[str]) -> None:
     r = main_bench_pick(seeds=1, classes=["rubik's cube"], workers=1)
-    lines = capsys.readouterr().out.strip().splitlines()
+    captured = capsys.readouterr()
+    lines = captured.out.strip().splitlines()
     assert "rubik's cube" in lines[2]
+    assert captured.err.startswith("[1/1] rubik's cube seed 0: ok (")  # progress, on stderr
     summary = json.loads(lines[-1])
     for key in ("success_rate", "min_class_success", "class_success", "wall_per_sim",
                 "sim_s_per_cycle", "faster_than_real_time", "classes_below_target"):
