@@ -56,6 +56,9 @@ log = logging.getLogger("freegrasp.console")
 
 MAX_STEPS = 8
 """Step limit of ``run_to_target``."""
+CLOSE_WARM_UP_WAIT = 2.0
+"""How long :meth:`Controller.close` waits for a backend warm-up still running [s]."""
+
 @dataclass
 class _Episode:
     number: int
@@ -124,6 +127,7 @@ class Controller:
         self._warm_thread: threading.Thread | None = None
         self._obs_ready = threading.Event()
         self._imports_done = threading.Event()
+        self._closed = threading.Event()
         self._last_stream = 0.0
         self._last_progress = 0.0
         self._pace: tuple[float, float] | None = None
@@ -247,6 +251,8 @@ class Controller:
                     p.propose(self.obs, "the object")
                 except FreeGraspError:  # e.g. a backend that needs a target: fine here
                     log.debug("warm-up step failed", exc_info=True)
+            if self._closed.is_set():  # closed while warming up: nobody to tell
+                return
             with self._state_lock:
                 self.pipeline = p
             self.timeline.append(("backends_ready", time.perf_counter()))
@@ -765,11 +771,17 @@ class Controller:
         return p
 
     def close(self) -> None:
-        """Stop motion, wait for the worker and disconnect the simulation."""
+        """Stop motion, wait for the worker and disconnect the simulation.
+
+        A backend warm-up still running is not waited for beyond
+        :data:`CLOSE_WARM_UP_WAIT`: loading a model can't be interrupted and touches neither
+        the world nor the views once closed (its daemon thread ends with the process), so
+        Ctrl+C during a slow start-up stops the console at once."""
+        self._closed.set()
         self._stop.set()
         self._obs_ready.set()
         self.wait(30.0)
-        self.wait_backends(30.0)
+        self.wait_backends(CLOSE_WARM_UP_WAIT)
         if self.world is not None:
             _safe(self.world.close)
             self.world = None
