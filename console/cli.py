@@ -297,6 +297,16 @@ def _cmd_robot_urdf(a: argparse.Namespace) -> None:
     print(f"wrote {write_combined_urdf(a.out)}")
 
 
+def _stop_on_interrupt_and_terminate() -> None:
+    """Ctrl+C (SIGINT) and SIGTERM stop the console cleanly (KeyboardInterrupt: motion
+    stopped, simulation closed, exit status 130), also where the console was started in the
+    background by a shell, which starts it with SIGINT ignored."""
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.default_int_handler)
+
+
 def _cmd_console(a: argparse.Namespace) -> None:
     import logging
     import time
@@ -307,6 +317,7 @@ def _cmd_console(a: argparse.Namespace) -> None:
     from pipeline.backends import BackendChoice
 
     t0 = time.perf_counter()
+    _stop_on_interrupt_and_terminate()
     check_host(a.host, a.allow_remote)
     if a.row is not None and a.dataset is None:
         raise FreeGraspError("--row needs --dataset DIR")

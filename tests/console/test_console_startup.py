@@ -1,5 +1,6 @@
 """``freegrasp console`` from the command line: URL printed, ready within 20 s, loopback
-only unless asked, clean Ctrl+C; ``freegrasp bench console`` meets its targets."""
+only unless asked, a clean stop on Ctrl+C or SIGTERM (also when started as a background
+job); ``freegrasp bench console`` meets its targets."""
 
 from __future__ import annotations
 
@@ -19,11 +20,20 @@ from console.app import free_port
 EXE = str(Path(sys.executable).with_name("freegrasp"))
 
 
-def test_console_starts_serves_and_stops_on_ctrl_c(tmp_path: Path) -> None:
+def _as_a_background_job() -> None:
+    """What a shell does to ``cmd &`` without job control: SIGINT ignored, inherited."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM], ids=["ctrl_c", "term"])
+def test_console_starts_serves_and_stops_on_ctrl_c_or_term(tmp_path: Path, stop_signal: int) -> None:
     port = free_port()
     t0 = time.perf_counter()
+    # faulthandler: a console that does not stop is aborted and dumps every thread's stack
+    env = {**os.environ, "PYTHONFAULTHANDLER": "1"}
     proc = subprocess.Popen([EXE, "console", "--port", str(port), "--session", str(tmp_path / "s")],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+                            preexec_fn=_as_a_background_job)
     lines: list[str] = []
     ready = None
     try:
@@ -43,12 +53,14 @@ def test_console_starts_serves_and_stops_on_ctrl_c(tmp_path: Path) -> None:
             assert r.status == 200
         assert (tmp_path / "s" / "session.json").exists()
     finally:
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(stop_signal)
         try:
             proc.wait(30)
         except subprocess.TimeoutExpired:
-            proc.kill()
-            raise
+            proc.send_signal(signal.SIGABRT)
+            rest, _ = proc.communicate(timeout=30)
+            pytest.fail(f"the console did not stop within 30 s of {stop_signal!r}; its output after "
+                        f"'ready', with the stacks at the abort:\n{rest[-20000:]}")
     assert proc.returncode in (0, 130), proc.returncode
     print(f"console ready after {ready:.1f} s")
 
