@@ -59,6 +59,7 @@ MAX_STEPS = 8
 CLOSE_WARM_UP_WAIT = 2.0
 """How long :meth:`Controller.close` waits for a backend warm-up still running [s]."""
 
+
 @dataclass
 class _Episode:
     number: int

@@ -27,6 +27,7 @@ import time
 from collections import Counter
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from typing import Any
 
 import numpy as np
@@ -125,19 +126,6 @@ def _run_star(args: tuple[str, int, str]) -> dict[str, Any]:
     return run_one(*args)
 
 
-class _InProcess:
-    """The executor interface, run in this process (one worker: no pickling, plain tracebacks)."""
-
-    def __enter__(self) -> _InProcess:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        return None
-
-    def map(self, fn: Any, jobs: Sequence[Any]) -> Any:
-        return map(fn, jobs)
-
-
 def _report_progress(done: int, total: int, record: dict[str, Any], t0: float) -> None:
     """One stderr line per finished episode: count, episode, result, elapsed wall time."""
     result = "ok" if record["success"] else f"FAIL {record['failure']}"
@@ -159,8 +147,9 @@ def bench_pick(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None = 
     n_workers = workers if workers is not None else min(len(jobs), os.cpu_count() or 1)
     t0 = time.perf_counter()
     records: list[dict[str, Any]] = []
-    with ProcessPoolExecutor(n_workers) if n_workers > 1 else _InProcess() as pool:
-        for record in pool.map(_run_star, jobs):
+    # one worker runs in this process: no pickling, plain tracebacks
+    with ProcessPoolExecutor(n_workers) if n_workers > 1 else nullcontext() as pool:
+        for record in (pool.map if pool else map)(_run_star, jobs):
             records.append(record)
             if progress:
                 _report_progress(len(records), len(jobs), record, t0)

@@ -7,35 +7,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from console_fakes import FakeWorlds, fake_pipeline
+from console_fakes import FakeWorlds, Recorder, fake_pipeline
 
 from console.controller import Controller
 from console.session import SessionRecorder
-
-
-class Recorder:
-    """A ConsoleView that keeps what it was told."""
-
-    def __init__(self) -> None:
-        self.changes: list[frozenset[str]] = []
-        self.notes: list[tuple[str, str, str]] = []
-        self.joint_states: list[Any] = []
-        self.progress_lines: list[str | None] = []
-
-    def update(self, state: Any, changed: frozenset[str]) -> None:
-        self.changes.append(changed)
-
-    def joint_state(self, js: Any, objects: dict) -> None:
-        self.joint_states.append(js)
-
-    def notify(self, level: str, title: str, body: str) -> None:
-        self.notes.append((level, title, body))
-
-    def progress(self, text: str | None) -> None:
-        self.progress_lines.append(text)
-
-    def titles(self, level: str | None = None) -> list[str]:
-        return [t for lv, t, _ in self.notes if level is None or lv == level]
 
 
 @pytest.fixture

@@ -7,8 +7,10 @@ import threading
 import time
 
 import pytest
+from console_fakes import FakeWorlds, Recorder, fake_pipeline
 
-from console.session import read_steps
+from console.controller import CLOSE_WARM_UP_WAIT, Controller
+from console.session import SessionRecorder, read_steps
 from console.state import Annotation, ConsoleError
 
 
@@ -180,20 +182,13 @@ def test_new_scene_reset_and_annotation(make_controller) -> None:
 
 
 def test_close_does_not_wait_for_a_slow_backend_warm_up(tmp_path) -> None:
-    from console_fakes import FakeWorlds, fake_pipeline
-
-    from console.controller import CLOSE_WARM_UP_WAIT, Controller
-    from console.session import SessionRecorder
-
     release = threading.Event()
     p = fake_pipeline()
     p.localizer.warm_up = lambda: release.wait(60)  # a model that takes a minute to load
     ctl = Controller(recorder=SessionRecorder(tmp_path / "s"), speed=0.0, pipeline=p,
                      worlds=FakeWorlds())
-    notes: list[str] = []
-    ctl.add_view(type("V", (), {"update": lambda *a: None, "joint_state": lambda *a: None,
-                                "progress": lambda *a: None,
-                                "notify": lambda self, lv, title, body: notes.append(title)})())
+    rec = Recorder()
+    ctl.add_view(rec)
     assert ctl.start(seed=0) and ctl.wait(60) and ctl.obs is not None
     assert not ctl.wait_backends(0.1)  # still warming up
     t0 = time.perf_counter()
@@ -202,4 +197,4 @@ def test_close_does_not_wait_for_a_slow_backend_warm_up(tmp_path) -> None:
     assert ctl.world is None
     release.set()  # the warm-up ends after the close: it leaves the closed console alone
     assert ctl.wait_backends(30)
-    assert ctl.pipeline is None and "Backends ready" not in notes
+    assert ctl.pipeline is None and "Backends ready" not in rec.titles()

@@ -26,7 +26,8 @@ def _as_a_background_job() -> None:
 
 
 @pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM], ids=["ctrl_c", "term"])
-def test_console_starts_serves_and_stops_on_ctrl_c_or_term(tmp_path: Path, stop_signal: int) -> None:
+def test_console_starts_serves_and_stops_on_ctrl_c_or_term(tmp_path: Path,
+                                                           stop_signal: int) -> None:
     port = free_port()
     t0 = time.perf_counter()
     # faulthandler: a console that does not stop is aborted and dumps every thread's stack
@@ -59,8 +60,8 @@ def test_console_starts_serves_and_stops_on_ctrl_c_or_term(tmp_path: Path, stop_
         except subprocess.TimeoutExpired:
             proc.send_signal(signal.SIGABRT)
             rest, _ = proc.communicate(timeout=30)
-            pytest.fail(f"the console did not stop within 30 s of {stop_signal!r}; its output after "
-                        f"'ready', with the stacks at the abort:\n{rest[-20000:]}")
+            pytest.fail(f"the console did not stop within 30 s of {stop_signal!r}; its output "
+                        f"after 'ready', with the stacks at the abort:\n{rest[-20000:]}")
     assert proc.returncode in (0, 130), proc.returncode
     print(f"console ready after {ready:.1f} s")
 
