@@ -16,14 +16,14 @@ from pathlib import Path
 from typing import Any
 
 from scenes.camera import Camera
+from scenes.catalog import get_class
 from scenes.errors import DatasetError
 from scenes.generate import ObjectSpec, Pose, Scene
 from scenes.ground_truth import support_graph
 from scenes.metagraspnet import atomic_write_json, write_view
 from scenes.physics import Contact
+from scenes.scene_schema import SCENE_JSON_VERSION, SceneDocument, validate_scene_json
 from scenes.views import SceneView
-
-SCENE_JSON_VERSION = 1
 
 
 def scene_to_json(scene: Scene) -> dict[str, Any]:
@@ -45,18 +45,19 @@ def scene_to_json(scene: Scene) -> dict[str, Any]:
     }
 
 
-def scene_from_json(d: dict[str, Any], source: str = "scene.json") -> Scene:
-    try:
-        objects = tuple(ObjectSpec(int(o["id"]), o["class_name"], o["colour"], float(o["size_m"]))
-                        for o in d["objects"])
-        poses = {int(o["id"]): Pose(tuple(o["position_m"]), tuple(o["quaternion_wxyz"]))
-                 for o in d["objects"]}
-        contacts = tuple(Contact(int(c["upper"]), int(c["lower"]), float(c["normal_z"]),
-                                 float(c["force_n"])) for c in d.get("contacts", []))
-        return Scene(int(d["seed"]), objects, poses, contacts, int(d.get("attempts", 1)),
-                     float(d.get("settle_time_s", 0.0)))
-    except (KeyError, TypeError, ValueError) as err:
-        raise DatasetError(f"{source}: not a FreeGrasp scene description ({err!r})") from err
+def scene_from_json(d: Any, source: str = "scene.json") -> Scene:
+    """The Scene described by a parsed ``scene.json``, checked first
+    (:func:`scenes.scene_schema.validate_scene_json`: a :class:`DatasetError` names the
+    file, the object and the field that is wrong)."""
+    return scene_from_document(validate_scene_json(d, source))
+
+
+def scene_from_document(doc: SceneDocument) -> Scene:
+    objects = tuple(ObjectSpec(o.id, get_class(o.class_name).name, o.colour, o.size_m)
+                    for o in doc.objects)
+    poses = {o.id: Pose(o.position_m, o.unit_quaternion) for o in doc.objects}
+    contacts = tuple(Contact(c.upper, c.lower, c.normal_z, c.force_n) for c in doc.contacts)
+    return Scene(doc.seed, objects, poses, contacts, doc.attempts, doc.settle_time_s)
 
 
 def write_scene_folder(root: Path, scene_id: int, scene: Scene, views: list[SceneView],
@@ -93,17 +94,18 @@ def read_scene_json(folder: Path) -> dict[str, Any]:
     if not path.exists():
         raise DatasetError(f"{path}: file is missing; the scene folder is incomplete")
     try:
-        return json.loads(path.read_text())
-    except ValueError as err:
-        raise DatasetError(f"{path}: not valid JSON ({err})") from err
+        return json.loads(path.read_bytes())
+    except ValueError as err:  # JSONDecodeError and UnicodeDecodeError
+        raise DatasetError(f"{path}: not valid JSON ({err}); regenerate the scene") from err
+    except OSError as err:
+        raise DatasetError(f"{path}: cannot be read ({err.strerror})") from err
 
 
 def load_scene(folder: Path) -> tuple[Scene, list[Camera]]:
     """The Scene (for rebuilding in simulation) and view cameras stored in ``folder``."""
-    d = read_scene_json(folder)
-    scene = scene_from_json(d, str(Path(folder) / "scene.json"))
-    cams = [Camera.from_json(v["camera"]) for v in d.get("views", [])]
-    return scene, cams
+    doc = validate_scene_json(read_scene_json(folder), str(Path(folder) / "scene.json"))
+    cams = [Camera.from_json(v.camera.model_dump()) for v in doc.views]
+    return scene_from_document(doc), cams
 
 
 def load_view(folder: Path, index: int = 0) -> SceneView:
@@ -114,13 +116,16 @@ def load_view(folder: Path, index: int = 0) -> SceneView:
     from scenes.metagraspnet import read_view
 
     folder = Path(folder)
-    d = read_scene_json(folder)
-    scene = scene_from_json(d, str(folder / "scene.json"))
+    doc = validate_scene_json(read_scene_json(folder), str(folder / "scene.json"))
+    scene = scene_from_document(doc)
     v = read_view(folder, index)
-    stored = [sv for sv in d.get("views", []) if int(sv["index"]) == index]
+    stored = [sv for sv in doc.views if sv.index == index]
     if not stored or v.amodal is None or v.rgb is None or v.camera is None:
         raise DatasetError(f"{folder}: viewpoint {index} lacks what a FreeGrasp scene stores "
                            "(scene.json view entry, amodal masks, rgb, camera)")
-    fractions = np.asarray(stored[0]["occlusion_fractions"], dtype=float)
+    fractions = np.asarray(stored[0].occlusion_fractions, dtype=float)
+    if fractions.shape != (len(v.object_ids),) * 2:
+        raise DatasetError(f"{folder / 'scene.json'}: views[{index}] has fractions over "
+                           f"{fractions.shape[0]} objects, {index}.npz over {len(v.object_ids)}")
     return SceneView(scene, v.camera, v.rgb, v.depth, v.instances, v.amodal, v.object_ids,
                      fractions, {})
