@@ -3,8 +3,11 @@ category (Easy / Medium / Hard x without / with ambiguity), mean +- std over the
 instruction splits, plus localization AP / AR / F1.
 
 Each row is one (scene, target, instruction): localize, mark, reason and segment on the
-stored view; the prediction is the instance under the chosen mark's point (RSR) and the
-mask (SSR, IoU >= 0.5), both judged against the row's acceptable first picks.
+stored view (``scenes/scene{S}/``: RGB-D and camera); the prediction is the instance under
+the chosen mark's point (RSR) and the mask (SSR, IoU >= 0.5), both judged against the
+row's acceptable first picks in the dataset's own masks (``npz_file/{S}.npz``, as the
+published FreeGraspData is judged). Before any row runs, every row's target and first
+picks are checked to be objects of its scene.
 """
 
 from __future__ import annotations
@@ -92,35 +95,44 @@ def evaluate_dataset(root: Path, localizer: str = "oracle", reasoner: str = "geo
     if not (Path(root) / "scenes").exists():
         raise DatasetError(f"{root}: no scenes/ folder; static evaluation needs our scene "
                            "folders (depth, camera). The published FreeGraspData has no depth.")
+    if limit is not None and limit < 1:
+        raise DatasetError(f"limit must be >= 1 row, got {limit}")
     loc, rea, seg = make("localizer", localizer), make("reasoner", reasoner), make("segmenter", segmenter)
-    rows = list(ds)
-    if limit is not None and limit < len(rows):
-        idx = np.linspace(0, len(rows) - 1, limit).round().astype(int)
-        rows = [rows[i] for i in sorted(set(idx.tolist()))]
+    chosen = list(range(len(ds)))
+    if limit is not None and limit < len(ds):
+        chosen = sorted(set(np.linspace(0, len(ds) - 1, limit).round().astype(int).tolist()))
+    ds.check_rows(chosen)
+    rows = [ds[k] for k in chosen]
     report = EvalReport(backends={"localizer": localizer, "reasoner": reasoner, "segmenter": segmenter})
-    cache: dict[int, tuple[Observation, object, object, dict]] = {}
+    cache: dict[int, tuple[Observation, np.ndarray, list, np.ndarray, dict]] = {}
     loc_scores = []
     for k, row in enumerate(rows):
         t0 = time.perf_counter()
         if row.scene_id not in cache:
-            view = load_view(Path(root) / "scenes" / f"scene{row.scene_id}")
+            folder = Path(root) / "scenes" / f"scene{row.scene_id}"
+            view = load_view(folder)
+            instances = ds.masks(row.scene_id).instances
+            if instances.shape != view.instances.shape:
+                raise DatasetError(f"{root}/npz_file/{row.scene_id}.npz: instance map "
+                                   f"{instances.shape} does not match {folder}'s view "
+                                   f"{view.instances.shape}")
             obs = Observation.from_view(view)
             marks = loc.locate(obs)
             marked = draw_marks(obs.rgb, marks)
             regions = watershed_regions(obs, marks) if marks else {}
-            cache = {row.scene_id: (obs, marks, marked, regions)}
-            loc_scores.append(localization_score([m.uv for m in marks], view.instances))
-        obs, marks, marked, regions = cache[row.scene_id]
+            cache = {row.scene_id: (obs, instances, marks, marked, regions)}
+            loc_scores.append(localization_score([m.uv for m in marks], instances))
+        obs, instances, marks, marked, regions = cache[row.scene_id]
         ctx = ReasonContext(extra={"regions": regions, "target_instance": row.target_instance})
         decision = rea.decide(obs, marked, marks, row.annotation, ctx)
         predicted, ssr = None, False
-        truth = obs.truth
-        assert truth is not None
         if decision.ok:
             m = next(m for m in marks if m.id == decision.mark_id)
-            predicted = int(truth.instances[int(round(m.uv[1])), int(round(m.uv[0]))]) or None
+            h, w = instances.shape
+            u, v = int(np.clip(round(m.uv[0]), 0, w - 1)), int(np.clip(round(m.uv[1]), 0, h - 1))
+            predicted = int(instances[v, u]) or None
             mask = seg.segment(obs, decision, marks)
-            ssr = segmentation_success(mask.mask, truth.instances, row.first_pick_instances)
+            ssr = segmentation_success(mask.mask, instances, row.first_pick_instances)
         report.rows.append(RowResult(row.scene_id, row.target, row.split, row.category, predicted,
                                      reasoning_success(predicted, row.first_pick_instances), ssr,
                                      decision.status, time.perf_counter() - t0))

@@ -39,6 +39,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from robots.errors import AssetError
+from scenes.files import atomic_write_text
 
 ROBOT_NAME = "ur5e_robotiq_2f_85"
 
@@ -348,16 +349,7 @@ def combined_urdf_string() -> str:
 def write_combined_urdf(path: str | os.PathLike[str]) -> Path:
     """Write the combined URDF to ``path`` (atomically) and return it as a :class:`Path`."""
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    text = combined_urdf_string()
-    fd, tmp = tempfile.mkstemp(prefix=out.name + ".", suffix=".tmp", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_text(out, combined_urdf_string())
     return out
 
 

@@ -164,13 +164,24 @@ def build_dataset(out: Path, n_scenarios: int, seed: int = 0, workers: int = 1,
                   progress: Callable[[str], None] | None = None) -> BuildReport:
     """Build a FreeGraspData-style dataset of ``n_scenarios`` scenarios into ``out``."""
     out = Path(out)
+    if seed < 0:
+        raise DatasetError(f"the build seed must be >= 0, got {seed}")
+    if workers < 1:
+        raise DatasetError(f"workers must be >= 1, got {workers}")
     config = config or GenerationConfig()
     want = quotas(n_scenarios)
     got: dict[tuple[str, bool], list[tuple[int, dict[str, Any]]]] = {c: [] for c in CATEGORIES}
     meta = {"seed": seed, "scenarios": n_scenarios, "config": config.__dict__}
     meta_path = out / "dataset.json"
     if meta_path.exists():
-        old = json.loads(meta_path.read_text())
+        try:
+            old = json.loads(meta_path.read_bytes())
+        except ValueError as err:
+            raise DatasetError(f"{meta_path}: not valid JSON ({err}); this folder holds a "
+                               "damaged build: remove it or use another --out") from err
+        if not isinstance(old, dict):
+            raise DatasetError(f"{meta_path}: not a FreeGrasp build description; remove it or "
+                               "use another --out")
         if old.get("seed") != seed or old.get("config") != meta["config"]:
             raise DatasetError(f"{out}: holds a build with seed {old.get('seed')} and config "
                                f"{old.get('config')}; use another --out or the same settings")

@@ -33,6 +33,10 @@ PARQUET_NAME = "freegraspdata.parquet"
 DIFFICULTIES = ("Easy", "Medium", "Hard")
 
 
+class RowOutOfRange(DatasetError, IndexError):
+    """A row index past the end of a dataset; the message gives the valid range."""
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One evaluation row. Ids here are 0-based as in the parquet; ``target_instance`` and
@@ -101,11 +105,15 @@ def read_parquet(path: Path) -> list[Scenario]:
             if isinstance(img, dict):
                 img = img.get("bytes")
             gt = str(cols["groundTruthObjIds"][k]).strip()
+            annotation = cols["annotation"][k]
+            if not isinstance(annotation, str) or not annotation.strip():
+                raise ValueError(f"annotation (the instruction) is {annotation!r}; every row "
+                                 "needs one")
             rows.append(Scenario(
                 image_png=bytes(img or b""),
                 scene_id=int(cols["sceneId"][k]),
                 target=int(cols["queryObjId"][k]),
-                annotation=str(cols["annotation"][k]),
+                annotation=annotation,
                 ground_truth=tuple(int(float(x)) for x in gt.replace(" ", "").split(",") if x),
                 difficulty=str(cols["difficulty"][k]),
                 ambiguous=_as_bool(cols["ambiguious"][k]),
@@ -113,7 +121,12 @@ def read_parquet(path: Path) -> list[Scenario]:
             ))
         except (TypeError, ValueError) as err:
             raise DatasetError(f"{path}: row {k} is malformed ({err})") from err
-        if rows[-1].difficulty not in DIFFICULTIES:
+        r = rows[-1]
+        if r.target < 0 or any(i < 0 for i in r.ground_truth) or not r.ground_truth:
+            raise DatasetError(f"{path}: row {k} has queryObjId {r.target} and "
+                               f"groundTruthObjIds {cols['groundTruthObjIds'][k]!r}; both are "
+                               "0-based object ids, at least one first pick")
+        if r.difficulty not in DIFFICULTIES:
             raise DatasetError(f"{path}: row {k} has difficulty {rows[-1].difficulty!r}; "
                                f"expected one of {DIFFICULTIES}")
     return rows
@@ -149,6 +162,9 @@ class FreeGraspDataset:
             raise DatasetError(f"{self.root}: dataset folder does not exist")
         self.parquet_paths = self._find_parquets()
         self.rows: list[Scenario] = [r for p in self.parquet_paths for r in read_parquet(p)]
+        if not self.rows:
+            raise DatasetError(f"{self.root}: {', '.join(p.name for p in self.parquet_paths)} "
+                               "holds no rows; nothing to evaluate or show")
 
     def _find_parquets(self) -> list[Path]:
         own = self.root / PARQUET_NAME
@@ -165,7 +181,8 @@ class FreeGraspDataset:
 
     def __getitem__(self, k: int) -> Scenario:
         if not -len(self.rows) <= k < len(self.rows):
-            raise IndexError(f"row {k} out of range: the dataset has {len(self.rows)} rows")
+            raise RowOutOfRange(f"{self.root}: row {k} out of range; the dataset has "
+                                f"{len(self.rows)} rows (0..{len(self.rows) - 1})")
         return self.rows[k]
 
     def __iter__(self) -> Iterator[Scenario]:
@@ -181,6 +198,33 @@ class FreeGraspDataset:
         return SceneMasks(d["instances_objects"].astype(np.int32), d.get("instances_semantic"),
                           d["occlusion_objects"].astype(bool) if "occlusion_objects" in d else None,
                           d.get("occlusion"))
+
+    def object_ids(self, scene_id: int) -> set[int]:
+        """1-based ids of the objects of scene ``scene_id`` in ``npz_file/``: those of the
+        modal map, and every amodal row (an object may be hidden entirely)."""
+        m = self.masks(scene_id)
+        ids = set(np.unique(m.instances).tolist()) - {0}
+        if m.amodal is not None:
+            ids |= set(range(1, len(m.amodal) + 1))
+        return {int(i) for i in ids}
+
+    def check_rows(self, indices: Sequence[int] | None = None, limit: int = 5) -> None:
+        """Every row's (or the rows ``indices``') target and first picks are objects of its
+        scene (``npz_file/``); else a DatasetError listing the first ``limit`` bad rows."""
+        bad: list[str] = []
+        ids: dict[int, set[int]] = {}
+        for k in range(len(self.rows)) if indices is None else indices:
+            r = self[k]
+            if r.scene_id not in ids:
+                ids[r.scene_id] = self.object_ids(r.scene_id)
+            known = ids[r.scene_id]
+            missing = sorted({r.target_instance, *r.first_pick_instances} - known)
+            if missing:
+                bad.append(f"row {k} (scene {r.scene_id}): objects {[i - 1 for i in missing]} "
+                           f"(0-based) are not in the scene, which has 0..{max(known, default=0) - 1}")
+        if bad:
+            more = f" and {len(bad) - limit} more" if len(bad) > limit else ""
+            raise DatasetError(f"{self.root}: " + "; ".join(bad[:limit]) + more)
 
     def counts(self) -> dict[str, int]:
         """Rows per category ("Easy without ambiguity", ...)."""

@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,28 +33,11 @@ import numpy as np
 
 from scenes.camera import Camera, Intrinsics
 from scenes.errors import DatasetError
+from scenes.files import atomic_write_bytes, atomic_write_json
 from scenes.ground_truth import OcclusionGraph
 from scenes.views import SceneView
 
 # ----------------------------------------------------------------------------- atomic IO
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def atomic_write_json(path: Path, obj: Any) -> None:
-    atomic_write_bytes(path, json.dumps(obj, indent=2).encode())
 
 
 def encode_png(rgb: np.ndarray) -> bytes:

@@ -65,6 +65,9 @@ def show_scene(root: Path, scene_id: int, out: Path, target: int | None = None,
         if target is None:
             target = rows[0].target_instance
             first = rows[0].first_pick_instances
+    if target is not None and target not in graph.ids:
+        raise DatasetError(f"scene {scene_id} has no object {target}; its objects are "
+                           f"{sorted(graph.ids)}")
     if target is not None and not first:
         first = tuple(graph.first_picks(target)) if target in graph.ids else ()
     img = compose(rgb, instances, graph, names, target, first)

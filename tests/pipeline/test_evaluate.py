@@ -36,3 +36,85 @@ def test_needs_our_scene_folders(small_dataset, tmp_path) -> None:
     (tmp_path / "freegraspdata.parquet").write_bytes((out / "freegraspdata.parquet").read_bytes())
     with pytest.raises(DatasetError, match="no scenes/ folder"):
         evaluate_dataset(tmp_path)
+
+
+# ----------------------------------------------------------------------------- bad datasets
+
+
+def _copy(small_dataset, tmp_path):
+    import shutil
+
+    out, _ = small_dataset
+    root = tmp_path / "ds"
+    shutil.copytree(out, root)
+    return root
+
+
+def _rewrite_rows(root, change) -> None:
+    from scenes.freegraspdata import read_parquet, write_parquet
+
+    rows = read_parquet(root / "freegraspdata.parquet")
+    write_parquet(root / "freegraspdata.parquet", [change(k, r) for k, r in enumerate(rows)])
+
+
+def test_an_empty_dataset_is_an_error_and_exit_2(small_dataset, tmp_path, capsys) -> None:
+    from console.cli import main
+    from scenes.freegraspdata import write_parquet
+
+    root = _copy(small_dataset, tmp_path)
+    write_parquet(root / "freegraspdata.parquet", [])
+    with pytest.raises(DatasetError, match="holds no rows"):
+        evaluate_dataset(root)
+    assert main(["eval", "--dataset", str(root)]) == 2
+    assert "holds no rows" in capsys.readouterr().err
+
+
+def test_a_null_annotation_is_reported_not_evaluated_as_none(small_dataset, tmp_path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    root = _copy(small_dataset, tmp_path)
+    path = root / "freegraspdata.parquet"
+    t = pq.read_table(path)
+    notes = t.column("annotation").to_pylist()
+    notes[4] = None
+    t = t.set_column(t.column_names.index("annotation"), "annotation", pa.array(notes, pa.string()))
+    pq.write_table(t, path)
+    with pytest.raises(DatasetError, match=r"row 4 is malformed \(annotation .* is None"):
+        evaluate_dataset(root)
+
+
+def test_a_target_outside_the_scene_is_reported_before_any_row_runs(small_dataset, tmp_path) -> None:
+    from dataclasses import replace
+
+    root = _copy(small_dataset, tmp_path)
+    _rewrite_rows(root, lambda k, r: replace(r, target=57) if k == 7 else r)
+    with pytest.raises(DatasetError, match=r"row 7 \(scene \d+\): objects \[57\] \(0-based\) are "
+                                           r"not in the scene"):
+        evaluate_dataset(root, "oracle", "oracle", "oracle")
+
+
+def test_eval_reads_the_dataset_s_own_masks(small_dataset, tmp_path) -> None:
+    root = _copy(small_dataset, tmp_path)
+    first = sorted((root / "npz_file").iterdir())[0]
+    first.unlink()
+    with pytest.raises(DatasetError, match=f"{first}: file is missing"):
+        evaluate_dataset(root, "oracle", "oracle", "oracle")
+
+
+def test_rows_are_judged_against_npz_file(small_dataset, tmp_path) -> None:
+    """Blank one scene's instance map in npz_file/: only that scene's rows stop scoring."""
+    import numpy as np
+
+    root = _copy(small_dataset, tmp_path)
+    from scenes.freegraspdata import FreeGraspDataset
+
+    scene = FreeGraspDataset(root)[0].scene_id
+    path = root / "npz_file" / f"{scene}.npz"
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["instances_objects"] = np.zeros_like(arrays["instances_objects"])
+    np.savez_compressed(path, **arrays)
+    r = evaluate_dataset(root, "oracle", "oracle", "oracle")
+    assert not any(x.rsr or x.ssr for x in r.rows if x.scene_id == scene)
+    assert all(x.rsr and x.ssr for x in r.rows if x.scene_id != scene)
