@@ -22,13 +22,12 @@ from __future__ import annotations
 import logging
 import threading
 import time
-import warnings
 from collections import deque
 from typing import Any
 
 import numpy as np
-import viser
 
+from console.access import AccessPolicy, guarded_viser_server
 from console.controller import Controller
 from console.panels import (
     AnnotatePanel,
@@ -47,31 +46,24 @@ from console.state import ConsoleState
 
 log = logging.getLogger("freegrasp.console")
 
-LOOPBACK = ("127.0.0.1", "localhost", "::1")
 CAMERA_POSITION = (1.02, -0.78, 0.72)
 CAMERA_LOOK_AT = (0.34, -0.16, 0.1)
 NOTIFY_COLOUR = {"info": "blue", "warning": "yellow", "error": "red"}
 
 
-def check_host(host: str, allow_remote: bool) -> None:
-    """Refuse to bind beyond loopback unless asked: the console moves a robot."""
-    if host not in LOOPBACK and not allow_remote:
-        raise SystemExit(f"refusing to listen on {host}: the console controls a robot. "
-                         "Pass --allow-remote to bind beyond loopback.")
-    if host not in LOOPBACK:
-        warnings.warn(f"listening on {host}: anyone who can reach it can drive the robot",
-                      stacklevel=2)
-
-
 class ConsoleApp:
-    """The web console. ``port=0`` picks a free port (see :attr:`port`)."""
+    """The web console. ``port=0`` picks a free port (see :attr:`port`). Requests whose
+    ``Host`` or ``Origin`` is not the console's own address are refused
+    (:mod:`console.access`); ``policy`` widens that for ``--allow-remote``."""
 
     def __init__(self, controller: Controller, host: str = "127.0.0.1", port: int = 8080,
-                 seed: int = 0, dataset: str = "", robot: bool = True) -> None:
+                 seed: int = 0, dataset: str = "", robot: bool = True,
+                 policy: AccessPolicy | None = None) -> None:
         self.ctl = controller
         if port == 0:
             port = free_port(host)
-        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.policy = policy or AccessPolicy.for_bind(host)
+        self.server = guarded_viser_server(host, port, self.policy)
         self.host = host
         self.port = self.server.get_port()
         self.server.gui.configure_theme(control_width="large", show_share_button=False,

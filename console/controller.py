@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from console.access import DataRoots
 from console.state import (
     FAILURE_KINDS,
     Annotation,
@@ -85,13 +86,17 @@ class Controller:
         world_kw: keyword arguments for :class:`robots.world.SimWorld` (e.g. ``settle``).
         pipeline: use this pipeline instead of building ``choice`` (tests, custom stages).
         worlds: how worlds are made (default :class:`SimWorlds`: PyBullet simulation).
+        data_roots: the folders :meth:`open_dataset` may open datasets from (default: the
+            working directory); the dataset given to :meth:`start` is always allowed.
     """
 
     def __init__(self, choice: BackendChoice | None = None, recorder: Any = None,
                  speed: float = 1.0, stream_hz: float = 60.0,
                  world_kw: dict[str, Any] | None = None, pipeline: Pipeline | None = None,
-                 worlds: WorldFactory | None = None) -> None:
+                 worlds: WorldFactory | None = None,
+                 data_roots: DataRoots | None = None) -> None:
         self.choice = choice or BackendChoice()
+        self.data_roots = data_roots or DataRoots.of([Path.cwd()])
         self._given_pipeline = pipeline
         self.pipeline: Pipeline | None = None
         self.worlds: WorldFactory = worlds or SimWorlds()
@@ -350,7 +355,15 @@ class Controller:
     # ------------------------------------------------------------------ datasets
 
     def open_dataset(self, root: Path | str) -> bool:
-        return self._submit("Open dataset", self._do_open_dataset, Path(root))
+        """Open the dataset folder ``root`` (as typed in the Dataset panel): refused with a
+        notification unless it lies under one of :attr:`data_roots`."""
+        try:
+            folder = self.data_roots.resolve(root)
+        except FreeGraspError as err:
+            log.warning("dataset folder refused: %s", err)
+            self._notify("warning", "Dataset", str(err))
+            return False
+        return self._submit("Open dataset", self._do_open_dataset, folder)
 
     def _do_open_dataset(self, root: Path) -> None:
         from scenes.freegraspdata import FreeGraspDataset

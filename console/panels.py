@@ -334,11 +334,7 @@ class DatasetPanel:
         self.row.on_update(guarded(ctl, lambda _e: self._preview()))
 
     def on_open(self) -> None:
-        text = str(self.folder.value).strip()
-        if not text:
-            self.ctl._notify("warning", "Dataset", "type a dataset folder first")
-            return
-        self.ctl.open_dataset(text)
+        self.ctl.open_dataset(str(self.folder.value).strip())
 
     def _preview(self) -> None:
         ds = self.ctl.dataset

@@ -41,9 +41,22 @@ STEPS_FILE = "steps.jsonl"
 SESSION_FILE = "session.json"
 
 
-def default_session_folder(root: Path | str = "out/sessions") -> Path:
-    """``root/YYYYmmdd-HHMMSS`` (a new folder per console start)."""
-    return Path(root) / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+def new_session_folder(root: Path | str = "out/sessions",
+                       now: _dt.datetime | None = None) -> Path:
+    """A new, empty folder ``root/YYYYmmdd-HHMMSS`` made for this console start; when that
+    name is taken (two consoles started in the same second) ``...-HHMMSS-2``, ``-3``...
+    Made with an exclusive ``mkdir``, so two processes never share one."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    stem = (now or _dt.datetime.now()).strftime("%Y%m%d-%H%M%S")
+    for k in range(1, 10_000):
+        folder = root / (stem if k == 1 else f"{stem}-{k}")
+        try:
+            folder.mkdir()
+        except FileExistsError:
+            continue
+        return folder
+    raise DatasetError(f"{root}: 10 000 session folders named {stem}*; clean it up")
 
 
 def _now() -> str:

@@ -9,6 +9,7 @@ from typing import Any
 import pytest
 from console_fakes import FakeWorlds, Recorder, fake_pipeline
 
+from console.access import DataRoots
 from console.controller import Controller
 from console.session import SessionRecorder
 
@@ -19,7 +20,8 @@ def make_controller(tmp_path: Path) -> Iterator[Callable[..., tuple[Controller, 
 
     def make(start: bool = True, **world_kw: Any) -> tuple[Controller, Recorder]:
         ctl = Controller(recorder=SessionRecorder(tmp_path / f"session{len(made)}"),
-                         speed=0.0, pipeline=fake_pipeline(), worlds=FakeWorlds(**world_kw))
+                         speed=0.0, pipeline=fake_pipeline(), worlds=FakeWorlds(**world_kw),
+                         data_roots=DataRoots.of([tmp_path]))
         rec = Recorder()
         ctl.add_view(rec)
         made.append(ctl)
@@ -42,7 +44,8 @@ def make_app(tmp_path: Path) -> Iterator[Callable[..., Any]]:
 
     def make(robot: bool = False, start: bool = True, **world_kw: Any) -> Any:
         ctl = Controller(recorder=SessionRecorder(tmp_path / f"app_session{len(apps)}"),
-                         speed=0.0, pipeline=fake_pipeline(), worlds=FakeWorlds(**world_kw))
+                         speed=0.0, pipeline=fake_pipeline(), worlds=FakeWorlds(**world_kw),
+                         data_roots=DataRoots.of([tmp_path]))
         app = ConsoleApp(ctl, port=0, robot=robot)
         apps.append(app)
         if start:
