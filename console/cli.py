@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from console import cli_args as arg
+from console.terminal import printable
 from scenes.errors import FreeGraspError
+from scenes.limits import MAX_SCENE_OBJECTS as MAX_OBJECTS
 
 STOP_KEYS = ("SPM", "PM", "P")
+CAMERA_PRESETS = ("640x480", "d415")
 
 
 def _add_scenes(sub: argparse._SubParsersAction) -> None:
@@ -22,18 +27,20 @@ def _add_scenes(sub: argparse._SubParsersAction) -> None:
                      "Medium, Hard, without and with ambiguity) are found, three instructions "
                      "each. Resumes an interrupted build in the same --out folder.")
     b.add_argument("--out", type=Path, required=True, help="dataset folder (created)")
-    b.add_argument("--scenarios", type=int, default=300, help="number of scenarios (default 300)")
-    b.add_argument("--seed", type=int, default=0, help="build seed (default 0)")
-    b.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    b.add_argument("--scenarios", type=arg.positive_int, default=300,
+                   help="number of scenarios (default 300)")
+    b.add_argument("--seed", type=arg.seed, default=0, help="build seed >= 0 (default 0)")
+    b.add_argument("--workers", type=arg.workers, default=1,
+                   help="worker processes, at most the CPU count (default 1)")
     b.set_defaults(func=_cmd_build)
 
     sh = s.add_parser("show", help="draw a scene: outlines and ids beside its occlusion graph",
                       description="Draw scene SCENE_ID of dataset DIR (ours, real FreeGraspData "
                       "with its npz_file/, or a MetaGraspNetV2 folder) to a PNG.")
     sh.add_argument("dir", type=Path, help="dataset folder")
-    sh.add_argument("scene_id", type=int, help="scene id")
+    sh.add_argument("scene_id", type=arg.non_negative_int, help="scene id")
     sh.add_argument("--out", type=Path, required=True, help="output PNG")
-    sh.add_argument("--target", type=int, default=None,
+    sh.add_argument("--target", type=arg.positive_int, default=None,
                     help="1-based object id to highlight (default: the scene's first scenario target)")
     sh.add_argument("--view", default="0", help="viewpoint (default 0)")
     sh.set_defaults(func=_cmd_show)
@@ -41,10 +48,12 @@ def _add_scenes(sub: argparse._SubParsersAction) -> None:
     g = s.add_parser("generate", help="generate one scene by seed and write its folder",
                      description="Generate and settle one scene and write it as MetaGraspNetV2 "
                      "viewpoint files plus scene.json into OUT/scene{SEED}.")
-    g.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
-    g.add_argument("--objects", type=int, default=None, help="number of objects (default: random 4-20)")
+    g.add_argument("--seed", type=arg.seed, default=0, help="scene seed >= 0 (default 0)")
+    g.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=None,
+                   help="number of objects (default: random 4-20)")
     g.add_argument("--out", type=Path, required=True, help="folder to write scene{SEED} into")
-    g.add_argument("--camera", default="640x480", help="camera preset: 640x480 or d415")
+    g.add_argument("--camera", default="640x480", choices=CAMERA_PRESETS,
+                   help="camera preset (default 640x480)")
     g.set_defaults(func=_cmd_generate)
 
 
@@ -54,43 +63,61 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     b = s.add_parser("scenes", help="seconds per scene (settle, render, ground truth) and dataset build time",
                      description="Time scene generation stages (physics settle, render, ground "
                      "truth) at 640x480, then a full dataset build in a temporary folder.")
-    b.add_argument("--objects", type=int, default=10, help="objects per timed scene (default 10)")
-    b.add_argument("--scenes", type=int, default=10, help="timed scenes (default 10)")
-    b.add_argument("--dataset-scenarios", type=int, default=300,
+    b.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=10,
+                   help="objects per timed scene (default 10)")
+    b.add_argument("--scenes", type=arg.positive_int, default=10, help="timed scenes (default 10)")
+    b.add_argument("--dataset-scenarios", type=arg.non_negative_int, default=300,
                    help="scenarios of the timed dataset build (0 skips it)")
-    b.add_argument("--workers", type=int, default=2)
+    b.add_argument("--workers", type=arg.workers, default=min(2, os.cpu_count() or 1),
+                   help="worker processes of the dataset build (default 2)")
     b.set_defaults(func=_cmd_bench_scenes)
     st = s.add_parser("step", help="seconds per decision step with the embedded backends",
                       description="Median seconds per decision step (localize + mark + reason + "
                       "segment + grasp) at 640x480 over generated scenes, with the oracle and the "
                       "depth localizer, the per-stage split, grasp estimation alone on 20 000 "
                       "points, and the peak memory of the process.")
-    st.add_argument("--scenes", type=int, default=10, help="scenes per localizer (default 10)")
+    st.add_argument("--scenes", type=arg.positive_int, default=10,
+                    help="scenes per localizer (default 10)")
     st.set_defaults(func=_cmd_bench_step)
     pk = s.add_parser("pick", help="pick-and-place success per catalog class, alone in the bin",
                       description="For every catalog class alone in the red bin, a top-down "
                       "grasp through its centre, picked and placed over several seeds: success "
                       "rate per class and wall seconds per simulated second of a full cycle.")
-    pk.add_argument("--seeds", type=int, default=20, help="seeds per class (default 20)")
+    pk.add_argument("--seeds", type=arg.positive_int, default=20, help="seeds per class (default 20)")
     pk.add_argument("--classes", nargs="*", default=None, help="classes to run (default: all)")
     pk.set_defaults(func=_cmd_bench_pick)
     ik = s.add_parser("ik", help="our IK vs PyBullet's calculateInverseKinematics on the same poses",
                       description="Solve the same reachable UR5e TCP poses with our pinocchio IK "
                       "and with PyBullet's calculateInverseKinematics; print median time per "
                       "solve, success rate and errors of both, and their ratio.")
-    ik.add_argument("--poses", type=int, default=1000, help="number of target poses (default 1000)")
-    ik.add_argument("--seed", type=int, default=0, help="seed of the pose sampler (default 0)")
+    ik.add_argument("--poses", type=arg.positive_int, default=1000,
+                    help="number of target poses (default 1000)")
+    ik.add_argument("--seed", type=arg.seed, default=0, help="seed of the pose sampler (default 0)")
     ik.set_defaults(func=_cmd_bench_ik)
+    fz = s.add_parser("fuzz", help="property-based fuzz: scene.json files and instructions",
+                      description="Generate many scene.json documents (a valid scene with one "
+                      "field damaged, or any JSON) and many instructions (any Unicode, escapes, "
+                      "phrases of catalog words) with hypothesis; each must give a result or a "
+                      "typed error, never a traceback. Prints the outcome counts and the time per "
+                      "input.")
+    fz.add_argument("--examples", type=arg.positive_int, default=10_000,
+                    help="inputs per target (default 10000)")
+    fz.add_argument("--seed", type=arg.seed, default=0, help="hypothesis seed (default 0)")
+    fz.add_argument("--targets", nargs="+", choices=("scene.json", "instruction"),
+                    default=["scene.json", "instruction"], help="what to fuzz (default both)")
+    fz.set_defaults(func=_cmd_bench_fuzz)
     c = s.add_parser("console", help="console latencies: decision shown, first motion, animation rate, memory",
                      description="Start the console on a free port with the embedded backends and "
                      "time, against the live server: 'Run step' until the decision is shown, "
                      "'Approve' (run to target) until the arm first moves, robot animation "
                      "updates per second during the pick, and the server's resident memory.")
-    c.add_argument("--seed", type=int, default=4, help="scene seed (default 4)")
-    c.add_argument("--objects", type=int, default=5, help="objects in the scene (default 5)")
+    c.add_argument("--seed", type=arg.seed, default=4, help="scene seed (default 4)")
+    c.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=5,
+                   help="objects in the scene (default 5)")
     c.add_argument("--instruction", default=None,
                    help="instruction (default: 'the <class>' of a free, unambiguous object)")
-    c.add_argument("--repeats", type=int, default=5, help="timed 'Run step' clicks (default 5)")
+    c.add_argument("--repeats", type=arg.positive_int, default=5,
+                   help="timed 'Run step' clicks (default 5)")
     c.set_defaults(func=_cmd_bench_console)
 
 
@@ -114,22 +141,28 @@ def _add_console(sub: argparse._SubParsersAction) -> None:
                        "(steps.jsonl plus images). Starts with a generated scene (--seed), or a "
                        "scenario of --dataset (--row).")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=8080, help="port (default 8080)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the first scene (default 0)")
-    p.add_argument("--objects", type=int, default=None,
+    p.add_argument("--port", type=arg.port, default=8080, help="port (default 8080)")
+    p.add_argument("--seed", type=arg.seed, default=0, help="seed of the first scene (default 0)")
+    p.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=None,
                    help="objects in generated scenes (default: random 4-20)")
     p.add_argument("--dataset", type=Path, default=None,
                    help="a dataset folder to open (our build or the real FreeGraspData)")
-    p.add_argument("--row", type=int, default=None, help="start with this scenario row of --dataset")
+    p.add_argument("--row", type=arg.non_negative_int, default=None,
+                   help="start with this scenario row of --dataset")
+    p.add_argument("--data-root", type=Path, action="append", default=None, metavar="DIR",
+                   help="a folder the Dataset panel may open datasets from (repeatable; "
+                   "default: the working directory)")
     p.add_argument("--session", type=Path, default=None,
                    help="session folder (default out/sessions/YYYYmmdd-HHMMSS)")
-    p.add_argument("--speed", type=float, default=1.0,
+    p.add_argument("--speed", type=arg.non_negative_float, default=1.0,
                    help="execution playback: 1 = real time, 2 = twice as fast, 0 = as fast as "
                    "the simulation runs (default 1)")
-    _add_backend_flags(p)
-    p.add_argument("--grasper", default="antipodal", help="antipodal (default)")
+    _add_backend_flags(p, grasper=True)
     p.add_argument("--allow-remote", action="store_true",
                    help="allow binding beyond loopback (the console moves a robot)")
+    p.add_argument("--public-name", action="append", default=[], metavar="NAME",
+                   help="with --allow-remote: a host name or address browsers use to reach "
+                   "the console (repeatable; pages served under other names are refused)")
     p.set_defaults(func=_cmd_console)
 
 
@@ -147,10 +180,15 @@ def _add_annotations(sub: argparse._SubParsersAction) -> None:
     e.set_defaults(func=_cmd_annotations_export)
 
 
-def _add_backend_flags(p: argparse.ArgumentParser, localizer: str = "oracle") -> None:
-    p.add_argument("--localizer", default=localizer, help=f"oracle | depth (default {localizer})")
-    p.add_argument("--reasoner", default="geometric", help="geometric | oracle (default geometric)")
-    p.add_argument("--segmenter", default="watershed", help="watershed | oracle (default watershed)")
+def _add_backend_flags(p: argparse.ArgumentParser, grasper: bool = False) -> None:
+    from pipeline.backends import REGISTRY, BackendChoice
+
+    default = BackendChoice()
+    stages = ("localizer", "reasoner", "segmenter", *(("grasper",) if grasper else ()))
+    for stage in stages:
+        choice = getattr(default, stage)
+        p.add_argument(f"--{stage}", default=choice, choices=tuple(REGISTRY[stage]),
+                       help=f"{stage} backend (default {choice})")
 
 
 def _add_eval(sub: argparse._SubParsersAction) -> None:
@@ -160,7 +198,8 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
                        "(mean +- std over the three instruction splits) and localization "
                        "AP / AR / F1, then one JSON line.")
     p.add_argument("--dataset", type=Path, required=True, help="dataset folder")
-    p.add_argument("--limit", type=int, default=None, help="evaluate at most this many rows")
+    p.add_argument("--limit", type=arg.positive_int, default=None,
+                   help="evaluate at most this many rows")
     _add_backend_flags(p)
     p.set_defaults(func=_cmd_eval)
 
@@ -172,16 +211,16 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                        "bin or a stop criterion fires. Prints every step; --out writes the "
                        "episode record (episode.json plus images).")
     p.add_argument("--dataset", type=Path, help="dataset folder (with --row)")
-    p.add_argument("--row", type=int, help="scenario row of --dataset")
+    p.add_argument("--row", type=arg.non_negative_int, help="scenario row of --dataset")
     p.add_argument("--scene", type=Path, help="a scene folder (with scene.json)")
     p.add_argument("--instruction", help="the instruction (default: the row's annotation)")
-    p.add_argument("--target", type=int, help="1-based instance id of the target, for scoring")
+    p.add_argument("--target", type=arg.positive_int,
+                   help="1-based instance id of the target, for scoring")
     p.add_argument("--stop", choices=sorted(STOP_KEYS), default="SPM",
                    help="stop setting: SPM, PM or P (default SPM)")
-    p.add_argument("--max-steps", type=int, default=8, help="step limit (default 8)")
+    p.add_argument("--max-steps", type=arg.positive_int, default=8, help="step limit (default 8)")
     p.add_argument("--out", type=Path, help="folder for the episode record")
-    _add_backend_flags(p)
-    p.add_argument("--grasper", default="antipodal", help="antipodal (default)")
+    _add_backend_flags(p, grasper=True)
     p.set_defaults(func=_cmd_run)
 
 
@@ -204,6 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _cmd_build(a: argparse.Namespace) -> None:
     from scenes.dataset_build import build_dataset, print_progress
 
+    arg.output_folder(a.out)
     r = build_dataset(a.out, a.scenarios, seed=a.seed, workers=a.workers, progress=print_progress)
     sys.stderr.write("\n")
     print(f"{a.out}: {r.scenarios} scenarios ({r.scenarios * 3} rows) from {r.scenes} scenes "
@@ -215,6 +255,7 @@ def _cmd_build(a: argparse.Namespace) -> None:
 def _cmd_show(a: argparse.Namespace) -> None:
     from scenes.show_dataset import show_scene
 
+    arg.output_file(a.out, (".png",))
     path = show_scene(a.dir, a.scene_id, a.out, target=a.target, view=a.view)
     print(f"wrote {path}")
 
@@ -225,6 +266,7 @@ def _cmd_generate(a: argparse.Namespace) -> None:
     from scenes.scene_store import write_scene_folder
     from scenes.views import default_camera, observe
 
+    arg.output_folder(a.out)
     scene = generate_scene(a.seed, n_objects=a.objects)
     view = observe(scene, default_camera(scene.workcell, Intrinsics.preset(a.camera)))
     folder = write_scene_folder(a.out, a.seed, scene, [view])
@@ -236,6 +278,8 @@ def _cmd_generate(a: argparse.Namespace) -> None:
 def _cmd_run(a: argparse.Namespace) -> None:
     from console.run_episode import run_command
 
+    if a.out is not None:
+        arg.output_folder(a.out)
     code = run_command(a)
     if code:
         raise SystemExit(code)
@@ -285,6 +329,17 @@ def _cmd_bench_pick(a: argparse.Namespace) -> None:
     main_bench_pick(seeds=a.seeds, classes=a.classes)
 
 
+def _cmd_bench_fuzz(a: argparse.Namespace) -> None:
+    from pipeline.fuzz import bench_fuzz
+
+    reports = bench_fuzz(a.examples, a.seed, a.targets)
+    for r in reports:
+        counts = ", ".join(f"{k} {v}" for k, v in r.outcomes.most_common())
+        print(f"{r.target}: {r.examples} inputs, no traceback ({counts}); "
+              f"{1000 * r.seconds / max(r.examples, 1):.1f} ms per input")
+    print(json.dumps({"fuzz": [r.to_json() for r in reports], "tracebacks": 0}))
+
+
 def _cmd_bench_ik(a: argparse.Namespace) -> None:
     from robots.bench import main_bench_ik
 
@@ -308,25 +363,41 @@ def _stop_on_interrupt_and_terminate() -> None:
 
 
 def _cmd_console(a: argparse.Namespace) -> None:
-    import logging
     import time
 
-    from console.app import ConsoleApp, check_host
-    from console.controller import Controller
-    from console.session import SessionRecorder, default_session_folder
-    from pipeline.backends import BackendChoice
+    from console.access import AccessPolicy, DataRoots, check_bind
 
     t0 = time.perf_counter()
     _stop_on_interrupt_and_terminate()
-    check_host(a.host, a.allow_remote)
+    check_bind(a.host, a.allow_remote)  # before the heavy imports: a refusal is instant
     if a.row is not None and a.dataset is None:
         raise FreeGraspError("--row needs --dataset DIR")
+    if a.public_name and not a.allow_remote:
+        raise FreeGraspError("--public-name needs --allow-remote")
+    roots = DataRoots.of(a.data_root or [Path.cwd()])
+    for folder in roots.roots:
+        if not folder.is_dir():
+            raise FreeGraspError(f"--data-root {folder}: not a folder")
+    if a.dataset is not None:
+        _check_row(a.dataset, a.row)
+        roots = roots.with_folder(a.dataset)
+    if a.session is not None:
+        arg.output_folder(a.session)
+
+    import logging
+
+    from console.app import ConsoleApp
+    from console.controller import Controller
+    from console.session import SessionRecorder, new_session_folder
+    from pipeline.backends import BackendChoice
+
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     choice = BackendChoice(a.localizer, a.reasoner, a.segmenter, a.grasper)
-    recorder = SessionRecorder(a.session or default_session_folder(),
+    recorder = SessionRecorder(a.session or new_session_folder(),
                                {"backends": choice.__dict__, "seed": a.seed})
-    ctl = Controller(choice, recorder, speed=a.speed)
-    app = ConsoleApp(ctl, a.host, a.port, seed=a.seed, dataset=str(a.dataset or ""))
+    ctl = Controller(choice, recorder, speed=a.speed, data_roots=roots)
+    app = ConsoleApp(ctl, a.host, a.port, seed=a.seed, dataset=str(a.dataset or ""),
+                     policy=AccessPolicy.for_bind(a.host, a.public_name))
     print(f"FreeGrasp console: {app.url}  (Ctrl+C to stop); session folder {recorder.folder}",
           flush=True)
     try:
@@ -344,14 +415,24 @@ def _cmd_console(a: argparse.Namespace) -> None:
     app.serve_forever()
 
 
+def _check_row(dataset: Path, row: int | None) -> None:
+    """``row`` (if given) is a row of ``dataset``; else a DatasetError naming the range."""
+    from scenes.freegraspdata import FreeGraspDataset
+
+    ds = FreeGraspDataset(dataset)
+    if row is not None:
+        ds[row]  # raises RowOutOfRange naming the valid rows
+
+
 def _cmd_annotations_export(a: argparse.Namespace) -> None:
     from console.annotations import export_annotations
 
+    arg.output_file(a.out, (".parquet",))
     r = export_annotations(a.session, a.out)
     print(f"wrote {a.out}: {len(r.rows)} rows from steps {r.step_ids}; "
           f"{len(r.skipped)} steps skipped")
     for sid, why in r.skipped:
-        print(f"  #{sid}: {why}")
+        print(f"  #{sid}: {printable(why)}")
 
 
 def _cmd_bench_console(a: argparse.Namespace) -> None:
@@ -368,7 +449,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args.func(args)
     except FreeGraspError as err:
-        print(f"freegrasp: error: {err}", file=sys.stderr)
+        print(f"freegrasp: error: {printable(err)}", file=sys.stderr)
+        return 2
+    except OSError as err:  # a disk full, a folder that vanished, a permission
+        print(f"freegrasp: error: {printable(arg.os_error_text(err))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

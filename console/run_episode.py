@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from console.terminal import printable
 from pipeline.backends import BackendChoice
 from pipeline.episode import STOP_SETTINGS, EpisodeConfig, run_episode
 from pipeline.records import StepRecord
@@ -17,6 +18,12 @@ from scenes.errors import FreeGraspError
 
 
 def describe_step(rec: StepRecord) -> str:
+    """The step as lines for a terminal; text from the instruction or a model is escaped
+    (:func:`console.terminal.printable`), so it cannot move the cursor or recolour."""
+    return "\n".join(printable(line) for line in _step_lines(rec))
+
+
+def _step_lines(rec: StepRecord) -> list[str]:
     d = rec.decision
     lines = [f"step {rec.index}: {len(rec.marks)} marks: "
              + ", ".join(f"{m.id}{'=' + m.label if m.label else ''}" for m in rec.marks)]
@@ -39,7 +46,7 @@ def describe_step(rec: StepRecord) -> str:
     lines.append(f"  times [s]: localize {t.localize:.3f} mark {t.mark:.3f} reason {t.reason:.3f} "
                  f"segment {t.segment:.3f} grasp {t.grasp:.3f} | decision {t.decision:.3f} "
                  f"| execute {t.execute:.1f}")
-    return "\n".join(lines)
+    return lines
 
 
 def run_command(a: argparse.Namespace) -> int:
@@ -64,6 +71,11 @@ def run_command(a: argparse.Namespace) -> int:
         world = SimWorld.from_folder(a.scene)
     else:
         raise FreeGraspError("give --dataset DIR --row K, or --scene DIR/SCENE --instruction TEXT")
+    ids = sorted(o.instance for o in world.scene.objects)
+    if target is not None and target not in ids:
+        world.close()
+        raise FreeGraspError(f"--target {target} is not an object of the scene; its objects "
+                             f"are {ids}")
     print(f"instruction: {instruction!r}")
     pipeline = BackendChoice(a.localizer, a.reasoner, a.segmenter, a.grasper).build()
     writer = EpisodeWriter(a.out, {"instruction": instruction, "target": target,
@@ -77,8 +89,8 @@ def run_command(a: argparse.Namespace) -> int:
     with world:
         ep = run_episode(world, pipeline, instruction, target,
                          EpisodeConfig(a.max_steps, STOP_SETTINGS[a.stop]), on_step=on_step)
-    print(f"episode: {'success' if ep.success else 'failure'} after {len(ep.steps)} steps "
-          f"({ep.stop_reason}); oracle picks {ep.oracle_steps}")
+    print(printable(f"episode: {'success' if ep.success else 'failure'} after {len(ep.steps)} "
+                    f"steps ({ep.stop_reason}); oracle picks {ep.oracle_steps}"))
     if writer:
         print(f"wrote {writer.finish(ep)}")
     return 0 if ep.success else 1

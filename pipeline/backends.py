@@ -5,10 +5,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from pipeline.step import Pipeline
 from scenes.errors import FreeGraspError
+
+if TYPE_CHECKING:  # the registry itself stays light: the CLI reads its names for --help
+    from pipeline.step import Pipeline
 
 
 class BackendError(FreeGraspError):
@@ -85,5 +87,7 @@ class BackendChoice:
     grasper: str = "antipodal"
 
     def build(self) -> Pipeline:
+        from pipeline.step import Pipeline
+
         return Pipeline(make("localizer", self.localizer), make("reasoner", self.reasoner),
                         make("segmenter", self.segmenter), make("grasper", self.grasper))

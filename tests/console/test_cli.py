@@ -11,7 +11,7 @@ import pytest
 from console.cli import build_parser, main
 
 COMMANDS = [["scenes", "build"], ["scenes", "show"], ["scenes", "generate"], ["bench", "scenes"],
-            ["bench", "ik"], ["bench", "step"], ["bench", "pick"], ["bench", "console"], ["robot", "urdf"], ["eval"],
+            ["bench", "ik"], ["bench", "step"], ["bench", "pick"], ["bench", "console"], ["bench", "fuzz"], ["robot", "urdf"], ["eval"],
             ["run"], ["console"], ["annotations", "export"]]
 
 
@@ -44,10 +44,10 @@ def test_generate_then_show(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
 
 
 def test_console_refuses_remote_bind_without_flag() -> None:
-    from console.app import check_host
+    from console.access import AccessError, check_bind
 
-    with pytest.raises(SystemExit, match="--allow-remote"):
-        check_host("0.0.0.0", allow_remote=False)
+    with pytest.raises(AccessError, match="--allow-remote"):
+        check_bind("0.0.0.0", allow_remote=False)
     with pytest.warns(UserWarning, match="anyone who can reach it"):
-        check_host("0.0.0.0", allow_remote=True)
-    check_host("127.0.0.1", allow_remote=False)
+        check_bind("0.0.0.0", allow_remote=True)
+    check_bind("127.0.0.1", allow_remote=False)

@@ -1,0 +1,113 @@
+"""Argument checks of the ``freegrasp`` command line, done before any work starts.
+
+The ``argparse`` types (:func:`seed`, :func:`positive_int`, :func:`workers`, ...) turn a
+bad value into ``freegrasp ...: error: argument --seed: ...`` with exit status 2; the
+``--out`` checks (:func:`output_folder`, :func:`output_file`) make sure a path can be
+written before minutes of work are spent on what would land there, and leave nothing
+behind when it cannot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+from scenes.errors import FreeGraspError
+
+MAX_SEED = 2**63 - 1
+
+
+def _int(text: str, what: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what} must be an integer, got {text!r}") from None
+
+
+def int_in(lo: int, hi: int | None, what: str) -> Callable[[str], int]:
+    """An argparse type: an integer in ``lo..hi`` (``hi`` None: no upper bound)."""
+
+    def parse(text: str) -> int:
+        v = _int(text, what)
+        if v < lo or (hi is not None and v > hi):
+            span = f">= {lo}" if hi is None else f"in {lo}..{hi}"
+            raise argparse.ArgumentTypeError(f"{what} must be {span}, got {v}")
+        return v
+
+    parse.__name__ = what  # argparse names the type in some messages
+    return parse
+
+
+seed = int_in(0, MAX_SEED, "a seed")
+positive_int = int_in(1, None, "a count")
+non_negative_int = int_in(0, None, "a row or index")
+port = int_in(0, 65535, "a port (0: any free port)")
+
+
+def workers(text: str) -> int:
+    """Worker processes: 1 up to the number of CPUs of this machine."""
+    cpus = os.cpu_count() or 1
+    return int_in(1, cpus, f"workers (this machine has {cpus} CPUs)")(text)
+
+
+def non_negative_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not math.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return v
+
+
+# ----------------------------------------------------------------------------- output paths
+
+
+def output_folder(path: Path) -> Path:
+    """Check that ``path`` is, or can be made, a folder this process can write in: create
+    it (and missing parents), write and remove a probe file. On failure remove the folders
+    made here and raise :class:`FreeGraspError` naming the path and the reason."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise FreeGraspError(f"{path}: exists and is not a folder; give a folder for --out")
+    for parent in path.parents:
+        if parent.exists() and not parent.is_dir():
+            raise FreeGraspError(f"{path}: {parent} is a file, not a folder")
+    made = [p for p in (path, *path.parents) if not p.exists()]
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as err:
+        for p in made:  # deepest first
+            try:
+                p.rmdir()
+            except OSError:
+                break
+        raise FreeGraspError(f"{path}: cannot write there ({err.strerror or err})") from None
+    return path
+
+
+def output_file(path: Path, suffixes: tuple[str, ...] = ()) -> Path:
+    """Check that the file ``path`` can be written: not a folder, its folder writable (see
+    :func:`output_folder`), and, when ``suffixes`` are given, one of those endings."""
+    path = Path(path)
+    if path.is_dir():
+        raise FreeGraspError(f"{path}: is a folder; give a file name"
+                             + (f" ending in {' or '.join(suffixes)}" if suffixes else ""))
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise FreeGraspError(f"{path}: must end in {' or '.join(suffixes)}")
+    output_folder(path.parent)
+    return path
+
+
+def os_error_text(err: OSError) -> str:
+    """``PATH: reason`` for an OSError (``reason`` alone when it names no path)."""
+    reason = err.strerror or str(err)
+    if err.filename is not None:
+        return f"{os.fsdecode(err.filename)}: {reason}"
+    return reason
