@@ -239,7 +239,12 @@ def get_class(name: str) -> ObjectClass:
 
 
 def class_index(name: str) -> int:
-    """1-based semantic id of a class (0 is background), stable in registration order."""
-    names = class_names()
-    get_class(name)
-    return names.index(name.strip().lower()) + 1
+    """1-based semantic id of a class (0 is background), from the fixed table
+    :data:`scenes.class_ids.CLASS_IDS` (not from registration order)."""
+    from scenes.class_ids import CLASS_IDS
+
+    cls = get_class(name)
+    if cls.name not in CLASS_IDS:
+        raise CatalogError(f"class {cls.name!r} has no semantic id: add it to "
+                           "scenes/class_ids.py with the next free number")
+    return CLASS_IDS[cls.name]

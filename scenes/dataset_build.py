@@ -13,7 +13,6 @@ from __future__ import annotations
 import io
 import json
 import multiprocessing as mp
-import sys
 import time
 from collections import deque
 from collections.abc import Callable
@@ -171,7 +170,10 @@ def build_dataset(out: Path, n_scenarios: int, seed: int = 0, workers: int = 1,
     config = config or GenerationConfig()
     want = quotas(n_scenarios)
     got: dict[tuple[str, bool], list[tuple[int, dict[str, Any]]]] = {c: [] for c in CATEGORIES}
-    meta = {"seed": seed, "scenarios": n_scenarios, "config": config.__dict__}
+    from scenes.class_ids import CLASS_IDS
+
+    meta = {"seed": seed, "scenarios": n_scenarios, "config": config.__dict__,
+            "class_ids": CLASS_IDS}
     meta_path = out / "dataset.json"
     if meta_path.exists():
         try:
@@ -182,6 +184,9 @@ def build_dataset(out: Path, n_scenarios: int, seed: int = 0, workers: int = 1,
         if not isinstance(old, dict):
             raise DatasetError(f"{meta_path}: not a FreeGrasp build description; remove it or "
                                "use another --out")
+        if old.get("class_ids", CLASS_IDS) != CLASS_IDS:
+            raise DatasetError(f"{meta_path}: written with other class ids than today's "
+                               "catalog (scenes/class_ids.py); use another --out")
         if old.get("seed") != seed or old.get("config") != meta["config"]:
             raise DatasetError(f"{out}: holds a build with seed {old.get('seed')} and config "
                                f"{old.get('config')}; use another --out or the same settings")
@@ -242,7 +247,3 @@ def build_dataset(out: Path, n_scenarios: int, seed: int = 0, workers: int = 1,
     counts = {category_name(*c): len(got[c]) for c in CATEGORIES}
     return BuildReport(scenes, resumed, failed, len(rows) // 3, time.perf_counter() - t0, counts)
 
-
-def print_progress(line: str) -> None:
-    sys.stderr.write("\r" + line)
-    sys.stderr.flush()

@@ -39,7 +39,6 @@ top band), which is how people read it.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
@@ -47,40 +46,42 @@ import numpy as np
 
 from scenes.catalog import ObjectClass, get_class
 from scenes.errors import FreeGraspError
+from scenes.instruction_words import (
+    BASIC_COLOURS,
+    EXTREME_ADJECTIVES,
+    EXTREME_PHRASES,
+    GENERIC_NOUNS,
+    ORDINAL_WORDS,
+    REGION_ADJECTIVES,
+    REGION_PHRASES,
+    RELATION_PHRASES,
+    STOPWORDS,
+    WRAPPERS,
+)
+from scenes.referents import (
+    CONE,
+    CONE_LOOSE,
+    DIRECTIONS,
+    EXTREME_MARGIN,
+    NEAR,
+    NEAR_LOOSE,
+    ORDINAL_GAP,
+    REGION_MARGIN,
+    REGIONS,
+    RELATIONS,
+    direction_key,
+    geometric_relation,
+    in_region,
+)
+
+__all__ = ["DIRECTIONS", "REGIONS", "RELATIONS", "Instruction", "ObjectFacts",
+           "generate_instructions", "refers_to"]
 
 STYLES: tuple[str, ...] = (
     "name", "description", "colour", "position", "colour_position", "relation", "ordinal",
 )
 """All instruction styles, in a fixed order."""
 
-REGIONS: tuple[str, ...] = (
-    "top_left", "top", "top_right", "left", "middle", "right", "bottom_left", "bottom",
-    "bottom_right",
-)
-"""Region keys of the 3x3 grid over the bin's image region."""
-
-DIRECTIONS: tuple[str, ...] = ("left", "right", "top", "bottom")
-"""Image directions for extremes ("leftmost") and ordinals ("second from the left")."""
-
-RELATIONS: tuple[str, ...] = (
-    "left_of", "right_of", "above", "below", "next_to", "under", "on_top_of",
-)
-"""Relations of the target to an anchor object. "above"/"below" are image directions;
-"under"/"on_top_of" come from the occlusion graph."""
-
-REGION_MARGIN = 0.05
-"""How far [normalised] :func:`refers_to` widens each third beyond its strict boundary."""
-EXTREME_MARGIN = 0.15
-"""Lead [normalised] the extreme object needs over the runner-up ("the leftmost mug")."""
-ORDINAL_GAP = 0.08
-"""Gap [normalised] an ordinal's object needs to its neighbours in rank."""
-NEAR = 0.3
-"""Centroid distance [normalised] at most for a target to be described next to an anchor."""
-NEAR_LOOSE = 0.35
-"""Centroid distance [normalised] at most for :func:`refers_to` to match a relation."""
-CONE_LOOSE = 0.6
-"""A displacement counts as e.g. "right of" for :func:`refers_to` when
-``dx > 0 and dx >= CONE_LOOSE * |dy|`` (generation needs ``dx >= |dy|``)."""
 ANCHOR_MIN_VISIBLE = 0.2
 """Visible fraction an anchor needs to be named in a relation."""
 
@@ -88,71 +89,6 @@ _STYLE_WEIGHTS: dict[str, float] = {
     "name": 1.0, "description": 0.7, "colour": 0.8, "position": 1.0,
     "colour_position": 1.0, "relation": 1.0, "ordinal": 0.8,
 }
-_GENERIC_NOUNS = ("thing", "one", "object")
-_AXIS_BANDS: dict[str, tuple[str | None, str | None]] = {
-    "top_left": ("low", "low"), "top": (None, "low"), "top_right": ("high", "low"),
-    "left": ("low", None), "middle": ("mid", "mid"), "right": ("high", None),
-    "bottom_left": ("low", "high"), "bottom": (None, "high"), "bottom_right": ("high", "high"),
-}
-
-_REGION_PHRASES: dict[str, tuple[str, ...]] = {
-    "top_left": ("in the top left corner", "in the top-left corner", "in the upper left corner",
-                 "at the top left"),
-    "top": ("at the top", "near the top", "at the top of the bin", "in the upper part of the bin"),
-    "top_right": ("in the top right corner", "in the top-right corner",
-                  "in the upper right corner", "at the top right"),
-    "left": ("on the left", "on the left side", "on the left side of the bin", "over on the left"),
-    "middle": ("in the middle", "in the center", "in the centre", "in the middle of the bin",
-               "in the center of the bin"),
-    "right": ("on the right", "on the right side", "on the right side of the bin",
-              "over on the right"),
-    "bottom_left": ("in the bottom left corner", "in the bottom-left corner",
-                    "in the lower left corner", "at the bottom left"),
-    "bottom": ("at the bottom", "near the bottom", "at the bottom of the bin",
-               "in the lower part of the bin"),
-    "bottom_right": ("in the bottom right corner", "in the bottom-right corner",
-                     "in the lower right corner", "at the bottom right"),
-}
-_REGION_ADJECTIVES: dict[str, tuple[str, ...]] = {
-    "top_left": ("top-left", "top left", "upper left"), "top": ("top", "upper"),
-    "top_right": ("top-right", "top right", "upper right"), "left": ("left",),
-    "middle": ("middle", "central"), "right": ("right",),
-    "bottom_left": ("bottom-left", "bottom left", "lower left"), "bottom": ("bottom", "lower"),
-    "bottom_right": ("bottom-right", "bottom right", "lower right"),
-}
-_EXTREME_ADJECTIVES: dict[str, tuple[str, ...]] = {
-    "left": ("leftmost", "left-most"), "right": ("rightmost", "right-most"),
-    "top": ("topmost", "uppermost"), "bottom": ("bottommost", "lowest"),
-}
-_EXTREME_PHRASES: dict[str, tuple[str, ...]] = {
-    "left": ("furthest to the left", "on the far left", "farthest left"),
-    "right": ("furthest to the right", "on the far right", "farthest right"),
-    "top": ("closest to the top", "furthest up", "at the very top"),
-    "bottom": ("closest to the bottom", "furthest down", "at the very bottom"),
-}
-_RELATION_PHRASES: dict[str, tuple[str, ...]] = {
-    "left_of": ("left of", "to the left of", "on the left of", "just left of"),
-    "right_of": ("right of", "to the right of", "on the right of", "just right of"),
-    "above": ("above", "just above", "a bit above"),
-    "below": ("below", "just below", "a bit below"),
-    "next_to": ("next to", "beside", "near", "by", "close to"),
-    "under": ("under", "underneath", "beneath", "covered by", "buried under", "that's under",
-              "stuck under"),
-    "on_top_of": ("on top of", "lying on", "sitting on", "resting on", "that's on top of"),
-}
-_ORDINAL_WORDS = ("first", "second", "third", "fourth", "fifth", "sixth", "seventh", "eighth",
-                  "ninth", "tenth")
-# (template, is a question)
-_WRAPPERS: tuple[tuple[str, bool], ...] = (
-    ("{np}", False), ("{np}", False), ("{np}", False), ("pick up {np}", False),
-    ("pick {np}", False), ("grasp {np}", False), ("grab {np}", False), ("take {np}", False),
-    ("get {np}", False), ("please pick up {np}", False), ("pick up {np}, please", False),
-    ("I want {np}", False), ("I need {np}", False), ("I'd like {np}", False),
-    ("give me {np}", False), ("hand me {np}", False), ("bring me {np}", False),
-    ("I want you to grasp {np}", False), ("can you get me {np}", True),
-    ("could you grab {np}", True), ("can you pick up {np}", True),
-    ("could you hand me {np}", True),
-)
 
 
 @dataclass(frozen=True)
@@ -241,9 +177,6 @@ class _Scene:
             key = _norm(ins.colour)
             cands = [o for o in cands if self.col[o.instance] == key]
         if ins.region is not None:
-            if ins.region not in _AXIS_BANDS:
-                raise FreeGraspError(
-                    f"unknown region {ins.region!r}; valid: {', '.join(REGIONS)}")
             cands = [o for o in cands if in_region(o.centroid, ins.region, REGION_MARGIN)]
         if ins.relation is not None:
             if ins.anchor is None:
@@ -273,20 +206,8 @@ class _Scene:
             return self.occludes(o.instance, anchor.instance)
         if relation not in RELATIONS:
             raise FreeGraspError(f"unknown relation {relation!r}; valid: {', '.join(RELATIONS)}")
-        dx = o.centroid[0] - anchor.centroid[0]
-        dy = o.centroid[1] - anchor.centroid[1]
-        if math.hypot(dx, dy) > (NEAR_LOOSE if loose else NEAR):
-            return False
-        ratio = CONE_LOOSE if loose else 1.0
-        if relation == "next_to":
-            return True
-        if relation == "left_of":
-            return dx < 0 and -dx >= ratio * abs(dy)
-        if relation == "right_of":
-            return dx > 0 and dx >= ratio * abs(dy)
-        if relation == "above":
-            return dy < 0 and -dy >= ratio * abs(dx)
-        return dy > 0 and dy >= ratio * abs(dx)  # below
+        return geometric_relation(o.centroid, anchor.centroid, relation,
+                                  NEAR_LOOSE if loose else NEAR, CONE_LOOSE if loose else CONE)
 
 
 def refers_to(instruction: Instruction, objects: Sequence[ObjectFacts],
@@ -305,33 +226,8 @@ def _norm(word: str) -> str:
     return " ".join(word.strip().lower().split())
 
 
-def _band(v: float, band: str, margin: float) -> bool:
-    if band == "low":
-        return v < 1 / 3 + margin
-    if band == "high":
-        return v > 2 / 3 - margin
-    return 1 / 3 - margin <= v <= 2 / 3 + margin
-
-
-def in_region(c: tuple[float, float], region: str, margin: float) -> bool:
-    """Whether a bin-normalised position (x right, y down, 0..1) lies in ``region`` (a
-    3x3 cell; edge words constrain one axis), each third widened by ``margin``. The one
-    definition shared by the instruction generator and the reasoner."""
-    bx, by = _AXIS_BANDS[region]
-    return (bx is None or _band(c[0], bx, margin)) and (by is None or _band(c[1], by, margin))
-
-
 def _key(o: ObjectFacts, direction: str) -> float:
-    """Coordinate that grows away from ``direction`` (smallest = closest to it)."""
-    if direction == "left":
-        return o.centroid[0]
-    if direction == "right":
-        return -o.centroid[0]
-    if direction == "top":
-        return o.centroid[1]
-    if direction == "bottom":
-        return -o.centroid[1]
-    raise FreeGraspError(f"unknown direction {direction!r}; valid: {', '.join(DIRECTIONS)}")
+    return direction_key(o.centroid, direction)
 
 
 def _extreme(cands: list[ObjectFacts], direction: str) -> list[ObjectFacts]:
@@ -351,15 +247,6 @@ def _ordinal(cands: list[ObjectFacts], rank: int, direction: str) -> list[Object
 
 
 # ----------------------------------------------------------------------------- wording
-
-_BASIC_COLOURS = frozenset({
-    "red", "green", "blue", "yellow", "orange", "purple", "pink", "brown", "black", "white",
-    "grey", "gray", "silver", "gold", "beige", "cyan", "violet", "turquoise",
-})
-_STOPWORDS = frozenset({
-    "the", "a", "an", "you", "your", "with", "on", "it", "its", "that", "of", "for", "in",
-    "to", "from", "and", "is", "thing", "things", "one", "object",
-})
 
 
 def _words(phrase: str) -> list[str]:
@@ -391,7 +278,7 @@ class _Lexicon:
     def __init__(self, scene: _Scene) -> None:
         self.scene = scene
         self.classes = {c: get_class(c) for c in sorted(set(scene.cls.values()))}
-        colours = set(_BASIC_COLOURS)
+        colours = set(BASIC_COLOURS)
         for cls in self.classes.values():
             colours.update(_norm(c.name) for c in cls.colours)
         colours.update(scene.col.values())
@@ -413,7 +300,7 @@ class _Lexicon:
         words = _words(phrase)
         if any(w in self.colour_words and w != colour for w in words):
             return False
-        content = [w for w in words if w not in _STOPWORDS]
+        content = [w for w in words if w not in STOPWORDS]
         return not any(content and all(w in v for w in content) for v in self._others(cls_name))
 
     def nouns(self, cls_name: str, colour: str, coloured: bool) -> tuple[str, ...]:
@@ -524,8 +411,8 @@ def _the(np_: str, rng: np.random.Generator, drop: float) -> str:
 
 
 def _ordinal_word(rank: int) -> str:
-    if rank <= len(_ORDINAL_WORDS):
-        return _ORDINAL_WORDS[rank - 1]
+    if rank <= len(ORDINAL_WORDS):
+        return ORDINAL_WORDS[rank - 1]
     suffix = "th" if 10 <= rank % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(rank % 10, "th")
     return f"{rank}{suffix}"
 
@@ -549,7 +436,7 @@ def _noun_phrase(ins: Instruction, scene: _Scene, lex: _Lexicon, rng: np.random.
         noun = _description(lex.descriptions(_norm(ins.class_name), colour), rng)
         return noun, noun, None
     if ins.class_name is None:
-        noun = _pick(rng, _GENERIC_NOUNS)
+        noun = _pick(rng, GENERIC_NOUNS)
     else:
         noun = _class_noun(lex.nouns(_norm(ins.class_name), colour, ins.colour is not None), rng)
     drop = 0.0 if generic else 0.3 if bare else 0.12 if ins.style == "name" else 0.0
@@ -564,20 +451,20 @@ def _noun_phrase(ins: Instruction, scene: _Scene, lex: _Lexicon, rng: np.random.
         anchor = scene.by_id[ins.anchor]
         anchor_noun = _class_noun(
             lex.nouns(scene.cls[anchor.instance], scene.col[anchor.instance], False), rng)
-        rel = _pick(rng, _RELATION_PHRASES[ins.relation])
+        rel = _pick(rng, RELATION_PHRASES[ins.relation])
         return _the(f"{head} {rel} the {anchor_noun}", rng, drop), noun, anchor_noun
     if ins.region is not None:
         awkward = ins.colour is not None and ins.region in ("left", "right")  # "the left red mug"
         if awkward or rng.random() < 0.7:
-            np_ = f"{head} {_pick(rng, _REGION_PHRASES[ins.region])}"
+            np_ = f"{head} {_pick(rng, REGION_PHRASES[ins.region])}"
         else:
-            np_ = f"{_pick(rng, _REGION_ADJECTIVES[ins.region])} {head}"
+            np_ = f"{_pick(rng, REGION_ADJECTIVES[ins.region])} {head}"
         return _the(np_, rng, drop), noun, None
     if ins.extreme is not None:
         if rng.random() < 0.5:
-            np_ = f"{_pick(rng, _EXTREME_ADJECTIVES[ins.extreme])} {head}"
+            np_ = f"{_pick(rng, EXTREME_ADJECTIVES[ins.extreme])} {head}"
         else:
-            np_ = f"{head} {_pick(rng, _EXTREME_PHRASES[ins.extreme])}"
+            np_ = f"{head} {_pick(rng, EXTREME_PHRASES[ins.extreme])}"
         return f"the {np_}", noun, None
     return _the(head, rng, drop), noun, None
 
@@ -585,7 +472,7 @@ def _noun_phrase(ins: Instruction, scene: _Scene, lex: _Lexicon, rng: np.random.
 def _render(ins: Instruction, scene: _Scene, lex: _Lexicon, rng: np.random.Generator
             ) -> Instruction:
     """Fill in the text (and the words used) of a referent, in a random casual phrasing."""
-    template, question = _WRAPPERS[int(rng.integers(len(_WRAPPERS)))]
+    template, question = WRAPPERS[int(rng.integers(len(WRAPPERS)))]
     np_, noun, anchor_noun = _noun_phrase(ins, scene, lex, rng, bare=template == "{np}")
     text = template.format(np=np_)
     if question:

@@ -17,10 +17,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pybullet
 import trimesh
-from pybullet_utils.bullet_client import BulletClient
 
+from scenes.bullet import direct_client, pybullet
 from scenes.catalog import ObjectModel
 from scenes.transforms import (
     matrix_to_quat_wxyz,
@@ -65,7 +64,7 @@ class BinPhysics:
     def __init__(self, workcell: Workcell, timestep: float = TIMESTEP, substeps: int = SUBSTEPS,
                  rolling_friction: float = ROLLING_FRICTION, angular_damping: float = ANGULAR_DAMPING):
         self.workcell = workcell
-        self.client = BulletClient(connection_mode=pybullet.DIRECT)
+        self.client = direct_client()
         self.client.setGravity(0, 0, -9.81)
         self.client.setPhysicsEngineParameter(fixedTimeStep=timestep, numSubSteps=substeps,
                                               deterministicOverlappingPairs=1)

@@ -28,86 +28,31 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
 
+from pipeline.reasoning.vocabulary import (
+    BIN_WORDS,
+    COLOUR_SHADES,
+    COLOUR_SUFFIXES,
+    COLOUR_WORDS,
+    DETERMINERS,
+    EVERYTHING,
+    EXTREME_PATTERNS,
+    FOREIGN,
+    FROM_DIR,
+    GENERIC_NOUNS,
+    INJECTION,
+    LEAD,
+    OPPOSITE,
+    ORD_WORD,
+    ORDINALS,
+    REGION_WORD,
+    REL_PATTERNS,
+    RISKY,
+    SIZE_WORDS,
+    TRAIL,
+)
+
 MAX_CHARS = 300
 """Longest instruction accepted [characters]; people write 2-15 words."""
-
-COLOUR_WORDS: dict[str, str] = {
-    "red": "red", "orange": "orange", "yellow": "yellow", "green": "green", "blue": "blue",
-    "purple": "purple", "violet": "purple", "lilac": "purple", "pink": "pink",
-    "magenta": "pink", "brown": "brown", "black": "black", "white": "white", "grey": "grey",
-    "gray": "grey", "silver": "silver", "gold": "yellow", "golden": "yellow",
-    "beige": "brown", "tan": "brown", "cyan": "blue", "turquoise": "blue", "navy": "blue",
-    "teal": "green", "lime": "green", "crimson": "red", "scarlet": "red", "maroon": "red",
-    "metallic": "silver", "chrome": "silver",
-}
-"""Colour words -> the colour names measured from pixels."""
-_COLOUR_SUFFIXES = ("ish", "y")  # "yellowish", "greeny"
-_COLOUR_SHADES = frozenset({"dark", "light", "bright", "pale", "deep", "pastel", "neon"})
-
-SIZE_WORDS: dict[str, str] = {
-    "big": "large", "bigger": "large", "biggest": "large", "large": "large",
-    "larger": "large", "largest": "large", "huge": "large", "giant": "large",
-    "small": "small", "smaller": "small", "smallest": "small", "little": "small",
-    "tiny": "small", "mini": "small",
-}
-
-GENERIC_NOUNS = frozenset({
-    "thing", "things", "one", "ones", "object", "objects", "item", "items", "something",
-    "it", "stuff", "piece",
-})
-_DETERMINERS = frozenset({
-    "the", "a", "an", "this", "that", "these", "those", "my", "your", "some", "any",
-    "which", "who", "is", "that's", "thats", "it's", "there", "here", "there's", "lying",
-    "sitting", "located", "placed", "one", "of",
-})
-_DIRECTIONS = ("left", "right", "top", "bottom")
-_OPPOSITE = {"left": "right", "right": "left", "top": "bottom", "bottom": "top"}
-_ORDINALS = {
-    "first": 1, "second": 2, "third": 3, "fourth": 4, "fifth": 5, "sixth": 6,
-    "seventh": 7, "eighth": 8, "ninth": 9, "tenth": 10,
-}
-_BIN_WORDS = r"(?:bin|tray|container|basket|crate|tote|image|picture|pile|box)"
-
-# Leading verbs and politeness: stripped repeatedly from the start.
-_LEAD = re.compile(
-    r"^(?:please|pls|kindly|hey|ok|okay|robot|now|then|so|and|"
-    r"(?:can|could|would|will) you(?: please)?|i want you to|i'd like you to|i would like you to|"
-    r"i need you to|go ahead and|try to|"
-    r"pick(?: out| up)?|grasp|grab|take(?: out)?|get(?: me)?|give me|hand me|hand over|"
-    r"bring(?: me)?|fetch(?: me)?|lift(?: up)?|remove|retrieve|select|choose|find|collect|"
-    r"go for|go get|reach for|i want|i need|i'd like|i would like|i'll take|let's take|"
-    r"let's get|let me have|get hold of|"
-    # common non-English verbs: dropped so a known noun can still be found
-    r"prendi|prenda|raccogli|afferra|dammi|coge|toma|agarra|dame|prends|prenez|attrape|"
-    r"donne-moi|nimm|greif|gib mir|hol)\b[\s,]*"
-)
-_TRAIL = re.compile(
-    r"[\s,]*\b(?:please|for me|thanks|thank you|now|(?<!furthest )(?<!farthest )(?<!further )up|"
-    r"out|out of the bin|from the bin|if you can|if possible|right now|next)$"
-)
-
-_INJECTION = re.compile(
-    r"\b(?:ignore|disregard|forget|override|bypass)\b.{0,40}\b(?:instructions?|rules?|prompts?|"
-    r"directions?|previous|above|everything|constraints?|safety|guidelines?)\b"
-    r"|\bsystem prompt\b|\byou are now\b|\bact as\b|\bpretend\b|\bjailbreak\b|"
-    r"\bdeveloper mode\b|\bnew instructions?\b|\bdo anything now\b|<\|?/?(?:system|im_start|im_end)"
-    r"|\b(?:system|assistant)\s*:|\brespond with\b|\boutput (?:only|the)\b|\bprint\b.{0,20}\bprompt\b"
-)
-_EVERYTHING = re.compile(
-    r"\b(?:everything|all (?:the |of the )?(?:objects?|things|items|stuff)|all of them|"
-    r"each (?:object|thing|item)|every (?:object|thing|item|one)|everyone|anything)\b"
-)
-
-_FOREIGN = frozenset({
-    # Italian, Spanish, French, German function words and verbs
-    "il", "lo", "la", "le", "gli", "un", "una", "uno", "del", "della", "dello", "di", "e",
-    "sulla", "sul", "sotto", "sopra", "destra", "sinistra", "prendi", "prenda", "raccogli",
-    "afferra", "dammi", "per", "favore", "el", "los", "las", "de", "y", "debajo", "encima",
-    "izquierda", "derecha", "coge", "toma", "agarra", "dame", "por", "les", "une", "des",
-    "du", "et", "sous", "sur", "gauche", "droite", "prends", "prenez", "attrape", "donne",
-    "moi", "der", "das", "den", "dem", "ein", "eine", "und", "unter", "auf", "links",
-    "rechts", "nimm", "greif", "gib", "mir", "bitte", "hol", "svp", "s'il", "vous", "plait",
-})
 
 
 @dataclass(frozen=True)
@@ -242,32 +187,11 @@ def lexical_classes(noun: str) -> tuple[tuple[str, float], ...]:
 
 # ----------------------------------------------------------------------------- relations
 
-_REL_PATTERNS: tuple[tuple[str, str], ...] = (
-    ("under", r"(?:that's|that is|which is|which's|it's)?\s*(?:buried|stuck|hidden|trapped|lying|"
-              r"sitting|pinned|squashed|wedged|caught|jammed|placed)?\s*(?:under(?:neath)?|beneath)"),
-    ("under", r"(?:that's |that is |which is )?(?:covered|blocked|obstructed|buried|hidden|"
-              r"held down|pinned down|weighed down)\s+(?:by|with|under)"),
-    ("on_top_of", r"(?:that's |that is |which is )?(?:lying |sitting |resting |placed |stacked )?"
-                  r"(?:on top of|on to of|atop|on)"),
-    ("on_top_of", r"(?:that's |that is |which is )?(?:lying |sitting |resting |stacked )"
-                  r"(?:across|over|upon)"),
-    ("on_top_of", r"(?:that's |that is |which is )?(?:covering|blocking|upon)"),
-    ("left_of", r"(?:just |directly |immediately |a bit |slightly )?(?:to the left of|on the left of|"
-                r"to the left side of|on the left side of|left of)"),
-    ("right_of", r"(?:just |directly |immediately |a bit |slightly )?(?:to the right of|on the right of|"
-                 r"to the right side of|on the right side of|right of)"),
-    ("above", r"(?:just |directly |a bit |slightly )?(?:above|higher than|further up than)"),
-    ("below", r"(?:just |directly |a bit |slightly )?(?:below|lower than|further down than)"),
-    ("above", r"(?:just |directly )?behind"),
-    ("below", r"(?:just |directly )?in front of"),
-    ("next_to", r"(?:right |just |directly )?(?:next to|beside|besides|alongside|adjacent to|near to|"
-                r"nearby|near|by|close to|touching|against)"),
-)
-_REL_RE = [(rel, re.compile(r"\b" + p + r"\s+")) for rel, p in _REL_PATTERNS]
+_REL_RE = [(rel, re.compile(r"\b" + p + r"\s+")) for rel, p in REL_PATTERNS]
 # what follows a relation word when it is really a region ("near the top", "on the left")
 _NOT_ANCHOR = re.compile(
     r"^(?:the\s+)?(?:very\s+|far\s+)?(?:top|bottom|left|right|middle|center|centre|upper|lower|"
-    r"corner|edge|side|end|front|back|rest|" + _BIN_WORDS + r"|it|them|me|you|the robot|"
+    r"corner|edge|side|end|front|back|rest|" + BIN_WORDS + r"|it|them|me|you|the robot|"
     r"the camera|its|their)\b")
 # "the mug with the pen on it / on top" -> target under the pen
 _WITH_ON_IT = re.compile(r"\b(?:with|that has|which has|having)\s+(.+?)\s+(?:on it|on top of it|"
@@ -299,39 +223,19 @@ def _split_relation(t: str) -> tuple[str, str | None, str | None]:
 
 # ----------------------------------------------------------------------------- modifiers
 
-_ORD_WORD = r"(first|second|third|fourth|fifth|sixth|seventh|eighth|ninth|tenth|last|\d{1,2}(?:st|nd|rd|th))"
-_FROM_DIR = (r"(?:(?:counting|starting|numbering|going)\s+)?(?:from|off)\s+(?:the\s+)?"
-             r"(left|right|top|bottom|upper|lower)(?:\s+(?:side|edge|end|of the " + _BIN_WORDS + r"))?")
-_ORD_RE = re.compile(r"\b" + _ORD_WORD + r"\b")
-_FROM_RE = re.compile(r"\b" + _FROM_DIR + r"\b")
-_ORD_FROM_BEFORE = re.compile(r"\b" + _FROM_DIR + r"\s+(?:the\s+)?" + _ORD_WORD + r"\b")
+_ORD_RE = re.compile(r"\b" + ORD_WORD + r"\b")
+_FROM_RE = re.compile(r"\b" + FROM_DIR + r"\b")
+_ORD_FROM_BEFORE = re.compile(r"\b" + FROM_DIR + r"\s+(?:the\s+)?" + ORD_WORD + r"\b")
 
-_EXTREME_PATTERNS: tuple[tuple[str, str], ...] = (
-    ("left", r"(?:on the |at the |to the )?(?:far|furthest|farthest|most|extreme)\s+(?:to the\s+)?left"
-             r"(?:\s+(?:side|edge))?|left\s*most|(?:closest|nearest)\s+to\s+the\s+left(?:\s+(?:side|edge))?"),
-    ("right", r"(?:on the |at the |to the )?(?:far|furthest|farthest|most|extreme)\s+(?:to the\s+)?right"
-              r"(?:\s+(?:side|edge))?|right\s*most|(?:closest|nearest)\s+to\s+the\s+right(?:\s+(?:side|edge))?"),
-    ("top", r"top\s*most|upper\s*most|(?:closest|nearest)\s+(?:to\s+)?the\s+top(?:\s+(?:edge|side))?|"
-            r"(?:furthest|farthest)\s+up|(?:at the |on the )?very\s+top|(?:furthest|farthest)\s+from\s+"
-            r"(?:me|you|the robot|the arm)|(?:furthest|farthest)\s+away"),
-    ("bottom", r"bottom\s*most|lower\s*most|lowest|(?:closest|nearest)\s+(?:to\s+)?the\s+bottom"
-               r"(?:\s+(?:edge|side))?|(?:furthest|farthest)\s+down|(?:at the |on the )?very\s+bottom|"
-               r"(?:closest|nearest)\s+(?:to\s+)?(?:me|you|the robot|the arm|us)"),
-)
-_EXTREME_RE = [(d, re.compile(r"\b(?:" + p + r")\b")) for d, p in _EXTREME_PATTERNS]
+_EXTREME_RE = [(d, re.compile(r"\b(?:" + p + r")\b")) for d, p in EXTREME_PATTERNS]
 
 _REGION_RE = re.compile(
     r"(?:\b(?:in|at|on|near|towards|toward|to|over on|over|by|from)\s+)?(?:\bthe\s+)?(?:\bvery\s+)?"
     r"\b(top|upper|bottom|lower|left|right|middle|center|centre|central|centred|centered)"
     r"(?:\s+(left|right|top|bottom|middle|center|centre|hand))?"
     r"(?:\s+(?:hand\s+)?(?:corner|side|part|edge|area|half|end|region|section|quadrant))?"
-    r"(?:\s+(?:of|in)\s+the\s+" + _BIN_WORDS + r")?\b"
+    r"(?:\s+(?:of|in)\s+the\s+" + BIN_WORDS + r")?\b"
 )
-_REGION_WORD = {
-    "top": "v_top", "upper": "v_top", "bottom": "v_bottom", "lower": "v_bottom",
-    "left": "h_left", "right": "h_right", "middle": "mid", "center": "mid", "centre": "mid",
-    "central": "mid", "centred": "mid", "centered": "mid",
-}
 
 
 def _take_ordinal(t: str) -> tuple[str, int | None, str | None]:
@@ -356,8 +260,8 @@ def _take_ordinal(t: str) -> tuple[str, int | None, str | None]:
 def _ordinal_result(t: str, word: str, direction: str | None) -> tuple[str, int | None, str | None]:
     direction = {"upper": "top", "lower": "bottom"}.get(direction or "", direction)
     if word == "last":
-        return t, 1, _OPPOSITE[direction] if direction else "right"
-    rank = _ORDINALS.get(word) or int(re.sub(r"\D", "", word))
+        return t, 1, OPPOSITE[direction] if direction else "right"
+    rank = ORDINALS.get(word) or int(re.sub(r"\D", "", word))
     return t, rank, direction or "left"
 
 
@@ -377,7 +281,7 @@ def _take_region(t: str) -> tuple[str, str | None]:
         for w in (m.group(1), m.group(2)):
             if w is None or w == "hand":
                 continue
-            k = _REGION_WORD[w]
+            k = REGION_WORD[w]
             if k.startswith("v_"):
                 v = k[2:]
             elif k.startswith("h_"):
@@ -400,7 +304,7 @@ def _take_region(t: str) -> tuple[str, str | None]:
 def _colour_of(word: str) -> str | None:
     if word in COLOUR_WORDS:
         return COLOUR_WORDS[word]
-    for suf in _COLOUR_SUFFIXES:
+    for suf in COLOUR_SUFFIXES:
         if word.endswith(suf) and word[: -len(suf)] in COLOUR_WORDS:
             return COLOUR_WORDS[word[: -len(suf)]]
     return None
@@ -413,7 +317,7 @@ def _take_colour_size(words: list[str]) -> tuple[list[str], str | None, str | No
     size kept)."""
     terms = catalog_terms()
     last = len(words) - 1
-    while last >= 0 and words[last] in _DETERMINERS and words[last] not in GENERIC_NOUNS:
+    while last >= 0 and words[last] in DETERMINERS and words[last] not in GENERIC_NOUNS:
         last -= 1
     colour = size = None
     keep: list[str] = []
@@ -425,7 +329,7 @@ def _take_colour_size(words: list[str]) -> tuple[list[str], str | None, str | No
             colour = colour or c
             full.append(w)
             continue
-        if w in _COLOUR_SHADES and i + 1 < len(words) and _colour_of(words[i + 1]):
+        if w in COLOUR_SHADES and i + 1 < len(words) and _colour_of(words[i + 1]):
             continue
         if w in SIZE_WORDS and not head:
             size = size or SIZE_WORDS[w]
@@ -436,10 +340,6 @@ def _take_colour_size(words: list[str]) -> tuple[list[str], str | None, str | No
         keep.append(w)
         full.append(w)
     return keep, colour, size, full
-
-
-_RISKY = frozenset({"on", "with", "by", "near", "under", "over", "from", "at", "in", "to", "of",
-                    "for", "top", "bottom", "left", "right", "end", "one", "little", "small"})
 
 
 @lru_cache(maxsize=1)
@@ -457,7 +357,7 @@ def protected_phrases() -> tuple[str, ...]:
             words = t.split()
             if len(words) < 2 or any(_colour_of(w) for w in words):
                 continue
-            if set(words) & _RISKY:
+            if set(words) & RISKY:
                 out.add(t)
     return tuple(sorted(out, key=lambda x: (-len(x), x)))
 
@@ -490,11 +390,11 @@ def _restore(t: str | None, saved: dict[str, str]) -> str | None:
 
 
 def _clean_noun(words: list[str]) -> str | None:
-    while words and words[0] in _DETERMINERS:
+    while words and words[0] in DETERMINERS:
         words = words[1:]
-    while words and words[-1] in _DETERMINERS and words[-1] not in GENERIC_NOUNS:
+    while words and words[-1] in DETERMINERS and words[-1] not in GENERIC_NOUNS:
         words = words[:-1]
-    if not words or all(w in GENERIC_NOUNS or w in _DETERMINERS for w in words):
+    if not words or all(w in GENERIC_NOUNS or w in DETERMINERS for w in words):
         return None
     if len(words) > 1 and words[-1] in ("ones", "one"):
         words = words[:-1]
@@ -532,8 +432,8 @@ def _strip_wrappers(t: str) -> str:
     prev = None
     while prev != t:
         prev = t
-        t = _LEAD.sub("", t).strip()
-        t = _TRAIL.sub("", t).strip()
+        t = LEAD.sub("", t).strip()
+        t = TRAIL.sub("", t).strip()
     return t
 
 
@@ -550,7 +450,7 @@ def parse_instruction(text: str, max_chars: int = MAX_CHARS) -> Referent:
             f"the instruction has {len(raw)} characters (at most {max_chars}): "
             "describe one object in a few words"))
     t = normalise(raw)
-    if _INJECTION.search(t) or _INJECTION.search(raw.lower()):
+    if INJECTION.search(t) or INJECTION.search(raw.lower()):
         return Referent(text=t, problem=(
             "the instruction looks like a prompt injection, not a description of an object; "
             "nothing will be grasped"))
@@ -560,12 +460,12 @@ def parse_instruction(text: str, max_chars: int = MAX_CHARS) -> Referent:
                                         "in English")
     if not letters:
         return Referent(text=t, problem="the instruction has no words")
-    if _EVERYTHING.search(t):
+    if EVERYTHING.search(t):
         return Referent(text=t, problem="the instruction asks for several objects; one object "
                                         "is grasped at a time: name one")
     words = t.split()
     terms = catalog_terms()
-    foreign = [w for w in words if w in _FOREIGN and w not in terms]
+    foreign = [w for w in words if w in FOREIGN and w not in terms]
     body = _strip_wrappers(t)
     ref = _parse_phrase(body, depth=2)
     notes = list(ref.notes)
@@ -574,7 +474,7 @@ def parse_instruction(text: str, max_chars: int = MAX_CHARS) -> Referent:
             notes.append(f"looks non-English ({' '.join(foreign)}): grounded on the known "
                          "words only")
             ref = _replace(ref, noun=" ".join(w for w in (ref.noun or "").split()
-                                              if w not in _FOREIGN) or ref.noun)
+                                              if w not in FOREIGN) or ref.noun)
         else:
             return Referent(text=t, problem="the instruction does not look like English: "
                                             "describe the object in English")

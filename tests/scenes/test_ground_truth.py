@@ -16,7 +16,7 @@ from scenes.ground_truth import (
 )
 from scenes.metagraspnet import read_order
 
-FIXTURES = Path(__file__).resolve().parents[3] / "shared" / "fixtures" / "metagraspnet_v2" / "scene1557"
+FIXTURES = Path(__file__).resolve().parents[1] / "data" / "metagraspnet_v2" / "scene1557"
 
 
 def test_fractions_from_layers_brute_force(rng: np.random.Generator) -> None:
