@@ -38,8 +38,8 @@ from scenes.transforms import (
 _LAZY = {
     "SimWorld": "robots.world",
     "IN_BIN_HEIGHT": "robots.world",
-    "PARK_Q": "robots.pick",
-    "PickConfig": "robots.pick",
+    "PARK_Q": "robots.pick_plan",
+    "PickConfig": "robots.pick_plan",
     "PickOutcome": "robots.pick",
     "JointState": "robots.executor",
     "Executor": "robots.executor",

@@ -66,10 +66,12 @@ class PyBulletIk:
     """PyBullet's IK on the combined URDF, in its own DIRECT client (call :meth:`close`)."""
 
     def __init__(self, max_iters: int = 100, residual: float = 1e-7, outer: int = 20) -> None:
-        import pybullet as p
+        from scenes.bullet import pybullet as p
+        from scenes.bullet import quiet_c_stdout
 
         self.p = p
-        self.cid = p.connect(p.DIRECT)
+        with quiet_c_stdout():
+            self.cid = p.connect(p.DIRECT)
         self.body = p.loadURDF(
             str(combined_urdf_path()), useFixedBase=True, physicsClientId=self.cid
         )

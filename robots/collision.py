@@ -15,16 +15,18 @@ penetration). A collision is reported as a :class:`Collision` naming the link an
 from __future__ import annotations
 
 import itertools
+import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from pybullet_utils.bullet_client import BulletClient
 
 from robots.assets import ARM_JOINT_NAMES, TCP_LINK
 from robots.gripper import FINGER_LINKS
+from robots.timing import CycleClock
+from scenes.bullet import BulletClient
 from scenes.transforms import matrix_to_pybullet_pose, pybullet_pose_to_matrix
 
 Array = NDArray[np.float64]
@@ -89,6 +91,7 @@ class CollisionChecker:
                            if a in self.link_index and b in self.link_index]
         self.finger_links = {self.link_index[n] for n in FINGER_LINKS if n in self.link_index}
         self._aabb_links = sorted(set(self.moving_links) | {j for p in self.self_pairs for j in p})
+        self.clock = CycleClock()
         self.ignored: set[int] = set()
         self.finger_ignored: set[int] = set()
         self.attached: tuple[int, Array, str] | None = None
@@ -160,21 +163,33 @@ class CollisionChecker:
 
     def check_current(self, margin: float | None = None) -> Collision | None:
         """First collision of the robot as it stands now."""
+        t0 = time.perf_counter()
+        try:
+            return self._check_current(margin)
+        finally:
+            self.clock.checks += time.perf_counter() - t0
+            self.clock.check_calls += 1
+
+    def _check_current(self, margin: float | None) -> Collision | None:
         m = self.margin if margin is None else float(margin)
         c = self.client
         links = {j: self._aabb(self.robot, j) for j in self._aabb_links}
         active = [(b, self._aabbs.get(b) or self._aabb(b, -1)) for b in self.obstacles
                   if b not in self.ignored and (self.attached is None or b != self.attached[0])]
-        for j in self.moving_links:
-            lo, hi = links[j]
-            for b, (blo, bhi) in active:
+        if active:
+            # AABB pruning of every (moving link, obstacle) pair at once
+            lo = np.array([links[j][0] for j in self.moving_links])
+            hi = np.array([links[j][1] for j in self.moving_links])
+            blo = np.array([a[1][0] for a in active])
+            bhi = np.array([a[1][1] for a in active])
+            near = ((lo[:, None, :] - m <= bhi[None]) & (blo[None] - m <= hi[:, None, :])).all(2)
+            for li, bi in zip(*np.nonzero(near)):
+                j, b = self.moving_links[li], active[bi][0]
                 if b in self.finger_ignored and j in self.finger_links:
                     continue
-                if _overlap(lo, hi, blo, bhi, m):
-                    hit = _closest(c.getClosestPoints(self.robot, b, m, linkIndexA=j))
-                    if hit is not None:
-                        return Collision(f"robot link {self.link_name[j]}", self.obstacles[b], hit,
-                                         b)
+                hit = _closest(c.getClosestPoints(self.robot, b, m, linkIndexA=j))
+                if hit is not None:
+                    return Collision(f"robot link {self.link_name[j]}", self.obstacles[b], hit, b)
         for ja, jb in self.self_pairs:
             (alo, ahi), (blo, bhi) = links[ja], links[jb]
             if _overlap(alo, ahi, blo, bhi, m):

@@ -18,18 +18,19 @@ nothing is teleported and no motor is left tracking a stale trajectory.
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet
 from numpy.typing import NDArray
-from pybullet_utils.bullet_client import BulletClient
 
 from robots.assets import ARM_JOINT_NAMES
 from robots.errors import RobotError
 from robots.gripper import Gripper2F85
+from robots.timing import CycleClock
 from robots.trajectory import Trajectory
+from scenes.bullet import BulletClient, pybullet
 
 Array = NDArray[np.float64]
 
@@ -88,6 +89,8 @@ class Executor:
         self.phase = "idle"
         self.on_joint_state: JointStateCallback | None = None
         self.stop: threading.Event | None = None
+        self.clock = CycleClock()
+        self.after_tick: Callable[[], None] | None = None  # e.g. waking frozen objects
 
     # ------------------------------------------------------------------ state
 
@@ -123,7 +126,12 @@ class Executor:
         """One control tick: honour the e-stop, step the physics, stream when due."""
         if self.stop is not None and self.stop.is_set():
             self._halt()
+        t0 = time.perf_counter()
         self.client.stepSimulation()
+        self.clock.physics += time.perf_counter() - t0
+        self.clock.ticks += 1
+        if self.after_tick is not None:
+            self.after_tick()
         self.ticks += 1
         self.time = self.ticks * self.dt
         if self.on_joint_state is not None and self.ticks % self.stream_every == 0:

@@ -23,8 +23,6 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
 
 from robots.assets import (
     FINGER_PAD_LINKS,
@@ -36,6 +34,7 @@ from robots.assets import (
 )
 from robots.errors import RobotError
 from robots.gripper_geometry import angle_for_width, width_for_angle
+from scenes.bullet import BulletClient, pybullet
 
 DRIVER_FORCE = 0.6
 """Torque limit [N m] of each knuckle's position motor: 10-12 N per pad on a fixed box 20 to

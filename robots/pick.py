@@ -1,4 +1,6 @@
-"""One pick-and-place cycle on a :class:`robots.world.SimWorld`: plan, refuse or execute, judge.
+"""One pick-and-place cycle on a cell (:class:`robots.cell.PickCell`, e.g.
+:class:`robots.world.SimWorld`): check and plan (:mod:`robots.pick_plan`), refuse or
+execute, judge.
 
 Grasp convention (what callers pass): ``T_world_tcp`` (4x4, world frame [m]) is the pose of
 the tcp frame of :mod:`robots.assets` at the grasp: **z = approach direction** (from the
@@ -34,57 +36,33 @@ than ``expected``; "M" = lost during the motion (or released but not in the blue
 from __future__ import annotations
 
 import contextlib
-import math
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
-import pybullet
 from numpy.typing import ArrayLike, NDArray
 
-from robots.assets import gripper_joint_positions
+from robots.cell import PickCell
 from robots.errors import InvalidPose, RobotError
 from robots.executor import JointStateCallback, Stopped
-from robots.gripper_geometry import pad_corners
-from robots.kinematics import HOME_Q
+from robots.freeze import Freezer, freezer
+from robots.pick_plan import (
+    PARK_Q,
+    PickConfig,
+    PickPlan,
+    Refusal,
+    hang_below_tcp,
+    place_q,
+    plan_pick,
+    validate_grasp,
+)
 from robots.planning import PlanningError, cartesian_path, plan_joint_path
-from robots.trajectory import JointLimits, retime_dense, retime_waypoints
+from robots.trajectory import retime_dense, retime_waypoints
 from scenes.errors import FreeGraspError
-from scenes.transforms import check_transform, describe_pose, pybullet_pose_to_matrix, rot_z
-
-if TYPE_CHECKING:
-    from robots.world import SimWorld
+from scenes.transforms import pybullet_pose_to_matrix
 
 Array = NDArray[np.float64]
-
-PARK_Q: Array = np.array([-1.534, -1.653, 1.750, -1.668, -math.pi / 2, 0.0])
-"""Parking configuration [rad]: tcp about (0.15, -0.45, 0.30) m pointing down, above the
-blue bin, every link outside the default top-down camera's view."""
-
-@dataclass(frozen=True)
-class PickConfig:
-    """Settings of a pick-and-place cycle. Lengths [m], speeds [m/s], times [s]."""
-
-    limits: JointLimits = field(default_factory=JointLimits)
-    pregrasp_distance: float = 0.15
-    approach_speed: float = 0.15
-    lift_speed: float = 0.20
-    lift_height: float = 0.30
-    min_lift: float = 0.10
-    place_clearance: float = 0.04
-    max_tilt_deg: float = 60.0
-    bin_margin: float = 0.0
-    floor_clearance: float = 0.002
-    preshape_margin: float = 0.02
-    plan_margin: float = 0.005
-    approach_margin: float = 0.0
-    close_timeout: float = 1.5
-    release_timeout: float = 1.5
-    stream_hz: float = 60.0
-    plan_time: float = 2.0
-
 
 @dataclass(frozen=True)
 class PickOutcome:
@@ -121,27 +99,10 @@ class PickOutcome:
         return self.failure is None and not self.stopped and self.placed and self.held is not None
 
 
-class Refusal(RobotError):
-    """A pick refused before any motion (the message is the reason)."""
-
-
-@dataclass
-class _Plan:
-    T_grasp: Array
-    depth_raise: float
-    preshape: float
-    q_pre: Array
-    approach: Array
-    descent: Array
-    lift: Array
-    q_place: Array
-    target: int | None
-
-
 # ------------------------------------------------------------------------------------ API
 
 
-def pick_and_place(world: SimWorld, T_world_tcp: ArrayLike, width: float | None = None,
+def pick_and_place(world: PickCell, T_world_tcp: ArrayLike, width: float | None = None,
                    expected: int | None = None, on_joint_state: JointStateCallback | None = None,
                    stop: threading.Event | None = None) -> PickOutcome:
     """Pick the object at grasp ``T_world_tcp`` and drop it in the blue bin (see module doc).
@@ -157,7 +118,7 @@ def pick_and_place(world: SimWorld, T_world_tcp: ArrayLike, width: float | None 
         run.close()
 
 
-def go_home(world: SimWorld, on_joint_state: JointStateCallback | None = None,
+def go_home(world: PickCell, on_joint_state: JointStateCallback | None = None,
             stop: threading.Event | None = None) -> bool:
     """Open the gripper, back out straight up if the arm touches anything, plan to park."""
     run = _Run(world, on_joint_state, stop)
@@ -176,7 +137,7 @@ def go_home(world: SimWorld, on_joint_state: JointStateCallback | None = None,
 class _Run:
     """State of one call: timing, phases, the executor's callbacks."""
 
-    def __init__(self, world: SimWorld, cb: JointStateCallback | None,
+    def __init__(self, world: PickCell, cb: JointStateCallback | None,
                  stop: threading.Event | None) -> None:
         self.w = world
         self.cfg = world.config
@@ -186,6 +147,7 @@ class _Run:
         self.stop = stop
         self.t0 = world.sim_time
         self.wall0 = time.perf_counter()
+        self.freezer: Freezer | None = None
         self.phases: list[tuple[str, float]] = []
 
     def close(self) -> None:
@@ -247,7 +209,7 @@ class _Run:
         except PlanningError as err:
             # still touching an object (e.g. one left leaning on a finger): leave it be
             hit = err.collision
-            if hit is not None and hit.body in w.sim.bodies.values():
+            if hit is not None and hit.body in w.bodies.values():
                 w.checker.ignored = {hit.body}
             try:
                 path = plan_joint_path(w.checker, w.kin, q, PARK_Q, margin=0.0,
@@ -261,7 +223,7 @@ class _Run:
     def pick(self, T_in: ArrayLike, width: float | None, expected: int | None) -> PickOutcome:
         w = self.w
         try:
-            T, reason = _validate(w, T_in, width, expected)
+            T, reason = validate_grasp(w, T_in, width, expected)
         except InvalidPose as err:
             return self.outcome(held=None, placed=False, kept=False, failure="P",
                                 reason=f"refused: {err}", refused=True, expected=expected)
@@ -275,14 +237,21 @@ class _Run:
         try:
             if float(np.max(np.abs(self.ex.q() - PARK_Q))) > 1e-2:
                 self.home()
-            plan = _plan(w, T, width, expected)
+            plan = plan_pick(w, T, width, expected)
         except Stopped as err:
             return self._stopped(err, None, expected)
         except (Refusal, PlanningError) as err:
             return self.outcome(held=None, placed=False, kept=False, failure="P",
                                 reason=f"refused: {err}", refused=True, expected=expected)
         try:
-            return self._execute(plan, expected)
+            with freezer(w.client, w.robot, w.bodies) as fz:
+                self.freezer = fz if self.cfg.freeze_far else None
+                self.ex.after_tick = fz.wake_touched
+                try:
+                    return self._execute(plan, expected)
+                finally:
+                    self.ex.after_tick = None
+                    self.freezer = None
         except Stopped as err:
             held = self._pinched(plan.target)
             return self._stopped(err, held, expected, plan)
@@ -296,7 +265,7 @@ class _Run:
                                 grasp=plan.T_grasp, depth_raise=plan.depth_raise)
 
     def _stopped(self, err: Exception, held: int | None, expected: int | None,
-                 plan: _Plan | None = None) -> PickOutcome:
+                 plan: PickPlan | None = None) -> PickOutcome:
         final = None
         if held is not None:
             final = tuple(float(v) for v in self.w.object_pose(held)[:3, 3])
@@ -308,17 +277,19 @@ class _Run:
 
     def _pinched(self, prefer: int | None = None) -> int | None:
         w = self.w
-        bodies = {b: i for i, b in w.sim.bodies.items()}
+        bodies = {b: i for i, b in w.bodies.items()}
         pinched = [bodies[b] for b in w.gripper.contacts(bodies).pinched()]
         if prefer is not None and prefer in pinched:
             return prefer
         return pinched[0] if pinched else None
 
-    def _execute(self, plan: _Plan, expected: int | None) -> PickOutcome:
+    def _execute(self, plan: PickPlan, expected: int | None) -> PickOutcome:
         w, cfg, ex = self.w, self.cfg, self.ex
         common = dict(expected=expected, grasp=plan.T_grasp, depth_raise=plan.depth_raise)
         w.gripper.open(plan.preshape)
+        self._freeze()  # in free space, above the bin: nothing is touched
         self.move_joint_path(plan.approach, "approach")
+        self._thaw()  # in the bin: every object simulated
         self.move_line(plan.descent, "descend", cfg.approach_speed)
         self._timed("close", ex.close_gripper, cfg.close_timeout)
         held = self._pinched(expected)
@@ -355,10 +326,12 @@ class _Run:
                                                      w.object_pose(held)[:3, 3]),
                                 **common)  # type: ignore[arg-type]
 
-        # transfer with the object attached (fallback: the path checked without it)
+        # transfer with the object attached (fallback: the path checked without it); what
+        # is left in the red bin is at rest and out of reach from here on
+        self._freeze(keep={held})
         q = ex.q()
         T_tcp_body = np.linalg.inv(self._tcp()) @ self._body_pose(body)
-        q_place = _place_q(w, q, _hang(w, self._tcp(), body))
+        q_place = place_q(w, q, hang_below_tcp(w, self._tcp(), body))
         w.checker.attach(body, T_tcp_body, f"object {held}")
         try:
             path = plan_joint_path(w.checker, w.kin, q, q_place, margin=cfg.plan_margin,
@@ -408,6 +381,14 @@ class _Run:
                             reason=reason + note, final_position=final,
                             **common)  # type: ignore[arg-type]
 
+    def _freeze(self, keep: set[int] = frozenset()) -> None:  # type: ignore[assignment]
+        if self.freezer is not None:
+            self.freezer.freeze(keep)
+
+    def _thaw(self) -> None:
+        if self.freezer is not None:
+            self.freezer.thaw()
+
     def _tcp(self) -> Array:
         w = self.w
         s = w.client.getLinkState(w.robot, w.checker.tcp, computeForwardKinematics=True)
@@ -418,159 +399,6 @@ class _Run:
         return pybullet_pose_to_matrix(p, q)
 
 
-# ------------------------------------------------------------------------------------ checks
 
 
-def _validate(w: SimWorld, T_in: ArrayLike, width: float | None,
-              expected: int | None) -> tuple[Array, str]:
-    """The grasp as a checked 4x4 and an empty string, or a reason to refuse."""
-    T = check_transform(T_in, "T_world_tcp")
-    cfg = w.config
-    if width is not None:
-        try:
-            wf = float(width)
-        except (TypeError, ValueError):
-            return T, f"width must be a number [m], got {width!r}"
-        if not math.isfinite(wf) or wf < 0:
-            return T, f"width must be finite and >= 0 [m], got {width!r}"
-        if wf > w.gripper.max_width:
-            return T, (f"width {wf * 1e3:.0f} mm exceeds the 2F-85's "
-                       f"{w.gripper.max_width * 1e3:.0f} mm opening")
-    if expected is not None and expected not in w.object_ids():
-        return T, f"expected object {expected} is not in the world {list(w.object_ids())}"
-    tilt = math.degrees(math.acos(float(np.clip(-T[2, 2], -1.0, 1.0))))
-    if tilt > cfg.max_tilt_deg:
-        return T, (f"approach {tilt:.0f} deg from straight down exceeds "
-                   f"{cfg.max_tilt_deg:.0f} deg (grasp {describe_pose(T)})")
-    b = w.workcell.red_bin
-    p = T[:3, 3]
-    if not b.contains_xy(p, cfg.bin_margin):
-        return T, (f"grasp point ({p[0]:.3f}, {p[1]:.3f}) m is outside the red bin's footprint "
-                   f"(x {b.centre[0] - b.inner_x / 2:.2f}..{b.centre[0] + b.inner_x / 2:.2f}, "
-                   f"y {b.centre[1] - b.inner_y / 2:.2f}..{b.centre[1] + b.inner_y / 2:.2f} m)")
-    if not (b.floor_z - 0.01 <= p[2] <= b.floor_z + b.wall_height + 0.3):
-        return T, f"grasp height {p[2]:.3f} m is not within the red bin"
-    return T, ""
-
-
-def _plan(w: SimWorld, T: Array, width: float | None, expected: int | None) -> _Plan:
-    """Every check and plan that can be made before moving (raises Refusal / PlanningError)."""
-    cfg, kin, chk = w.config, w.kin, w.checker
-    # depth: closed pads above the floor
-    floor = w.workcell.red_bin.floor_z + cfg.floor_clearance
-    corners = pad_corners(None if width is None else max(float(width) - 0.005, 0.0))
-    low = float(np.min((corners @ T[:3, :3].T)[:, 2] + T[2, 3]))
-    raise_by = 0.0
-    if low < floor:
-        raise_by = (floor - low) / max(-T[2, 2], 1e-6)
-        T = T.copy()
-        T[:3, 3] -= raise_by * T[:3, 2]
-    target = expected if expected is not None else _nearest_object(w, T[:3, 3])
-    preshape = (w.gripper.max_width if width is None
-                else min(w.gripper.max_width, float(width) + cfg.preshape_margin))
-
-    # both symmetric grasps; keep the one whose pre-grasp is nearest the ready pose
-    candidates = []
-    for flip in (0.0, math.pi):
-        Tg = T @ rot_z(flip)
-        T_pre = Tg.copy()
-        T_pre[:3, 3] -= cfg.pregrasp_distance * Tg[:3, 2]
-        res = kin.ik(T_pre, HOME_Q, q_current=HOME_Q, max_restarts=6, min_solutions=1)
-        if res.ok and res.q is not None:
-            candidates.append((float(np.abs(res.q - HOME_Q).sum()), flip, Tg, res.q))
-    if not candidates:
-        raise Refusal(f"the pre-grasp pose {cfg.pregrasp_distance * 100:.0f} cm back along the "
-                      f"approach of grasp {describe_pose(T)} is unreachable")
-    candidates.sort(key=lambda c: c[0])
-    body = w.sim.bodies.get(target) if target is not None else None
-    saved = w.gripper.angle()
-    errors = []
-    try:
-        _set_gripper(w, w.gripper.angle_for_width(preshape))
-        for _, _, Tg, q_pre in candidates:
-            try:
-                chk.ignored, chk.finger_ignored = set(), set()
-                with chk.probing():
-                    hit = chk.check(q_pre, cfg.plan_margin)
-                if hit is not None:
-                    raise PlanningError(f"the pre-grasp configuration collides: {hit}", hit)
-                chk.finger_ignored = {body} if body is not None else set()
-                descent = cartesian_path(chk, kin, q_pre, Tg, margin=cfg.approach_margin,
-                                         what="approach")
-                T_lift = Tg.copy()
-                T_lift[2, 3] = max(Tg[2, 3] + cfg.min_lift, cfg.lift_height)
-                lift = cartesian_path(chk, kin, descent[-1], T_lift, margin=0.0, what="lift")
-                chk.finger_ignored = set()
-                if body is not None:
-                    chk.ignored = {body}
-                q_place = _place_q(w, lift[-1], _hang(w, Tg, body))
-                plan_joint_path(chk, kin, lift[-1], q_place, margin=cfg.plan_margin,
-                                time_limit=cfg.plan_time, what="transfer")
-                chk.ignored = set()
-                approach = plan_joint_path(chk, kin, PARK_Q, q_pre, margin=cfg.plan_margin,
-                                           time_limit=cfg.plan_time, what="move to pre-grasp")
-                return _Plan(Tg, raise_by, preshape, q_pre, approach, descent, lift, q_place,
-                             target)
-            except PlanningError as err:
-                errors.append(str(err))
-    finally:
-        _set_gripper(w, saved)
-        chk.ignored, chk.finger_ignored = set(), set()
-    raise Refusal(errors[0])
-
-
-def _set_gripper(w: SimWorld, angle: float) -> None:
-    for name, q in gripper_joint_positions(angle).items():
-        w.client.resetJointState(w.robot, w.gripper.joint_index[name], q, 0.0)
-    w.gripper.command(angle)
-
-
-def _nearest_object(w: SimWorld, p: Array, within: float = 0.03) -> int | None:
-    """The object closest to world point ``p`` (within ``within`` [m]), by closest points."""
-    best, best_d = None, within
-    probe_shape = w.client.createCollisionShape(pybullet.GEOM_SPHERE, radius=1e-3)
-    probe = w.client.createMultiBody(0, probe_shape, basePosition=p.tolist())
-    w.client.setCollisionFilterGroupMask(probe, -1, 0, 0)
-    try:
-        for i, b in w.sim.bodies.items():
-            pts = w.client.getClosestPoints(probe, b, within)
-            if pts:
-                d = min(float(x[8]) for x in pts)
-                if d < best_d:
-                    best, best_d = i, d
-    finally:
-        w.client.removeBody(probe)
-    return best
-
-
-def _hang(w: SimWorld, T_world_tcp: Array, body: int | None) -> float:
-    """How far [m] the object ``body`` reaches below the tcp at ``T_world_tcp`` (0: none)."""
-    if body is None:
-        return 0.0
-    lo = w.client.getAABB(body, -1)[0]
-    return max(0.0, float(T_world_tcp[2, 3]) - float(lo[2]))
-
-
-def _place_q(w: SimWorld, q_from: Array, hang: float) -> Array:
-    """Joint angles [rad] holding the tcp above the blue bin centre, low enough for a short
-    drop (the held object's lowest point ``place_clearance`` above the floor), at the current
-    orientation, with the wrist nearest its parking angle."""
-    cfg, kin = w.config, w.kin
-    T = kin.fk(q_from)
-    b = w.workcell.blue_bin
-    z = max(b.floor_z + hang + cfg.place_clearance, b.floor_z + b.wall_height + 0.06)
-    best = None
-    for flip in (0.0, math.pi):
-        Tp = np.eye(4)
-        Tp[:3, :3] = (T @ rot_z(flip))[:3, :3]
-        Tp[:3, 3] = [b.centre[0], b.centre[1], z]
-        seed = q_from.copy()
-        seed[0] = PARK_Q[0]
-        res = kin.ik(Tp, seed, q_current=PARK_Q, max_restarts=6)
-        if res.ok and res.q is not None:
-            cost = float(np.abs(res.q - PARK_Q).sum())
-            if best is None or cost < best[0]:
-                best = (cost, res.q)
-    if best is None:
-        raise PlanningError(f"no IK solution above the blue bin at z = {z:.3f} m")
-    return best[1]
+__all__ = ["PARK_Q", "PickConfig", "PickOutcome", "Refusal", "go_home", "pick_and_place"]

@@ -59,8 +59,17 @@ def plan_joint_path(checker: CollisionChecker, kin: ArmKinematics, q_start: Arra
     """Collision-free joint path (N, 6) [rad] from ``q_start`` to ``q_goal`` (both included).
 
     Raises :class:`PlanningError` if the start or goal collides (naming the pair) or no path
-    is found within ``attempts`` x ``time_limit`` [s] of RRTConnect.
+    is found within ``attempts`` x ``time_limit`` [s] of RRTConnect. Its wall time is added
+    to ``checker.clock.planning``.
     """
+    with checker.clock.measure("planning"):
+        return _plan_joint_path(checker, kin, q_start, q_goal, margin, time_limit, attempts,
+                                what)
+
+
+def _plan_joint_path(checker: CollisionChecker, kin: ArmKinematics, q_start: ArrayLike,
+                     q_goal: ArrayLike, margin: float | None, time_limit: float,
+                     attempts: int, what: str) -> Array:
     qs = kin.check_q(q_start, "q_start")
     qg = kin.check_q(q_goal, "q_goal")
     if not (kin.within_limits(qs, 1e-6) and kin.within_limits(qg, 1e-6)):
@@ -131,9 +140,19 @@ def cartesian_path(checker: CollisionChecker | None, kin: ArmKinematics, q_start
     """Joint path (N, 6) [rad] moving the tcp on a straight line from ``fk(q_start)`` to
     ``T_goal`` (4x4, base frame) at the start orientation interpolated to the goal's.
 
-    Each configuration is collision-checked when ``checker`` is given. Raises
-    :class:`PlanningError` naming the unreachable pose or the colliding pair.
+    Each configuration is collision-checked when ``checker`` is given (the wall time then
+    counts in ``checker.clock.planning``). Raises :class:`PlanningError` naming the
+    unreachable pose or the colliding pair.
     """
+    if checker is None:
+        return _cartesian_path(None, kin, q_start, T_goal, step, max_joint_step, margin, what)
+    with checker.clock.measure("planning"):
+        return _cartesian_path(checker, kin, q_start, T_goal, step, max_joint_step, margin, what)
+
+
+def _cartesian_path(checker: CollisionChecker | None, kin: ArmKinematics, q_start: ArrayLike,
+                    T_goal: ArrayLike, step: float, max_joint_step: float,
+                    margin: float | None, what: str) -> Array:
     q0 = kin.check_q(q_start, "q_start")
     Tg = check_transform(T_goal, "T_goal")
     T0 = kin.fk(q0)

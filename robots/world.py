@@ -27,7 +27,6 @@ import threading
 from pathlib import Path
 
 import numpy as np
-import pybullet
 from numpy.typing import ArrayLike, NDArray
 
 from robots.assets import ARM_JOINT_NAMES, GRIPPER_OPEN, combined_urdf_path
@@ -35,7 +34,10 @@ from robots.collision import CollisionChecker
 from robots.executor import Executor, JointState, JointStateCallback
 from robots.gripper import Gripper2F85
 from robots.kinematics import ArmKinematics
-from robots.pick import PARK_Q, PickConfig, PickOutcome, go_home, pick_and_place
+from robots.pick import PickOutcome, go_home, pick_and_place
+from robots.pick_plan import PARK_Q, PickConfig
+from robots.timing import CycleClock
+from scenes.bullet import pybullet
 from scenes.camera import Camera
 from scenes.catalog import ObjectModel
 from scenes.errors import FreeGraspError
@@ -55,6 +57,11 @@ object (a 8 g pen) sank 3.4 mm into it and squeezed it out; with 150, under 0.7 
 7 g, 19 mm die pinched face to face still turned between the pads during the lift in 2 of
 20 benchmark seeds (the contact impulses had not converged); with 300, 20 of 20 held
 (``freegrasp bench pick --classes dice``), wall/sim 0.55 instead of 0.36."""
+SOLVER_RESIDUAL = 1e-5
+"""The solver stops iterating a substep once its residual (squared impulse change per
+iteration) falls below this (PyBullet's default 1e-7 is never reached in a full bin, so
+every substep ran all :data:`SOLVER_ITERATIONS`): a 20-object bin ticks 3.8x faster, and
+a pinch that has not converged still gets every iteration."""
 IN_BIN_HEIGHT = 0.15
 """Highest an object's centre may be above a bin's floor [m] to count as in the bin."""
 
@@ -80,7 +87,8 @@ class SimWorld:
         self.sim = BinPhysics(self.workcell)
         c = self.sim.client
         self.client = c
-        c.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS)
+        c.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS,
+                                    solverResidualThreshold=SOLVER_RESIDUAL)
         self.robot = c.loadURDF(str(combined_urdf_path()), basePosition=[0, 0, 0],
                                 useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
         joints = {c.getJointInfo(self.robot, j)[1].decode(): j
@@ -93,6 +101,8 @@ class SimWorld:
                                                                   * self.sim.timestep))))
         self._scenery_names = self._name_scenery()
         self.checker = CollisionChecker(c, self.robot, {}, margin=0.0)
+        self.clock = CycleClock()  # physics, planning and check seconds of every pick
+        self.executor.clock = self.checker.clock = self.clock
         self._models: dict[int, ObjectModel] = {}
         self._lock = threading.RLock()
         self._load_objects()
@@ -171,6 +181,11 @@ class SimWorld:
                 self.sim.remove_object(i)
             self._models.clear()
             self._load_objects()
+
+    @property
+    def bodies(self) -> dict[int, int]:
+        """The objects present: instance id -> PyBullet body id."""
+        return self.sim.bodies
 
     def object_ids(self) -> tuple[int, ...]:
         """Instance ids of the objects in the world (in either bin or anywhere)."""

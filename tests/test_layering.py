@@ -33,3 +33,31 @@ def test_package_imports_point_one_way(package: str) -> None:
     assert files
     bad = {str(f.relative_to(ROOT)): sorted(_imports(f) & FORBIDDEN[package]) for f in files}
     assert {k: v for k, v in bad.items() if v} == {}
+
+
+def _module_imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.add(node.module)
+    return out
+
+
+def test_the_pick_knows_its_cell_not_the_world() -> None:
+    """robots.pick and robots.pick_plan see a world only through robots.cell.PickCell."""
+    for name in ("pick", "pick_plan", "cell", "freeze"):
+        assert "robots.world" not in _module_imports(ROOT / "robots" / f"{name}.py"), name
+
+
+def test_no_two_modules_import_each_other() -> None:
+    mods = {}
+    for package in ("scenes", "robots", "pipeline", "console"):
+        for f in (ROOT / package).rglob("*.py"):
+            name = ".".join(f.relative_to(ROOT).with_suffix("").parts)
+            mods[name.removesuffix(".__init__")] = _module_imports(f)
+    cycles = sorted((a, b) for a, deps in mods.items() for b in deps
+                    if b in mods and a < b and a in mods[b] and not a.endswith("__init__"))
+    assert cycles == []

@@ -1,0 +1,113 @@
+"""``freegrasp bench clutter``: picks in cluttered bins, their speed and success.
+
+For each bin size (4, 10 and 20 objects), ``scenes`` generated scenes; in each, an
+episode of ``picks`` picks of free objects (free in the true occlusion graph: the
+benchmark chooses what to pick, the system does the rest): the oracle points (no labels),
+the watershed mask of the chosen mark and the antipodal grasps (the default backends),
+then the simulated pick and place. A free object without a grasp, or whose grasp the
+executor refuses, gives way to the next free one. Reported per size: picks, success (the
+chosen object held and placed in the blue bin), wall seconds per simulated second, the
+split of the wall time (physics stepping, planning with its checks, the checks alone),
+and the wall time of each episode including perception.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from statistics import median
+from typing import Any
+
+import numpy as np
+
+from pipeline.backends import make
+from pipeline.records import Decision
+from scenes.generate import generate_scene
+from scenes.views import Observation
+
+
+def _scene_seed(seed: int, n: int, k: int) -> int:
+    return int(np.random.SeedSequence([seed, n, k, 0xC1]).generate_state(1)[0])
+
+
+def pick_free_object(world: Any, obs: Observation, rng: np.random.Generator, segmenter: Any,
+                     grasper: Any, localizer: Any) -> dict[str, Any] | None:
+    """Pick one free object of ``obs`` (the first, in a seeded order, that has a grasp the
+    executor accepts); None when none could be tried."""
+    truth = obs.truth
+    assert truth is not None
+    marks = localizer.locate(obs)
+    mark_of = {inst: m for m, inst in localizer.last_instances.items()}
+    free = [i for i in truth.graph.free_objects() if i in mark_of]
+    refused = 0
+    for inst in rng.permutation(free).tolist():
+        m = mark_of[inst]
+        decision = Decision(m, "", True, "benchmark: a free object", target_id=m)
+        mask = segmenter.segment(obs.without_truth(), decision, marks)
+        if not mask.area:
+            continue
+        grasps = grasper.estimate(obs.without_truth(), mask)
+        for g in grasps[:3]:
+            r = world.pick_and_place(g.T_world_tcp, g.width, int(inst))
+            if r.refused:
+                refused += 1
+                continue
+            return {"instance": int(inst), "success": bool(r.success and r.held == inst),
+                    "failure": r.failure, "reason": r.reason, "sim_s": r.sim_seconds,
+                    "wall_s": r.wall_seconds, "refused_before": refused}
+    return None
+
+
+def bench_clutter(sizes: tuple[int, ...] = (4, 10, 20), scenes: int = 3, picks: int = 3,
+                  seed: int = 0, freeze: bool = True,
+                  progress: Any = None) -> dict[str, Any]:
+    from robots.pick import PickConfig
+    from robots.world import SimWorld
+
+    localizer = make("localizer", "oracle")
+    segmenter = make("segmenter", "watershed")
+    grasper = make("grasper", "antipodal")
+    config = replace(PickConfig(), freeze_far=freeze)
+    out: dict[str, Any] = {"freeze_far": freeze, "sizes": {}, "seed": seed}
+    total = len(sizes) * scenes
+    done = 0
+    for n in sizes:
+        rows: list[dict[str, Any]] = []
+        episodes: list[float] = []
+        clock0: dict[str, float] = {}
+        split = {"physics": 0.0, "planning": 0.0, "checks": 0.0}
+        for k in range(scenes):
+            s = _scene_seed(seed, n, k)
+            world = SimWorld(generate_scene(s, n_objects=n), settle=0.0, config=config)
+            rng = np.random.default_rng(s)
+            try:
+                clock0 = world.clock.snapshot()
+                t0 = time.perf_counter()
+                for _ in range(picks):
+                    r = pick_free_object(world, world.observe(), rng, segmenter, grasper,
+                                         localizer)
+                    if r is None:
+                        break
+                    rows.append({**r, "scene_seed": s})
+                episodes.append(time.perf_counter() - t0)
+                spent = world.clock.since(clock0)
+                for key in split:
+                    split[key] += spent[key]
+            finally:
+                world.close()
+            done += 1
+            if progress:
+                progress(done, total, f"{n} objects, scene {k + 1}/{scenes}")
+        sim = sum(r["sim_s"] for r in rows)
+        wall = sum(r["wall_s"] for r in rows)
+        out["sizes"][str(n)] = {
+            "picks": len(rows), "success_rate": float(np.mean([r["success"] for r in rows]))
+            if rows else 0.0,
+            "wall_per_sim": wall / sim if sim else float("nan"),
+            "sim_s_per_pick": sim / len(rows) if rows else float("nan"),
+            "wall_s_per_pick": wall / len(rows) if rows else float("nan"),
+            "split_s": {k: round(v, 2) for k, v in split.items()},
+            "episode_wall_s": episodes, "episode_wall_median_s": median(episodes)
+            if episodes else float("nan"),
+            "failures": [f"{r['failure']}: {r['reason']}" for r in rows if not r["success"]]}
+    return out

@@ -1,0 +1,42 @@
+"""The settings of a pick-and-place cycle, and where the arm parks between picks."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from robots.trajectory import JointLimits
+
+Array = NDArray[np.float64]
+
+
+PARK_Q: Array = np.array([-1.534, -1.653, 1.750, -1.668, -math.pi / 2, 0.0])
+"""Parking configuration [rad]: tcp about (0.15, -0.45, 0.30) m pointing down, above the
+blue bin, every link outside the default top-down camera's view."""
+
+
+@dataclass(frozen=True)
+class PickConfig:
+    """Settings of a pick-and-place cycle. Lengths [m], speeds [m/s], times [s]."""
+
+    limits: JointLimits = field(default_factory=JointLimits)
+    pregrasp_distance: float = 0.15
+    approach_speed: float = 0.15
+    lift_speed: float = 0.20
+    lift_height: float = 0.30
+    min_lift: float = 0.10
+    place_clearance: float = 0.04
+    max_tilt_deg: float = 60.0
+    bin_margin: float = 0.0
+    floor_clearance: float = 0.002
+    preshape_margin: float = 0.02
+    plan_margin: float = 0.005
+    approach_margin: float = 0.0
+    close_timeout: float = 1.5
+    release_timeout: float = 1.5
+    stream_hz: float = 60.0
+    plan_time: float = 2.0
+    freeze_far: bool = True  # objects at rest static while the arm is out of the bin

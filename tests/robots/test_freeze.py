@@ -1,0 +1,86 @@
+"""Objects at rest made static while the arm is away, woken when touched, restored after."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scene_builders import box_scene
+
+from robots.freeze import Freezer, freezer
+from robots.world import SimWorld
+
+
+@pytest.fixture
+def world():
+    scene = box_scene([("rubik's cube", 0.055, (0.45, 0.05, 0.04)),
+                       ("rubik's cube", 0.055, (0.55, -0.05, 0.04)),
+                       ("tennis ball", 0.065, (0.5, 0.1, 0.05))])
+    w = SimWorld(scene, settle=1.0)
+    yield w
+    w.close()
+
+
+def _masses(w: SimWorld) -> dict[int, float]:
+    return {i: w.client.getDynamicsInfo(b, -1)[0] for i, b in w.sim.bodies.items()}
+
+
+def test_freeze_and_thaw_keep_poses_and_restore_masses(world: SimWorld) -> None:
+    before = _masses(world)
+    poses = {i: world.object_pose(i) for i in world.object_ids()}
+    with freezer(world.client, world.robot, world.sim.bodies) as fz:
+        fz.freeze(keep={3})
+        assert fz.frozen == {1, 2}
+        m = _masses(world)
+        assert m[1] == m[2] == 0.0 and m[3] == before[3]
+        world.executor.wait(0.5, "test")
+        assert all(np.allclose(world.object_pose(i), poses[i], atol=1e-6) for i in (1, 2))
+        fz.thaw()
+        assert _masses(world) == before and not fz.frozen
+        fz.freeze()
+    assert _masses(world) == before  # the context thaws whatever happened
+
+
+def test_a_moving_object_is_not_frozen(world: SimWorld) -> None:
+    world.client.resetBaseVelocity(world.body(3), [0.2, 0.0, 0.0], [0.0, 0.0, 0.0])
+    fz = Freezer(world.client, world.robot, world.sim.bodies)
+    fz.freeze()
+    assert fz.frozen == {1, 2}
+    fz.thaw()
+
+
+def test_a_frozen_object_that_is_hit_wakes_and_moves(world: SimWorld) -> None:
+    c = world.client
+    p0 = world.object_pose(1)[:3, 3]
+    ball = world.body(3)
+    c.resetBasePositionAndOrientation(ball, [p0[0], p0[1] + 0.12, p0[2]], [0, 0, 0, 1])
+    fz = Freezer(c, world.robot, world.sim.bodies)
+    fz.freeze(keep={3})  # the ball is thrown: it may push what it hits
+    c.resetBaseVelocity(ball, [0.0, -1.5, 0.0], [0.0, 0.0, 0.0])
+    world.executor.after_tick = fz.wake_touched
+    try:
+        world.executor.wait(0.6, "test")
+    finally:
+        world.executor.after_tick = None
+    assert 1 in fz.woken and 1 not in fz.frozen
+    assert np.linalg.norm(world.object_pose(1)[:3, 3] - p0) > 0.005  # pushed
+    assert 2 in fz.frozen and np.allclose(world.object_pose(2)[:3, 3],
+                                          world.scene.poses[2].position, atol=0.01)
+    fz.thaw()
+
+
+def test_a_pick_with_and_without_freezing_ends_the_same(world: SimWorld) -> None:
+    from dataclasses import replace
+
+    from robots.grasp_oracle import top_down_grasps
+
+    grasps = top_down_grasps(world.model(1), world.object_pose(1), world.workcell.red_bin.floor_z)
+    assert grasps
+    g = grasps[0]
+    results = []
+    for freeze in (True, False):
+        world.reset()
+        world.config = replace(world.config, freeze_far=freeze)
+        r = world.pick_and_place(g.T_world_tcp, g.width, 1)
+        results.append((r.held, r.placed, r.failure))
+        assert _masses(world)[2] > 0  # nothing left static after the pick
+    assert results[0] == results[1] == (1, True, None)
