@@ -34,7 +34,7 @@ def guarded(ctl: Controller, fn: Callable[..., Any]) -> Callable[..., None]:
             fn(*args)
         except Exception as err:
             log.exception("GUI handler %s failed", getattr(fn, "__name__", fn))
-            ctl._notify("error", "Console error", f"{type(err).__name__}: {err}")
+            ctl.notify("error", "Console error", f"{type(err).__name__}: {err}")
 
     return run
 
@@ -189,7 +189,7 @@ class DecisionPanel:
     def on_override(self) -> None:
         mid = _mark_id(self.marks.value)
         if mid is None:
-            self.ctl._notify("warning", "Override", "choose a mark in the list first")
+            self.ctl.notify("warning", "Override", "choose a mark in the list first")
             return
         self.ctl.override_mark(mid)
 
@@ -391,7 +391,8 @@ class BackendPanel:
         self.apply.disabled = state.busy is not None
         if "backends" in changed:
             self.text.content = "In use: " + (", ".join(f"{k} **{v}**" for k, v in
-                                                        state.backends.items()) or "none")
+                                                        state.backends.items()) or "none") \
+                + f"  \nMark labels: {state.choice.labels}"
 
 
 class AnnotatePanel:
@@ -421,7 +422,7 @@ class AnnotatePanel:
     def on_save(self) -> None:
         sid = self.selected_step()
         if sid is None:
-            self.ctl._notify("warning", "Annotate", "no step to annotate yet")
+            self.ctl.notify("warning", "Annotate", "no step to annotate yet")
             return
         cg = str(self.correct_grasp.value).split(":")[0]
         ann = Annotation(tuple(k for k, c in self.kinds.items() if c.value), str(self.note.value),
@@ -430,7 +431,7 @@ class AnnotatePanel:
         self.ctl.annotate(sid, ann)
         folder = self.ctl.recorder.folder if self.ctl.recorder else ""
         self.text.content = f"Saved step #{sid} to `{folder}/steps.jsonl`."
-        self.ctl._notify("info", "Annotation saved", f"step #{sid}")
+        self.ctl.notify("info", "Annotation saved", f"step #{sid}")
 
     def _load_step(self) -> None:
         """Fill the fields from the chosen step's line (marks, grasps, saved annotation)."""

@@ -77,7 +77,9 @@ def run_command(a: argparse.Namespace) -> int:
         raise FreeGraspError(f"--target {target} is not an object of the scene; its objects "
                              f"are {ids}")
     print(f"instruction: {instruction!r}")
-    pipeline = BackendChoice(a.localizer, a.reasoner, a.segmenter, a.grasper).build()
+    choice = BackendChoice(a.localizer, a.reasoner, a.segmenter, a.grasper, a.recognizer)
+    print(f"labels: {choice.labels}")
+    pipeline = choice.build()
     writer = EpisodeWriter(a.out, {"instruction": instruction, "target": target,
                                    "backends": pipeline.backends}) if a.out else None
 

@@ -1,5 +1,10 @@
-"""The episode loop: observe, propose, approve, execute, repeat until the target is in the
-blue bin, a stop criterion fires, or the step limit is hit.
+"""The episode engine: observe, propose, approve or override, execute, judge, remember,
+until the target is in the blue bin, a stop criterion fires, or the step limit is hit.
+
+:class:`EpisodeStepper` runs an episode one step at a time; :func:`run_episode` (headless,
+with an approval callback), the operator console and the evaluation all drive it, so an
+episode has one success rule (:meth:`EpisodeStepper.execute`), one failure attribution
+(:func:`attribute`) and one record format (:func:`step_record`).
 
 Stop settings (paper): ``("S", "P", "M")`` ends the episode at the first failure of any
 kind, ``("P", "M")`` ignores segmentation failures, ``("P",)`` also lets an object lost in
@@ -8,6 +13,9 @@ world has it): S — the mask is not (IoU >= 0.5) an acceptable object's mask; P
 grasp, or the gripper closed on nothing or on an object that is not acceptable; M — the
 object was lost during the motion. "Acceptable" is the target's first picks in the
 current ground-truth occlusion graph.
+
+Success: the target instance (when known) placed in the blue bin; without a known target,
+the object the reasoner named as the target placed.
 
 Target memory: once the reasoner names the target's mark, the target's world position
 (centroid of its region's points) and class are remembered and given to the next step,
@@ -27,6 +35,7 @@ from pipeline.metrics import best_instance
 from pipeline.records import EpisodeRecord, Outcome, StepRecord
 from pipeline.stages import ReasonContext
 from pipeline.step import Pipeline, Proposal
+from scenes.errors import FreeGraspError
 from scenes.views import Observation
 
 STOP_SETTINGS: dict[str, tuple[str, ...]] = {"SPM": ("S", "P", "M"), "PM": ("P", "M"), "P": ("P",)}
@@ -103,76 +112,197 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
     return float((a & b).sum()) / u if u else 0.0
 
 
+class EpisodeError(FreeGraspError):
+    """An episode action that cannot run now (nothing proposed, already finished...)."""
+
+
+class EpisodeStepper:
+    """One episode, one step at a time (see the module docstring).
+
+    ``propose()`` observes the world and asks the pipeline; the caller then may
+    ``override(mark_id)`` (re-segment and re-grasp another mark) or ``select_grasp(k)``,
+    and ends the step with ``execute()`` (pick, judge, remember) or ``reject()``. After
+    each, ``done`` says whether the episode is over (``success``, ``stop_reason``).
+    ``target`` is the simulator's instance of the requested object, for judging only: the
+    pipeline's firewall keeps it from every backend but the ``oracle`` ones.
+    """
+
+    def __init__(self, world: World, pipeline: Pipeline, instruction: str,
+                 target: int | None = None, config: EpisodeConfig | None = None) -> None:
+        self.world = world
+        self.pipeline = pipeline
+        self.instruction = instruction
+        self.target = target
+        self.config = config or EpisodeConfig()
+        self.context = ReasonContext(extra={"target_instance": target} if target is not None
+                                     else {})
+        self.steps: list[StepRecord] = []
+        self.pending: Proposal | None = None
+        self.grasp_index = 0
+        self.operator = "pending"
+        self.oracle_steps: int | None = None
+        self.last_pick: PickResult | None = None  # the world's answer to the last pick
+        self.done = False
+        self.success = False
+        self.stop_reason = ""
+
+    @property
+    def k(self) -> int:
+        """Index of the step in progress (the number of steps ended so far)."""
+        return len(self.steps)
+
+    # ------------------------------------------------------------------ a step
+
+    def propose(self, obs: Observation | None = None) -> Proposal:
+        """Observe (or take ``obs``) and propose the next step; replaces an unexecuted one."""
+        self._require_running()
+        if self.k >= self.config.max_steps:
+            self._end(False, f"step limit {self.config.max_steps} reached")
+            raise EpisodeError(self.stop_reason)
+        obs = obs if obs is not None else self.world.observe()
+        if self.k == 0 and self.oracle_steps is None and obs.truth is not None \
+                and self.target is not None and self.target in obs.truth.graph.ids:
+            self.oracle_steps = len(obs.truth.graph.grasp_sequence(self.target))
+        self.context = replace(self.context, step=self.k)
+        self.pending = self.pipeline.propose(obs, self.instruction, self.context)
+        self.grasp_index, self.operator = 0, "pending"
+        return self.pending
+
+    def override(self, mark_id: int) -> Proposal:
+        """The pending step with another mark chosen by the operator."""
+        p = self._require_pending()
+        if mark_id not in {m.id for m in p.marks}:
+            raise EpisodeError(f"no mark {mark_id}; marks: {[m.id for m in p.marks]}")
+        self.pending = self.pipeline.revise(p, mark_id)
+        self.grasp_index, self.operator = 0, "overridden"
+        return self.pending
+
+    def select_grasp(self, index: int) -> None:
+        p = self._require_pending()
+        if not 0 <= index < len(p.grasps):
+            raise EpisodeError(f"grasp {index + 1} does not exist; this proposal has "
+                               f"{len(p.grasps)} candidates")
+        self.grasp_index = int(index)
+
+    def approve(self) -> None:
+        """Mark the pending proposal approved by the operator (its record says so)."""
+        self._require_pending()
+        if self.operator != "overridden":
+            self.operator = "approved"
+
+    def reject(self) -> StepRecord:
+        """End the episode at the pending proposal, without motion."""
+        p = self._require_pending()
+        rec = step_record(self.k, p, Outcome(False, reason="rejected by the operator"), None,
+                          "rejected", self.target, None)
+        self._close_step(rec)
+        self._end(False, "rejected by the operator")
+        return rec
+
+    def execute(self, on_joint_state: Callable[[object], None] | None = None,
+                stop: object | None = None) -> StepRecord:
+        """Execute the pending proposal with its selected grasp, judge it, remember the
+        target, and decide whether the episode goes on. A decision without an object (not
+        found, ambiguous...) ends the episode without motion."""
+        p = self._require_pending()
+        operator = "auto" if self.operator == "pending" else self.operator
+        if not p.decision.ok:
+            outcome = Outcome(False, reason=f"no grasp: {p.decision.status}: "
+                              f"{p.decision.rationale}")
+            rec = step_record(self.k, p, outcome, None, operator, self.target, None)
+            self._close_step(rec)
+            self._end(False, f"reasoner: {p.decision.status}")
+            return rec
+        index = min(self.grasp_index, len(p.grasps) - 1) if p.grasps else None
+        t0 = time.perf_counter()
+        if index is None:
+            outcome = Outcome(False, failure="P", reason="no grasp candidate on the chosen object")
+        else:
+            g = p.grasps[index]
+            kw = {} if on_joint_state is None and stop is None else \
+                {"on_joint_state": on_joint_state, "stop": stop}
+            r = self.world.pick_and_place(g.T_world_tcp, g.width, expected_instance(p), **kw)
+            self.last_pick = r
+            outcome = Outcome(not getattr(r, "refused", False), r.held, r.placed, r.failure,
+                              r.reason, r.stopped)
+        p = replace(p, times=replace(p.times, execute=time.perf_counter() - t0))
+        rec = step_record(self.k, p, outcome, index, operator, self.target,
+                          attribute(p, outcome, self.target))
+        self.context = remember_target(self.context, p, outcome)
+        self._close_step(rec)
+        self._judge(rec)
+        return rec
+
+    def record(self) -> EpisodeRecord:
+        return EpisodeRecord(self.instruction, tuple(self.steps), self.success,
+                             self.stop_reason or "not finished", self.target, self.oracle_steps,
+                             backends=self.pipeline.backends)
+
+    # ------------------------------------------------------------------ rules
+
+    def _judge(self, rec: StepRecord) -> None:
+        """The one success rule and stop rule of an episode."""
+        o = rec.outcome
+        if o.stopped:
+            self._end(False, "emergency stop")
+        elif o.placed and (o.held == self.target if self.target is not None
+                           else rec.decision.is_target):
+            self._end(True, "target placed in the blue bin" if self.target is not None
+                      else "object the reasoner named as target placed")
+        elif rec.failure in self.config.stop_on:
+            self._end(False, f"failure {rec.failure}: {o.reason or 'see step record'}")
+        elif self.k >= self.config.max_steps:
+            self._end(False, f"step limit {self.config.max_steps} reached")
+
+    def _close_step(self, rec: StepRecord) -> None:
+        self.steps.append(rec)
+        self.pending = None
+        self.grasp_index, self.operator = 0, "pending"
+
+    def _end(self, success: bool, reason: str) -> None:
+        self.done, self.success, self.stop_reason = True, success, reason
+
+    def _require_running(self) -> None:
+        if self.done:
+            raise EpisodeError(f"the episode is over ({self.stop_reason}); start a new one")
+
+    def _require_pending(self) -> Proposal:
+        self._require_running()
+        if self.pending is None:
+            raise EpisodeError("no proposal yet: propose a step first")
+        return self.pending
+
+
 def run_episode(world: World, pipeline: Pipeline, instruction: str, target: int | None = None,
                 config: EpisodeConfig | None = None,
                 approve: Callable[[Proposal], Approval] = auto_approve,
                 on_step: Callable[[StepRecord, Proposal], None] | None = None) -> EpisodeRecord:
-    """Run one episode. ``target`` is the simulator's instance id of the requested
-    object, for success and failure attribution (None: judged by the executor only)."""
-    config = config or EpisodeConfig()
-    steps: list[StepRecord] = []
-    # the target instance is truth: only the ``oracle`` reasoner may read it
-    context = ReasonContext(extra={"target_instance": target} if target is not None else {})
-    oracle = None
-    stop_reason = f"step limit {config.max_steps} reached"
-    success = False
-
-    def emit(record: StepRecord, proposal: Proposal) -> StepRecord:
-        steps.append(record)
-        if on_step:
-            on_step(record, proposal)
-        return record
-
-    for k in range(config.max_steps):
-        obs = world.observe()
-        if k == 0 and obs.truth is not None and target is not None and target in obs.truth.graph.ids:
-            oracle = len(obs.truth.graph.grasp_sequence(target))
-        context = replace(context, step=k)
-        proposal = pipeline.propose(obs, instruction, context)
+    """Run one episode headless: an :class:`EpisodeStepper` driven by ``approve`` (the
+    operator's answer per proposal; default: approve everything). ``target`` is the
+    simulator's instance id of the requested object, for success and failure attribution
+    (None: judged by the reasoner's own target)."""
+    ep = EpisodeStepper(world, pipeline, instruction, target, config)
+    while not ep.done:
+        try:
+            proposal = ep.propose()
+        except EpisodeError:
+            break
         answer = approve(proposal)
-        operator = "auto" if approve is auto_approve else "approved"
+        if approve is not auto_approve:
+            ep.approve()
         if answer.action == "reject":
-            outcome = Outcome(False, reason="rejected by the operator")
-            emit(step_record(k, proposal, outcome, None, "rejected", target, None), proposal)
-            stop_reason = "rejected by the operator"
-            break
-        if answer.action == "override" and answer.mark_id is not None:
-            proposal = pipeline.revise(proposal, answer.mark_id)
-            operator = "overridden"
-        if not proposal.decision.ok:
-            outcome = Outcome(False, reason=f"no grasp: {proposal.decision.status}: "
-                              f"{proposal.decision.rationale}")
-            emit(step_record(k, proposal, outcome, None, operator, target, None), proposal)
-            stop_reason = f"reasoner: {proposal.decision.status}"
-            break
-        grasp_index = min(answer.grasp_index, len(proposal.grasps) - 1)
-        t0 = time.perf_counter()
-        if not proposal.grasps:
-            outcome = Outcome(False, failure="P", reason="no grasp candidate on the chosen object")
+            rec = ep.reject()
         else:
-            g = proposal.grasps[grasp_index]
-            expected = expected_instance(proposal)
-            r = world.pick_and_place(g.T_world_tcp, g.width, expected)
-            outcome = Outcome(True, r.held, r.placed, r.failure, r.reason, r.stopped)
-        exec_s = time.perf_counter() - t0
-        proposal = replace(proposal, times=replace(proposal.times, execute=exec_s))
-        record = emit(step_record(k, proposal, outcome, grasp_index if proposal.grasps else None,
-                              operator, target, attribute(proposal, outcome, target)), proposal)
-        context = remember_target(context, proposal, outcome)
-        if outcome.stopped:
-            stop_reason = "emergency stop"
-            break
-        if target is not None and outcome.placed and outcome.held == target:
-            success, stop_reason = True, "target placed in the blue bin"
-            break
-        if target is None and outcome.placed and proposal.decision.is_target:
-            success, stop_reason = True, "object the reasoner named as target placed"
-            break
-        if record.failure in config.stop_on:
-            stop_reason = f"failure {record.failure}: {outcome.reason or 'see step record'}"
-            break
-    return EpisodeRecord(instruction, tuple(steps), success, stop_reason, target, oracle,
-                         backends=pipeline.backends)
+            if answer.action == "override" and answer.mark_id is not None:
+                proposal = ep.override(answer.mark_id)
+            if proposal.grasps:
+                ep.select_grasp(min(answer.grasp_index, len(proposal.grasps) - 1))
+            shown = ep.pending
+            rec = ep.execute()
+            proposal = replace(shown, times=rec.times) if shown is not None else proposal
+        if on_step:
+            on_step(rec, proposal)
+    return ep.record()
 
 
 def expected_instance(p: Proposal) -> int | None:
@@ -191,7 +321,8 @@ def step_record(k: int, p: Proposal, outcome: Outcome, grasp: int | None, operat
         target_instance=target,
         chosen_instance=attr.chosen_instance if attr else None,
         failure=attr.failure if attr else outcome.failure,
-        notes={"acceptable": list(attr.acceptable)} if attr else {})
+        notes={"acceptable": list(attr.acceptable)} if attr else {},
+        recognitions=tuple(p.recognitions[i] for i in sorted(p.recognitions)))
 
 
 def remember_target(context: ReasonContext, p: Proposal, outcome: Outcome) -> ReasonContext:

@@ -214,7 +214,7 @@ class Recorder:
 
 
 def fake_pipeline() -> Pipeline:
-    return Pipeline(OracleLocalizer(), NameReasoner(), OracleSegmenter(), TopGrasper())
+    return Pipeline(OracleLocalizer(labelled=True), NameReasoner(), OracleSegmenter(), TopGrasper())
 
 
 def click(handle: Any, client_id: int | None = 1) -> None:

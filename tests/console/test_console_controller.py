@@ -86,9 +86,9 @@ def test_rerun_keeps_the_step_with_an_edited_instruction(make_controller) -> Non
     ctl.run_step("the thing")
     ctl.wait(30)
     assert not ctl.proposal.decision.ok and not ctl.state.can_approve
-    episode = ctl.episode.number
+    episode = ctl.state.episode
     assert ctl.rerun("the sponge") and ctl.wait(30)
-    assert ctl.proposal.decision.mark_id == 2 and ctl.episode.number == episode
+    assert ctl.proposal.decision.mark_id == 2 and ctl.state.episode == episode
     assert ctl.proposal.instruction == "the sponge"
 
 
@@ -143,7 +143,7 @@ def test_run_to_target_removes_the_obstacle_first(make_controller) -> None:
     ctl.approve()  # executes, then proposes the next step and waits
     ctl.wait(30)
     assert ctl.world.picks == [1] and ctl.auto and not ctl.executed
-    done = ctl.episode.records
+    done = ctl.episode.steps
     assert len(done) == 1 and done[0].failure == "S"  # cube 1 is no first pick of 2
     assert ctl.episode.k == 1 and ctl.last_record.operator == "pending"
 

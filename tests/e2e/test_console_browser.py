@@ -113,6 +113,18 @@ def _wait_text(page: Any, text: str, timeout: float = 30.0) -> None:
         time.sleep(0.2)
 
 
+def _button(page: Any, name: str, timeout: float = 120.0) -> Any:
+    """The named button once the page shows it enabled (the console disables its buttons
+    while an action runs; a loaded machine may take long), never a fixed wait."""
+    button = page.get_by_role("button", name=name, exact=True)
+    _wait(lambda: button.count() > 0 and button.first.is_enabled(), timeout)
+    return button.first
+
+
+def _click(page: Any, name: str, timeout: float = 120.0) -> None:
+    _button(page, name, timeout).click(timeout=timeout * 1000)
+
+
 def _shot(page: Any, tmp_path: Path, name: str) -> Path:
     path = tmp_path / name
     page.screenshot(path=str(path))
@@ -138,8 +150,8 @@ def test_instruct_approve_execute_annotate(console: Any, tabs: Any, tmp_path: Pa
     box.fill("the cup")
     box.press("Tab")
     _wait(lambda: console.instruction.text.value == "the cup")
-    page.get_by_role("button", name="Run step").click()
-    _wait_text(page, "awaiting approval", 30)
+    _click(page, "Run step")
+    _wait_text(page, "awaiting approval", 120)
     d = ctl.proposal.decision
     assert d.ok and d.class_name == "cup", d
     _wait_text(page, f"Mark {d.mark_id} — cup — the target")  # the decision is shown
@@ -148,10 +160,8 @@ def test_instruct_approve_execute_annotate(console: Any, tabs: Any, tmp_path: Pa
     time.sleep(1.0)  # let the labels and grasp outlines render
     _shot(page, tmp_path, "console_decision.png")
 
-    page.get_by_role("button", name="Approve").click()
-    execute = page.get_by_role("button", name="Execute", exact=True)
-    _wait(lambda: execute.is_enabled())
-    execute.dblclick()  # a double click executes once
+    _click(page, "Approve")
+    _button(page, "Execute").dblclick(timeout=120_000)  # a double click executes once
     _wait_text(page, "placed in the blue bin", 180)
     _wait(lambda: not ctl.is_busy)
     held = ctl.last_outcome.held
@@ -177,7 +187,7 @@ def test_instruct_approve_execute_annotate(console: Any, tabs: Any, tmp_path: Pa
     note.fill("grasp looked off-centre")
     note.press("Tab")
     _wait(lambda: console.annotate.note.value == "grasp looked off-centre")
-    page.get_by_role("button", name="Save annotation").click()
+    _click(page, "Save annotation")
     _wait(lambda: json.loads(steps.read_text().splitlines()[-1]).get("annotation") is not None)
     ann = json.loads(steps.read_text().splitlines()[-1])["annotation"]
     assert ann["failures"] == ["other"] and ann["note"] == "grasp looked off-centre"
@@ -187,18 +197,16 @@ def test_instruct_approve_execute_annotate(console: Any, tabs: Any, tmp_path: Pa
 def test_emergency_stop_from_the_page(console: Any, tabs: Any, tmp_path: Path) -> None:
     ctl = console.ctl
     page, other = tabs
-    page.get_by_role("button", name="Reset scene").click()
-    _wait(lambda: "end:Reset scene" in [n for n, _ in ctl.timeline], 60.0)
+    _click(page, "Reset scene")
+    _wait(lambda: "end:Reset scene" in [n for n, _ in ctl.timeline], 120.0)
     assert not any(ctl.world.in_blue_bin(i) for i in ctl.world.object_ids())  # cup is back
-    page.get_by_role("button", name="Run step").click()  # the instruction is still there
-    _wait(lambda: ctl.state.can_approve, 60.0)
-    page.get_by_role("button", name="Approve").click()
-    execute = page.get_by_role("button", name="Execute", exact=True)
-    _wait(lambda: execute.is_enabled())
-    execute.click()
-    _wait(lambda: "first_motion" in [n for n, _ in list(ctl.timeline)[-50:]], 60.0)
-    page.get_by_role("button", name="Emergency stop").click()
-    _wait(lambda: not ctl.is_busy, 60.0)
+    _click(page, "Run step")  # the instruction is still there
+    _wait(lambda: ctl.state.can_approve, 120.0)
+    _click(page, "Approve")
+    _click(page, "Execute")
+    _wait(lambda: "first_motion" in [n for n, _ in list(ctl.timeline)[-50:]], 120.0)
+    page.get_by_role("button", name="Emergency stop").click(timeout=30_000)  # never disabled
+    _wait(lambda: not ctl.is_busy, 120.0)
     assert ctl.last_outcome.stopped and not ctl.last_outcome.placed
     _wait_text(page, "The arm holds where it stopped", 20)
     _shot(page, tmp_path, "console_stopped.png")

@@ -63,7 +63,7 @@ class VanishingWorld:
 
 
 def oracle_pipeline():
-    return BackendChoice("oracle", "oracle", "oracle", "antipodal").build()
+    return BackendChoice("oracle", "oracle", "oracle", "antipodal", recognizer="none").build()
 
 
 def medium_scene() -> Scene:  # 2 lies on 1; 3 apart
@@ -91,7 +91,7 @@ def test_wrong_object_is_a_p_or_s_failure() -> None:
     world = VanishingWorld(medium_scene())
 
     def choose_three(p):
-        mark3 = next(m.id for m in p.marks if m.label and p.obs.truth.instances[
+        mark3 = next(m.id for m in p.marks if p.obs.truth.instances[
             int(m.uv[1]), int(m.uv[0])] == 3)
         return Approval("override", mark_id=mark3)
 
