@@ -72,12 +72,15 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                    help="worker processes of the dataset build (default 2)")
     b.set_defaults(func=_cmd_bench_scenes)
     st = s.add_parser("step", help="seconds per decision step with the embedded backends",
-                      description="Median seconds per decision step (localize + mark + reason + "
-                      "segment + grasp) at 640x480 over generated scenes, with the oracle and the "
-                      "depth localizer, the per-stage split, grasp estimation alone on 20 000 "
-                      "points, and the peak memory of the process.")
+                      description="Median seconds per decision step (localize + mark + recognize "
+                      "+ reason + segment + grasp) at 640x480 over generated full bins, with the "
+                      "oracle and the depth localizer and the other default (truth-free) "
+                      "backends, the per-stage split, grasp estimation alone on 20 000 points, "
+                      "and the peak memory of the process.")
     st.add_argument("--scenes", type=arg.positive_int, default=10,
                     help="scenes per localizer (default 10)")
+    st.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=20,
+                    help="objects per scene (default 20: a full bin)")
     st.set_defaults(func=_cmd_bench_step)
     pk = s.add_parser("pick", help="pick-and-place success per catalog class, alone in the bin",
                       description="For every catalog class alone in the red bin, a top-down "
@@ -86,6 +89,21 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     pk.add_argument("--seeds", type=arg.positive_int, default=20, help="seeds per class (default 20)")
     pk.add_argument("--classes", nargs="*", default=None, help="classes to run (default: all)")
     pk.set_defaults(func=_cmd_bench_pick)
+    cl = s.add_parser("clutter", help="picks of free objects in bins of 4, 10 and 20 objects: speed and success",
+                      description="In generated bins of each size, episodes of picks of free "
+                      "objects (oracle points, watershed mask, antipodal grasps, the simulated "
+                      "UR5e): success rate, wall seconds per simulated second, the split of the "
+                      "wall time (physics, planning, checks) and the wall time of each episode, "
+                      "then one JSON line.")
+    cl.add_argument("--sizes", type=arg.int_in(1, MAX_OBJECTS, "objects"), nargs="+",
+                    default=[4, 10, 20], help="objects per bin (default 4 10 20)")
+    cl.add_argument("--scenes", type=arg.positive_int, default=3, help="scenes per size (default 3)")
+    cl.add_argument("--picks", type=arg.positive_int, default=3,
+                    help="picks per scene, one episode (default 3)")
+    cl.add_argument("--seed", type=arg.seed, default=0, help="seed of the scenes (default 0)")
+    cl.add_argument("--no-freeze", action="store_true",
+                    help="keep every object dynamic during picks (the old behaviour, to compare)")
+    cl.set_defaults(func=_cmd_bench_clutter)
     ik = s.add_parser("ik", help="our IK vs PyBullet's calculateInverseKinematics on the same poses",
                       description="Solve the same reachable UR5e TCP poses with our pinocchio IK "
                       "and with PyBullet's calculateInverseKinematics; print median time per "
@@ -94,6 +112,14 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                     help="number of target poses (default 1000)")
     ik.add_argument("--seed", type=arg.seed, default=0, help="seed of the pose sampler (default 0)")
     ik.set_defaults(func=_cmd_bench_ik)
+    gr = s.add_parser("grounding", help="grounding on the hand-written, held-out instructions",
+                      description="Regenerate the scenes of pipeline/data/"
+                      "handwritten_instructions.json (106 instructions a person wrote looking at "
+                      "rendered scenes), perceive and decide with the chosen backends, and count "
+                      "the instructions whose believed target is the intended object. Prints "
+                      "the misses, then one JSON line.")
+    _add_backend_flags(gr)
+    gr.set_defaults(func=_cmd_bench_grounding)
     fz = s.add_parser("fuzz", help="property-based fuzz: scene.json files and instructions",
                       description="Generate many scene.json documents (a valid scene with one "
                       "field damaged, or any JSON) and many instructions (any Unicode, escapes, "
@@ -154,6 +180,8 @@ def _add_console(sub: argparse._SubParsersAction) -> None:
                    "default: the working directory)")
     p.add_argument("--session", type=Path, default=None,
                    help="session folder (default out/sessions/YYYYmmdd-HHMMSS)")
+    p.add_argument("--stop", choices=sorted(STOP_KEYS), default="PM",
+                   help="failure kinds that end an episode: SPM, PM or P (default PM)")
     p.add_argument("--speed", type=arg.non_negative_float, default=1.0,
                    help="execution playback: 1 = real time, 2 = twice as fast, 0 = as fast as "
                    "the simulation runs (default 1)")
@@ -184,7 +212,8 @@ def _add_backend_flags(p: argparse.ArgumentParser, grasper: bool = False) -> Non
     from pipeline.backends import REGISTRY, BackendChoice
 
     default = BackendChoice()
-    stages = ("localizer", "reasoner", "segmenter", *(("grasper",) if grasper else ()))
+    stages = ("localizer", "recognizer", "reasoner", "segmenter",
+              *(("grasper",) if grasper else ()))
     for stage in stages:
         choice = getattr(default, stage)
         p.add_argument(f"--{stage}", default=choice, choices=tuple(REGISTRY[stage]),
@@ -193,10 +222,13 @@ def _add_backend_flags(p: argparse.ArgumentParser, grasper: bool = False) -> Non
 
 def _add_eval(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="the paper's RSR / SSR table on a dataset (no arm)",
-                       description="Localize, mark, reason and segment every row of a dataset "
-                       "built by `freegrasp scenes build`; print RSR and SSR per category "
-                       "(mean +- std over the three instruction splits) and localization "
-                       "AP / AR / F1, then one JSON line.")
+                       description="Localize, mark, recognise, reason and segment every row of "
+                       "a dataset built by `freegrasp scenes build`; print the backends, where "
+                       "the marks' labels came from, RSR and SSR per category (mean +- std over "
+                       "the three instruction splits) and localization AP / AR / F1, then one "
+                       "JSON line. The default is truth-free: oracle points without labels, the "
+                       "learned recognizer, the geometric reasoner, watershed masks "
+                       "(--localizer oracle-labelled gives the marks their true classes).")
     p.add_argument("--dataset", type=Path, required=True, help="dataset folder")
     p.add_argument("--limit", type=arg.positive_int, default=None,
                    help="evaluate at most this many rows")
@@ -224,12 +256,39 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_run)
 
 
+def _add_train(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train the embedded models")
+    s = p.add_subparsers(dest="train_cmd", required=True)
+    r = s.add_parser("recognizer", help="train the mark recognizer (class + colour CNN) on our renders",
+                     description="Render training scenes (a seed stream no dataset build uses), "
+                     "cut a crop per mark (oracle points with watershed regions, depth-localizer "
+                     "segments, true masks), train the recognizer CNN on CPU, calibrate it on "
+                     "held-out scenes and write recognizer.safetensors, report.json, "
+                     "confusion.png and MODEL_CARD.md to --out. The shipped model lives in "
+                     "pipeline/recognize/weights. Reproducible from --seed.")
+    r.add_argument("--out", type=Path, required=True, help="folder for the weights and report")
+    r.add_argument("--scenes", type=arg.positive_int, default=2000,
+                   help="training scenes to render (default 2000)")
+    r.add_argument("--seed", type=arg.seed, default=0, help="seed (default 0)")
+    r.add_argument("--epochs", type=arg.positive_int, default=30, help="epochs (default 30)")
+    r.add_argument("--workers", type=arg.workers, default=min(2, os.cpu_count() or 1),
+                   help="rendering processes (default 2)")
+    r.add_argument("--data", type=Path, default=Path("out/recognizer-data"),
+                   help="cache of rendered crops, reused by a rerun (default out/recognizer-data)")
+    r.add_argument("--calibrate-only", action="store_true",
+                   help="do not train: calibrate the weights already in --out again on the "
+                        "cached crops of --scenes/--seed (temperature, unseen-object tests, "
+                        "held-out report)")
+    r.set_defaults(func=_cmd_train_recognizer)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="freegrasp", description=__doc__ or "")
     sub = parser.add_subparsers(dest="cmd", required=True)
     _add_scenes(sub)
     _add_bench(sub)
     _add_robot(sub)
+    _add_train(sub)
     _add_eval(sub)
     _add_run(sub)
     _add_console(sub)
@@ -241,11 +300,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_build(a: argparse.Namespace) -> None:
-    from scenes.dataset_build import build_dataset, print_progress
+    from console.progress import ProgressPrinter
+    from scenes.dataset_build import build_dataset
 
     arg.output_folder(a.out)
-    r = build_dataset(a.out, a.scenarios, seed=a.seed, workers=a.workers, progress=print_progress)
-    sys.stderr.write("\n")
+    bar = ProgressPrinter("building")
+    r = build_dataset(a.out, a.scenarios, seed=a.seed, workers=a.workers, progress=bar.line)
+    bar.close()
     print(f"{a.out}: {r.scenarios} scenarios ({r.scenarios * 3} rows) from {r.scenes} scenes "
           f"({r.resumed} resumed, {r.failed} failed) in {r.seconds:.1f} s")
     for name, n in r.counts.items():
@@ -286,14 +347,17 @@ def _cmd_run(a: argparse.Namespace) -> None:
 
 
 def _cmd_eval(a: argparse.Namespace) -> None:
+    from console.progress import ProgressPrinter
     from pipeline.evaluate import evaluate_dataset
-    from scenes.dataset_build import print_progress
 
-    r = evaluate_dataset(a.dataset, a.localizer, a.reasoner, a.segmenter, a.limit, print_progress)
-    sys.stderr.write("\n")
+    bar = ProgressPrinter("evaluating")
+    r = evaluate_dataset(a.dataset, a.localizer, a.reasoner, a.segmenter, a.limit, bar.line,
+                         recognizer=a.recognizer)
+    bar.close()
     print(r.format())
-    print(json.dumps({"backends": r.backends, "table": r.table(), "localization": r.localization,
-                      "rows": len(r.rows), "median_row_s": r.median_seconds()}))
+    print(json.dumps({"backends": r.backends, "labels": r.labels, "table": r.table(),
+                      "localization": r.localization, "rows": len(r.rows),
+                      "median_row_s": r.median_seconds()}))
 
 
 def _cmd_bench_scenes(a: argparse.Namespace) -> None:
@@ -312,11 +376,12 @@ def _cmd_bench_scenes(a: argparse.Namespace) -> None:
 def _cmd_bench_step(a: argparse.Namespace) -> None:
     from pipeline.bench import STAGES, bench_all
 
-    r = bench_all(a.scenes)
+    r = bench_all(a.scenes, a.objects)
     for loc in ("oracle", "depth"):
         split = " ".join(f"{s} {r[f'{loc}_{s}_s']:.3f}" for s in STAGES)
-        print(f"{loc:6s} localizer: step {r[f'{loc}_step_s']:.3f} s (median of "
-              f"{r[f'{loc}_steps']}) = {split}; start-up {r[f'{loc}_startup_s']:.1f} s")
+        print(f"{loc:6s} localizer, {a.objects} objects ({r[f'{loc}_marks']:.0f} marks): step "
+              f"{r[f'{loc}_step_s']:.3f} s (median of {r[f'{loc}_steps']}) = {split}; "
+              f"start-up {r[f'{loc}_startup_s']:.1f} s")
     print(f"grasp estimation on 20 000 points: {r['grasp_20k_points_s']:.3f} s "
           "(the paper's GraspNet on a GPU: 0.10 s)")
     print(f"peak memory: {r['peak_rss_mb']:.0f} MB")
@@ -329,6 +394,46 @@ def _cmd_bench_pick(a: argparse.Namespace) -> None:
     main_bench_pick(seeds=a.seeds, classes=a.classes)
 
 
+def _cmd_train_recognizer(a: argparse.Namespace) -> None:
+    from console.progress import ProgressPrinter
+    from pipeline.recognize.train import TrainConfig, recalibrate_command, train_command
+
+    arg.output_folder(a.out)
+    arg.output_folder(a.data)
+    config = TrainConfig(scenes=a.scenes, seed=a.seed, epochs=a.epochs, workers=a.workers)
+    if a.calibrate_only:
+        r = recalibrate_command(a.out, config, a.data)
+        print(f"recalibrated {a.out}: held-out top-1 classes {r.class_top1:.3f}, colours "
+              f"{r.colour_top1:.3f}; unseen-object tests flag "
+              f"{100 * r.unknown_rate_held_out:.1f} % of held-out crops")
+        return
+    command = (f"freegrasp train recognizer --out {a.out} --scenes {a.scenes} --seed {a.seed} "
+               f"--epochs {a.epochs}")
+    scenes_bar, epochs_bar = ProgressPrinter("rendering"), ProgressPrinter("training")
+    r = train_command(a.out, config, a.data, scenes_bar, epochs_bar, command)
+    scenes_bar.close()
+    epochs_bar.close()
+    print(f"held-out top-1: classes {r.class_top1:.3f}, colours {r.colour_top1:.3f} "
+          f"({r.crops['test']} test crops from {r.crops['held_out_scenes']} held-out scenes); "
+          f"data {r.seconds.get('data', 0):.0f} s, training {r.seconds['train']:.0f} s")
+    print(f"wrote {a.out}/recognizer.safetensors, report.json, confusion.png, MODEL_CARD.md")
+
+
+def _cmd_bench_grounding(a: argparse.Namespace) -> None:
+    from pipeline.backends import BackendChoice
+    from pipeline.handwritten import grounding_report
+
+    r = grounding_report(BackendChoice(a.localizer, a.reasoner, a.segmenter,
+                                       recognizer=a.recognizer))
+    for row in r.rows:
+        if not row["grounded"]:
+            print(printable(f"miss: scene {row['scene']} {row['text']!r}: meant {row['target']}, "
+                            f"believed {row['believed']} ({row['status']}: {row['rationale']})"))
+    print(f"grounding {r.grounding:.3f} on {len(r.rows)} hand-written instructions "
+          f"(labels: {r.labels}); {r.seconds:.0f} s")
+    print(json.dumps(r.to_json()))
+
+
 def _cmd_bench_fuzz(a: argparse.Namespace) -> None:
     from pipeline.fuzz import bench_fuzz
 
@@ -338,6 +443,25 @@ def _cmd_bench_fuzz(a: argparse.Namespace) -> None:
         print(f"{r.target}: {r.examples} inputs, no traceback ({counts}); "
               f"{1000 * r.seconds / max(r.examples, 1):.1f} ms per input")
     print(json.dumps({"fuzz": [r.to_json() for r in reports], "tracebacks": 0}))
+
+
+def _cmd_bench_clutter(a: argparse.Namespace) -> None:
+    from console.progress import ProgressPrinter
+    from pipeline.bench_clutter import bench_clutter
+
+    bar = ProgressPrinter("clutter")
+    r = bench_clutter(tuple(a.sizes), a.scenes, a.picks, a.seed, freeze=not a.no_freeze,
+                      progress=bar)
+    bar.close()
+    print(f"picks in clutter ({'far objects frozen' if r['freeze_far'] else 'all objects dynamic'}):")
+    for n, v in r["sizes"].items():
+        sp = v["split_s"]
+        print(f"  {n:>2s} objects: {v['picks']} picks, success {v['success_rate']:.2f}, "
+              f"wall/sim {v['wall_per_sim']:.2f} ({v['wall_s_per_pick']:.1f} s wall per "
+              f"{v['sim_s_per_pick']:.1f} s simulated pick); physics {sp['physics']:.1f} s, "
+              f"planning {sp['planning']:.1f} s (checks {sp['checks']:.1f} s); episode of "
+              f"{a.picks} picks {v['episode_wall_median_s']:.1f} s median")
+    print(json.dumps(r))
 
 
 def _cmd_bench_ik(a: argparse.Namespace) -> None:
@@ -392,10 +516,13 @@ def _cmd_console(a: argparse.Namespace) -> None:
     from pipeline.backends import BackendChoice
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    choice = BackendChoice(a.localizer, a.reasoner, a.segmenter, a.grasper)
+    choice = BackendChoice(a.localizer, a.reasoner, a.segmenter, a.grasper, a.recognizer)
     recorder = SessionRecorder(a.session or new_session_folder(),
                                {"backends": choice.__dict__, "seed": a.seed})
-    ctl = Controller(choice, recorder, speed=a.speed, data_roots=roots)
+    from pipeline.episode import STOP_SETTINGS
+
+    ctl = Controller(choice, recorder, speed=a.speed, data_roots=roots,
+                     stop_on=STOP_SETTINGS[a.stop])
     app = ConsoleApp(ctl, a.host, a.port, seed=a.seed, dataset=str(a.dataset or ""),
                      policy=AccessPolicy.for_bind(a.host, a.public_name))
     print(f"FreeGrasp console: {app.url}  (Ctrl+C to stop); session folder {recorder.folder}",
@@ -411,8 +538,28 @@ def _cmd_console(a: argparse.Namespace) -> None:
               f"{time.perf_counter() - t0:.1f} s", flush=True)
     except BaseException:
         app.close()
+        if isinstance(sys.exc_info()[1], KeyboardInterrupt):
+            _exit_now(130)
         raise
-    app.serve_forever()
+    try:
+        app.serve_forever()  # closes the console however it ends
+    except KeyboardInterrupt:
+        _exit_now(130)
+
+
+def _exit_now(status: int) -> None:
+    """End the process at once, once the console has closed (motion stopped, session
+    written, simulation disconnected, server stopped). Finalising the interpreter while a
+    daemon thread is still inside torch (a backend warm-up loading a model, which can't be
+    interrupted) aborts in C++ ("terminate called without an active exception", exit
+    status -6); nothing those threads hold needs saving."""
+    import logging
+    import os
+
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
 
 
 def _check_row(dataset: Path, row: int | None) -> None:

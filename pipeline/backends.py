@@ -23,6 +23,24 @@ def _oracle_localizer(**kw: Any):
     return OracleLocalizer(**kw)
 
 
+def _oracle_labelled_localizer(**kw: Any):
+    from pipeline.localize import OracleLocalizer
+
+    return OracleLocalizer(labelled=True, **kw)
+
+
+def _learned_recognizer(**kw: Any):
+    from pipeline.recognize import LearnedRecognizer
+
+    return LearnedRecognizer(**kw)
+
+
+def _no_recognizer(**kw: Any):
+    from pipeline.recognize import NoRecognizer
+
+    return NoRecognizer(**kw)
+
+
 def _depth_localizer(**kw: Any):
     from pipeline.localize import DepthLocalizer
 
@@ -60,7 +78,11 @@ def _antipodal_grasper(**kw: Any):
 
 
 REGISTRY: dict[str, dict[str, Callable[..., Any]]] = {
-    "localizer": {"oracle": _oracle_localizer, "depth": _depth_localizer},
+    # "oracle" points like Molmo, without labels; "oracle-labelled" adds the true class
+    # names (an ablation: what perfect recognition gives)
+    "localizer": {"oracle": _oracle_localizer, "depth": _depth_localizer,
+                  "oracle-labelled": _oracle_labelled_localizer},
+    "recognizer": {"learned": _learned_recognizer, "none": _no_recognizer},
     "reasoner": {"geometric": _geometric_reasoner, "oracle": _oracle_reasoner},
     "segmenter": {"oracle": _oracle_segmenter, "watershed": _watershed_segmenter},
     "grasper": {"antipodal": _antipodal_grasper},
@@ -79,15 +101,29 @@ def make(stage: str, name: str, **kwargs: Any) -> Any:
 
 @dataclass(frozen=True)
 class BackendChoice:
-    """Backend names per stage (the CLI's ``--localizer`` ... flags)."""
+    """Backend names per stage (the CLI's ``--localizer`` ... flags). The default is the
+    truth-free combination: oracle points without labels (the paper's GT localization),
+    the learned recognizer, the geometric reasoner, the watershed segmenter."""
 
     localizer: str = "oracle"
     reasoner: str = "geometric"
     segmenter: str = "watershed"
     grasper: str = "antipodal"
+    recognizer: str = "learned"
 
     def build(self) -> Pipeline:
         from pipeline.step import Pipeline
 
+        recognizer = make("recognizer", self.recognizer)
         return Pipeline(make("localizer", self.localizer), make("reasoner", self.reasoner),
-                        make("segmenter", self.segmenter), make("grasper", self.grasper))
+                        make("segmenter", self.segmenter), make("grasper", self.grasper),
+                        recognizer if self.recognizer != "none" else None)
+
+    @property
+    def labels(self) -> str:
+        """Where the marks' class names come from, for reports."""
+        if self.localizer == "oracle-labelled":
+            return "simulator truth (oracle-labelled: an ablation)"
+        if self.recognizer == "learned":
+            return "learned recognizer (no truth)"
+        return "none (the reasoner sees unlabelled marks)"

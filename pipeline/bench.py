@@ -1,6 +1,7 @@
-"""``freegrasp bench step``: seconds per decision step (localize + mark + reason + segment
-+ grasp) with the embedded backends at 640x480, the per-stage split, grasp estimation
-alone on 20 000 points, and the process's peak memory."""
+"""``freegrasp bench step``: seconds per decision step (localize + mark + recognize + reason
++ segment + grasp) with the embedded, truth-free default backends at 640x480 on full bins
+(20 objects), the per-stage split, grasp estimation alone on 20 000 points, and the
+process's peak memory."""
 
 from __future__ import annotations
 
@@ -14,23 +15,23 @@ from pipeline.stages import ReasonContext
 from scenes.generate import generate_scene
 from scenes.views import Observation, observe
 
-STAGES = ("localize", "mark", "reason", "segment", "grasp")
+STAGES = ("localize", "mark", "recognize", "reason", "segment", "grasp")
 
 
 def bench_step(n_scenes: int = 10, seed: int = 100, localizer: str = "oracle",
-               instruction: str | None = None) -> dict[str, Any]:
+               instruction: str | None = None, n_objects: int = 20) -> dict[str, Any]:
     """Median per-stage and per-step seconds over ``n_scenes`` generated scenes (one warm-up
     step first, so model loading is not counted; it is reported separately)."""
     choice = BackendChoice(localizer=localizer)
     t0 = time.perf_counter()
     pipeline = choice.build()
-    views = [observe(generate_scene(seed + k, n_objects=10)) for k in range(n_scenes)]
+    views = [observe(generate_scene(seed + k, n_objects=n_objects)) for k in range(n_scenes)]
     obs0 = Observation.from_view(views[0])
     first = views[0].scene.objects[0].class_name
     pipeline.propose(obs0, instruction or f"the {first}", ReasonContext())  # warm-up: loads models
     startup = time.perf_counter() - t0
     per_stage: dict[str, list[float]] = {s: [] for s in STAGES}
-    total = []
+    total, marks = [], []
     for v in views:
         obs = Observation.from_view(v)
         text = instruction or f"pick up the {v.scene.objects[-1].class_name}"
@@ -38,18 +39,20 @@ def bench_step(n_scenes: int = 10, seed: int = 100, localizer: str = "oracle",
         for s in STAGES:
             per_stage[s].append(getattr(p.times, s))
         total.append(p.times.decision)
+        marks.append(len(p.marks))
     out: dict[str, Any] = {"localizer": localizer, "steps": len(total), "step_s": median(total),
-                           "startup_s": startup}
+                           "startup_s": startup, "objects": n_objects,
+                           "marks": median(marks), "backends": pipeline.backends}
     out.update({f"{s}_s": median(v) for s, v in per_stage.items()})
     return out
 
 
-def bench_all(n_scenes: int = 10) -> dict[str, Any]:
+def bench_all(n_scenes: int = 10, n_objects: int = 20) -> dict[str, Any]:
     from pipeline.grasping.bench import benchmark_grasping
 
     out: dict[str, Any] = {}
     for loc in ("oracle", "depth"):
-        r = bench_step(n_scenes, localizer=loc)
+        r = bench_step(n_scenes, localizer=loc, n_objects=n_objects)
         out.update({f"{loc}_{k}": v for k, v in r.items() if k != "localizer"})
     g = benchmark_grasping(20000)
     out["grasp_20k_points_s"] = g.get("median_s", g.get("estimate_median_s"))

@@ -19,16 +19,17 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.backends import make
-from pipeline.marks import draw_marks
+from pipeline.backends import BackendChoice, make
+from pipeline.firewall import observation_for
 from pipeline.metrics import (
     localization_score,
     localization_summary,
     reasoning_success,
     segmentation_success,
 )
-from pipeline.segment.watershed import watershed_regions
+from pipeline.records import GraspCandidate, Mask
 from pipeline.stages import ReasonContext
+from pipeline.step import Perception, Pipeline
 from scenes.dataset_build import CATEGORIES, category_name
 from scenes.errors import DatasetError
 from scenes.freegraspdata import FreeGraspDataset
@@ -49,11 +50,21 @@ class RowResult:
     seconds: float
 
 
+class _NoGrasps:
+    """The static evaluation estimates no grasps."""
+
+    name = "none"
+
+    def estimate(self, obs: Observation, mask: Mask) -> list[GraspCandidate]:
+        return []
+
+
 @dataclass
 class EvalReport:
     rows: list[RowResult] = field(default_factory=list)
     localization: dict[str, float] = field(default_factory=dict)
     backends: dict[str, str] = field(default_factory=dict)
+    labels: str = ""
 
     def table(self) -> dict[str, dict[str, tuple[float, float]]]:
         """category -> metric -> (mean, std) over splits."""
@@ -72,10 +83,15 @@ class EvalReport:
 
     def format(self) -> str:
         t = self.table()
-        head = f"{'category':28s} {'RSR':>13s} {'SSR':>13s}"
-        lines = [head, "-" * len(head)]
+        backends = ", ".join(f"{k} {v}" for k, v in self.backends.items())
+        splits = len({r.split for r in self.rows})
+        head = f"{'category':28s} {'rows':>5s} {'RSR':>13s} {'SSR':>13s}"
+        lines = [f"backends: {backends}", f"labels: {self.labels}",
+                 f"{len(self.rows)} rows; mean +- std over {splits} instruction splits", "",
+                 head, "-" * len(head)]
         for name, m in t.items():
-            lines.append(f"{name:28s} {m['rsr'][0]:6.2f}+-{m['rsr'][1]:.2f} "
+            n = sum(1 for r in self.rows if r.category == name)
+            lines.append(f"{name:28s} {n:5d} {m['rsr'][0]:6.2f}+-{m['rsr'][1]:.2f} "
                          f"{m['ssr'][0]:6.2f}+-{m['ssr'][1]:.2f}")
         loc = self.localization
         lines.append(f"localization AP {loc.get('AP', 0):.2f} AR {loc.get('AR', 0):.2f} "
@@ -88,23 +104,29 @@ class EvalReport:
 
 def evaluate_dataset(root: Path, localizer: str = "oracle", reasoner: str = "geometric",
                      segmenter: str = "watershed", limit: int | None = None,
-                     progress: Callable[[str], None] | None = None) -> EvalReport:
+                     progress: Callable[[str], None] | None = None,
+                     recognizer: str = "learned") -> EvalReport:
     """Evaluate our dataset at ``root`` (needs its ``scenes/`` folders for depth and
-    truth); ``limit`` rows at most (spread over the categories)."""
+    truth); ``limit`` rows at most (spread over the categories). The stages run behind the
+    truth firewall (:mod:`pipeline.firewall`), as in an episode."""
     ds = FreeGraspDataset(root)
     if not (Path(root) / "scenes").exists():
         raise DatasetError(f"{root}: no scenes/ folder; static evaluation needs our scene "
                            "folders (depth, camera). The published FreeGraspData has no depth.")
     if limit is not None and limit < 1:
         raise DatasetError(f"limit must be >= 1 row, got {limit}")
-    loc, rea, seg = make("localizer", localizer), make("reasoner", reasoner), make("segmenter", segmenter)
+    choice = BackendChoice(localizer, reasoner, segmenter, recognizer=recognizer)
+    pipeline = Pipeline(make("localizer", localizer), make("reasoner", reasoner),
+                        make("segmenter", segmenter), _NoGrasps(),
+                        make("recognizer", recognizer) if recognizer != "none" else None)
     chosen = list(range(len(ds)))
     if limit is not None and limit < len(ds):
         chosen = sorted(set(np.linspace(0, len(ds) - 1, limit).round().astype(int).tolist()))
     ds.check_rows(chosen)
     rows = [ds[k] for k in chosen]
-    report = EvalReport(backends={"localizer": localizer, "reasoner": reasoner, "segmenter": segmenter})
-    cache: dict[int, tuple[Observation, np.ndarray, list, np.ndarray, dict]] = {}
+    report = EvalReport(backends={k: v for k, v in pipeline.backends.items() if k != "grasper"},
+                        labels=choice.labels)
+    cache: dict[int, tuple[Observation, np.ndarray, Perception]] = {}
     loc_scores = []
     for k, row in enumerate(rows):
         t0 = time.perf_counter()
@@ -117,21 +139,21 @@ def evaluate_dataset(root: Path, localizer: str = "oracle", reasoner: str = "geo
                                    f"{instances.shape} does not match {folder}'s view "
                                    f"{view.instances.shape}")
             obs = Observation.from_view(view)
-            marks = loc.locate(obs)
-            marked = draw_marks(obs.rgb, marks)
-            regions = watershed_regions(obs, marks) if marks else {}
-            cache = {row.scene_id: (obs, instances, marks, marked, regions)}
-            loc_scores.append(localization_score([m.uv for m in marks], instances))
-        obs, instances, marks, marked, regions = cache[row.scene_id]
-        ctx = ReasonContext(extra={"regions": regions, "target_instance": row.target_instance})
-        decision = rea.decide(obs, marked, marks, row.annotation, ctx)
+            seen = pipeline.perceive(obs)
+            cache = {row.scene_id: (obs, instances, seen)}
+            loc_scores.append(localization_score([m.uv for m in seen.marks], instances))
+        obs, instances, seen = cache[row.scene_id]
+        marks = seen.marks
+        ctx = ReasonContext(extra={"target_instance": row.target_instance})
+        decision = pipeline.decide(obs, seen, row.annotation, ctx)
         predicted, ssr = None, False
         if decision.ok:
             m = next(m for m in marks if m.id == decision.mark_id)
             h, w = instances.shape
             u, v = int(np.clip(round(m.uv[0]), 0, w - 1)), int(np.clip(round(m.uv[1]), 0, h - 1))
             predicted = int(instances[v, u]) or None
-            mask = seg.segment(obs, decision, marks)
+            mask = pipeline.segmenter.segment(observation_for(pipeline.segmenter, obs),
+                                              decision, marks)
             ssr = segmentation_success(mask.mask, instances, row.first_pick_instances)
         report.rows.append(RowResult(row.scene_id, row.target, row.split, row.category, predicted,
                                      reasoning_success(predicted, row.first_pick_instances), ssr,

@@ -33,6 +33,47 @@ class Mark:
 
 
 @dataclass(frozen=True)
+class Recognition:
+    """What the recognizer makes of one mark: ``classes`` the catalog classes it may be,
+    with calibrated probabilities, most likely first (those of at least 1 %), likewise
+    ``colours``; ``known`` False when there is nothing to recognise or the object is unlike
+    any it was trained on (``reason`` says which). ``sure`` is whether the best class is
+    known and at least ``MIN_SURE`` likely."""
+
+    mark_id: int
+    classes: tuple[tuple[str, float], ...]
+    colours: tuple[tuple[str, float], ...]
+    known: bool = True
+    reason: str = ""
+
+    MIN_SURE = 0.5
+
+    @property
+    def class_name(self) -> str | None:
+        return self.classes[0][0] if self.known and self.classes else None
+
+    @property
+    def confidence(self) -> float:
+        return self.classes[0][1] if self.known and self.classes else 0.0
+
+    @property
+    def sure(self) -> bool:
+        return self.confidence >= self.MIN_SURE
+
+    @property
+    def colour(self) -> str | None:
+        return self.colours[0][0] if self.known and self.colours else None
+
+    def describe(self) -> str:
+        """``"mug 0.93, blue 0.88"`` or ``"not sure (unlike any trained object)"``."""
+        if not self.known or not self.classes:
+            return f"not sure ({self.reason or 'nothing to see'})"
+        best = ", ".join(f"{c} {p:.2f}" for c, p in self.classes[:2])
+        col = f"; {self.colours[0][0]} {self.colours[0][1]:.2f}" if self.colours else ""
+        return best + col
+
+
+@dataclass(frozen=True)
 class Decision:
     """The reasoner's answer for one step.
 
@@ -133,6 +174,7 @@ class StageTimes:
 
     localize: float = 0.0
     mark: float = 0.0
+    recognize: float = 0.0
     reason: float = 0.0
     segment: float = 0.0
     grasp: float = 0.0
@@ -141,7 +183,8 @@ class StageTimes:
     @property
     def decision(self) -> float:
         """Perception and reasoning: everything before execution [s]."""
-        return self.localize + self.mark + self.reason + self.segment + self.grasp
+        return (self.localize + self.mark + self.recognize + self.reason + self.segment
+                + self.grasp)
 
 
 @dataclass(frozen=True)
@@ -163,6 +206,7 @@ class StepRecord:
     chosen_instance: int | None = None
     failure: str | None = None  # S, P, M attribution against ground truth
     notes: dict[str, Any] = field(default_factory=dict)
+    recognitions: tuple[Recognition, ...] = ()
 
 
 @dataclass(frozen=True)

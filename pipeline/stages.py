@@ -4,27 +4,33 @@ chosen by name in ``pipeline.backends``."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from pipeline.records import Decision, GraspCandidate, Mark, Mask
+from pipeline.records import Decision, GraspCandidate, Mark, Mask, Recognition
 from scenes.views import Observation
 
 
 @dataclass(frozen=True)
 class ReasonContext:
     """What the episode tells the reasoner beyond the image: the step index, marks of
-    objects removed so far, and the target remembered from earlier steps (its last 3D
-    position in the world [m] and class), so a relation to a removed object still works."""
+    objects removed so far, the target remembered from earlier steps (its last 3D
+    position in the world [m] and class), so a relation to a removed object still works,
+    and what the recognizer made of each mark (``recognitions``, by mark id).
+
+    ``extra`` carries per-step data between stages (``"regions"``); its key
+    ``"target_instance"`` is simulator truth and reaches only ``oracle`` backends
+    (:mod:`pipeline.firewall`)."""
 
     step: int = 0
     remembered_target: tuple[float, float, float] | None = None
     remembered_class: str | None = None
     removed: tuple[str, ...] = ()
     extra: dict[str, object] = field(default_factory=dict)
+    recognitions: Mapping[int, Recognition] = field(default_factory=dict)
 
 
 @runtime_checkable
@@ -34,6 +40,17 @@ class Localizer(Protocol):
     name: str
 
     def locate(self, obs: Observation) -> list[Mark]: ...
+
+
+@runtime_checkable
+class Recognizer(Protocol):
+    """Names the object under each mark (class and colour, with confidence) from its
+    region; a mark it cannot tell gets ``known=False``."""
+
+    name: str
+
+    def recognize(self, obs: Observation, marks: Sequence[Mark],
+                  regions: Mapping[int, np.ndarray]) -> dict[int, Recognition]: ...
 
 
 @runtime_checkable

@@ -1,24 +1,51 @@
-"""One decision step: localize -> mark -> reason -> segment -> grasp, timed per stage.
+"""One decision step: localize -> mark -> recognize -> reason -> segment -> grasp, timed
+per stage.
 
 ``Pipeline.propose`` returns a ``Proposal`` for the operator (or the automatic approver)
 to accept or change; ``Pipeline.revise`` re-segments and re-grasps for another mark.
-Per-mark regions (a watershed seeded by all marks) are computed once per step and given
-to the reasoner as ``context.extra["regions"]``: its colour and occlusion estimates need
-them, whatever segmenter is chosen.
+Per-mark regions (a watershed seeded by all marks) are computed once per step; the
+recognizer names the object in each, and the reasoner gets both
+(``context.extra["regions"]``, ``context.recognitions``): its colour and occlusion
+estimates need the regions whatever segmenter is chosen.
+
+The truth firewall (:mod:`pipeline.firewall`) is applied here: every backend whose name
+does not start with ``oracle`` gets the observation without truth and a context without
+the target instance.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from pipeline.firewall import context_for, observation_for
 from pipeline.marks import draw_marks
-from pipeline.records import Decision, GraspCandidate, Mark, Mask, StageTimes
+from pipeline.records import Decision, GraspCandidate, Mark, Mask, Recognition, StageTimes
 from pipeline.segment.watershed import watershed_regions
-from pipeline.stages import GraspEstimator, Localizer, ReasonContext, Reasoner, Segmenter
+from pipeline.stages import (
+    GraspEstimator,
+    Localizer,
+    ReasonContext,
+    Reasoner,
+    Recognizer,
+    Segmenter,
+)
 from scenes.views import Observation
+
+
+@dataclass(frozen=True)
+class Perception:
+    """What a step sees before reasoning: marks, the marked image, a region per mark and
+    what the recognizer made of each; ``times`` holds the localize / mark / recognize
+    seconds."""
+
+    marks: tuple[Mark, ...]
+    marked: np.ndarray
+    regions: dict[int, np.ndarray]
+    recognitions: dict[int, Recognition]
+    times: StageTimes
 
 
 @dataclass(frozen=True)
@@ -34,6 +61,7 @@ class Proposal:
     mask: Mask | None
     grasps: tuple[GraspCandidate, ...]
     times: StageTimes
+    recognitions: dict[int, Recognition] = field(default_factory=dict)
 
     @property
     def executable(self) -> bool:
@@ -46,31 +74,57 @@ class Pipeline:
     reasoner: Reasoner
     segmenter: Segmenter
     grasper: GraspEstimator
+    recognizer: Recognizer | None = None
 
     @property
     def backends(self) -> dict[str, str]:
-        return {"localizer": self.localizer.name, "reasoner": self.reasoner.name,
-                "segmenter": self.segmenter.name, "grasper": self.grasper.name}
+        return {"localizer": self.localizer.name,
+                "recognizer": self.recognizer.name if self.recognizer else "none",
+                "reasoner": self.reasoner.name, "segmenter": self.segmenter.name,
+                "grasper": self.grasper.name}
+
+    def perceive(self, obs: Observation) -> Perception:
+        """Localize, draw the marks, cut a region per mark, recognise each."""
+        t0 = time.perf_counter()
+        marks = tuple(self.localizer.locate(observation_for(self.localizer, obs)))
+        t1 = time.perf_counter()
+        marked = draw_marks(obs.rgb, marks)
+        blind = obs.without_truth()
+        regions = watershed_regions(blind, marks) if marks else {}
+        t2 = time.perf_counter()
+        recognitions: dict[int, Recognition] = {}
+        if self.recognizer is not None and marks:
+            recognitions = self.recognizer.recognize(observation_for(self.recognizer, obs),
+                                                     marks, regions)
+        t3 = time.perf_counter()
+        return Perception(marks, marked, regions, recognitions,
+                          StageTimes(localize=t1 - t0, mark=t2 - t1, recognize=t3 - t2))
+
+    def decide(self, obs: Observation, seen: Perception, instruction: str,
+               context: ReasonContext | None = None) -> Decision:
+        """The reasoner's decision on a perceived step (behind the truth firewall)."""
+        context = context or ReasonContext()
+        ctx = replace(context, extra={**context.extra, "regions": seen.regions},
+                      recognitions=seen.recognitions)
+        return self.reasoner.decide(observation_for(self.reasoner, obs), seen.marked,
+                                    seen.marks, instruction, context_for(self.reasoner, ctx))
 
     def propose(self, obs: Observation, instruction: str,
                 context: ReasonContext | None = None) -> Proposal:
-        context = context or ReasonContext()
+        seen = self.perceive(obs)
         t0 = time.perf_counter()
-        marks = tuple(self.localizer.locate(obs))
-        t1 = time.perf_counter()
-        marked = draw_marks(obs.rgb, marks)
-        regions = watershed_regions(obs, marks) if marks else {}
-        t2 = time.perf_counter()
-        ctx = replace(context, extra={**context.extra, "regions": regions})
-        decision = self.reasoner.decide(obs, marked, marks, instruction, ctx)
-        t3 = time.perf_counter()
-        times = StageTimes(localize=t1 - t0, mark=t2 - t1, reason=t3 - t2)
-        proposal = Proposal(obs, instruction, marks, marked, regions, decision, None, (), times)
+        decision = self.decide(obs, seen, instruction, context)
+        times = replace(seen.times, reason=time.perf_counter() - t0)
+        proposal = Proposal(obs, instruction, seen.marks, seen.marked, seen.regions, decision,
+                            None, (), times, seen.recognitions)
         return self._segment_and_grasp(proposal)
 
     def revise(self, proposal: Proposal, mark_id: int, rationale: str = "operator override") -> Proposal:
         """The same step with another mark chosen (by the operator)."""
         label = next((m.label for m in proposal.marks if m.id == mark_id), "")
+        rec = proposal.recognitions.get(mark_id)
+        if not label and rec is not None and rec.sure:
+            label = rec.class_name or ""
         d = proposal.decision
         decision = Decision(mark_id, label or d.class_name, mark_id == d.target_id, rationale,
                             d.raw, "ok", d.target_id)
@@ -80,9 +134,10 @@ class Pipeline:
         if not p.decision.ok:
             return p
         t0 = time.perf_counter()
-        mask = self.segmenter.segment(p.obs, p.decision, p.marks)
+        mask = self.segmenter.segment(observation_for(self.segmenter, p.obs), p.decision, p.marks)
         t1 = time.perf_counter()
-        grasps = tuple(self.grasper.estimate(p.obs, mask)) if mask.area else ()
+        grasps = tuple(self.grasper.estimate(observation_for(self.grasper, p.obs), mask)) \
+            if mask.area else ()
         t2 = time.perf_counter()
         return replace(p, mask=mask, grasps=grasps,
                        times=replace(p.times, segment=t1 - t0, grasp=t2 - t1))

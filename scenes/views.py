@@ -134,3 +134,7 @@ class Observation:
     @classmethod
     def from_view(cls, view: SceneView) -> Observation:
         return cls(view.rgb, view.depth, view.camera, view)
+
+    def without_truth(self) -> Observation:
+        """The same images and camera, no ground truth: what a real camera gives."""
+        return self if self.truth is None else Observation(self.rgb, self.depth, self.camera)

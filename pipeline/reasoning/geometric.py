@@ -42,7 +42,7 @@ from pipeline.reasoning.grounding import (
 from pipeline.reasoning.obstruction import OcclusionConfig, PickPlan, estimate_occlusion, plan_pick
 from pipeline.reasoning.parse import MAX_CHARS, Referent, normalise, parse_instruction
 from pipeline.reasoning.regions import BinFrame, estimate_bin, estimate_regions, label_image
-from pipeline.records import Decision, Mark
+from pipeline.records import Decision, Mark, Recognition
 from pipeline.stages import ReasonContext
 from scenes.views import Observation
 
@@ -108,7 +108,7 @@ class GeometricReasoner:
         t_regions = time.perf_counter()
         graph = estimate_occlusion(depth, regions, self.config.occlusion)
         t_graph = time.perf_counter()
-        facts = self._facts(obs, marks, regions, frame)
+        facts = self._facts(obs, marks, regions, frame, context.recognitions)
         grounder = Grounder(facts, graph, self.matcher, self.config.grounding,
                             colours=lambda mid: colour_profile(rgb, regions[mid]))
         memory = self.config.use_memory and context.remembered_target is not None
@@ -123,7 +123,9 @@ class GeometricReasoner:
             "grounding": res.to_json(),
             "marks": {str(f.id): {"label": f.label, "class": f.label_class,
                                   "pos": [round(p, 3) for p in f.pos], "area": f.area,
-                                  **({"colour": f.colour} if f.colours else {})}
+                                  **({"colour": f.colour} if f.colours else {}),
+                                  **({"recognized": f.recognition.describe()}
+                                     if f.recognition is not None else {})}
                       for f in facts},
             "occlusion": [[a, b, round(d["pairs"], 1), round(d["gap"], 4)]
                           for a, b, d in sorted(graph.edges(data=True))],
@@ -150,7 +152,7 @@ class GeometricReasoner:
         tf = by_id[target]
         target_name = tf.label_class or tf.label or res.noun_class or tf.name
         pick = by_id[plan.pick]
-        class_name = (target_name if plan.free else pick.label_class or pick.label or pick.name)
+        class_name = target_name if plan.free else pick.class_guess or pick.name
         rationale = _rationale(plan, graph, by_id, target_name, quote) + trail
         return self._finish(raw, t0, Decision(plan.pick, class_name, plan.free, rationale,
                                               target_id=target))
@@ -188,7 +190,7 @@ class GeometricReasoner:
         return out, "mixed" if given_ok else "estimated"
 
     def _facts(self, obs: Observation, marks: Sequence[Mark], regions: Mapping[int, np.ndarray],
-               frame: BinFrame) -> list[MarkFacts]:
+               frame: BinFrame, recognitions: Mapping[int, Recognition]) -> list[MarkFacts]:
         facts = []
         H, W = obs.depth.shape
         L = label_image({m.id: regions[m.id] for m in marks if m.id in regions}, (H, W))
@@ -214,8 +216,11 @@ class GeometricReasoner:
                 if np.isfinite(z) and z > 0:
                     world = tuple(float(x) for x in obs.camera.deproject(
                         np.array([[m.uv[0], m.uv[1]]]), np.array([z]))[0])
+            rec = recognitions.get(m.id) if not label else None
+            if rec is not None and rec.sure:
+                cls, conf = rec.class_name, rec.confidence
             facts.append(MarkFacts(m.id, (float(m.uv[0]), float(m.uv[1])), label, cls, conf, c,
-                                   frame.normalise(c), area, world=world))
+                                   frame.normalise(c), area, world=world, recognition=rec))
         return facts
 
     def _use_memory(self, res: Resolution, facts: Sequence[MarkFacts],

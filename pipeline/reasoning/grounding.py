@@ -1,16 +1,21 @@
 """Grounding: which marks fit a parsed referent.
 
 Each constraint of the :class:`~pipeline.reasoning.parse.Referent` filters the candidate
-marks in turn, the way ``scenes.instructions.refers_to`` resolves a structured referent,
-but on what the image shows instead of ground truth:
+marks in turn, the way ``scenes.instructions.refers_to`` resolves a structured referent
+and with the same geometry and limits (:mod:`scenes.referents`), but on what the image
+shows instead of ground truth:
 
-1. noun: the mark's label against the noun phrase (catalog class scores from the
-   embedding, exact names trusted); marks within ``tie_margin`` of the best fit stay;
+1. noun: the mark's label (or, for an unlabelled mark, the recognizer's classes) against
+   the noun phrase (catalog class scores from the embedding, exact names trusted); marks
+   within ``tie_margin`` of the best fit stay; a recognised class counts fully from
+   ``recognized_full`` probability up, and a mark the recognizer cannot tell is left out
+   with a note ("not sure what mark k is");
 2. colour: the fraction of the mark's region in that colour (measured, soft);
 3. region: the region's centroid in the bin's 3x3 grid (generous thirds);
 4. relation: to the anchor's marks, by image geometry or the estimated occlusion graph;
 5. extreme / ordinal along an image axis; 6. size by region area; 7. a tie left after
-   all that goes to a clearly better colour fit.
+   all that goes to a clearly better colour fit, then to a mark the recognizer thinks
+   ``recognized_tie_ratio`` times likelier to be the named class.
 
 When a step leaves nothing, the answer is "not found" with that step's reason; when
 several marks survive every step, they are tied.
@@ -36,12 +41,15 @@ from pipeline.reasoning.parse import (
     lexical_classes,
     normalise,
 )
-from scenes.instructions import (
+from pipeline.records import Recognition
+from scenes.referents import (
     CONE_LOOSE,
     EXTREME_MARGIN,
     NEAR_LOOSE,
     ORDINAL_GAP,
     REGION_MARGIN,
+    direction_key,
+    geometric_relation,
     in_region,
 )
 
@@ -61,7 +69,10 @@ class GroundingConfig:
     ``nearest_ratio``: a relation keeps only the nearest candidate when it is this much
     nearer than the next; ``memory_radius`` [m] for the remembered target;
     ``colour_tie_ratio``: marks still tied at the end go to the one whose colour fits this
-    many times better than the next."""
+    many times better than the next; ``recognized_full``: the probability from which a
+    recognised class fits a noun fully; ``recognized_tie_ratio``: a mark that many times
+    likelier by the recognizer to be the named class settles a tie; ``recognized_colour``:
+    the weight of the recognizer's colour probabilities against the pixels' measure."""
 
     min_noun: float = 0.6
     min_present: float = 0.55
@@ -73,6 +84,9 @@ class GroundingConfig:
     nearest_ratio: float = 0.6
     memory_radius: float = 0.08
     colour_tie_ratio: float = 1.3
+    recognized_full: float = 0.3
+    recognized_tie_ratio: float = 2.0
+    recognized_colour: float = 0.5
 
 
 @dataclass
@@ -89,18 +103,36 @@ class MarkFacts:
     area: int
     colours: dict[str, float] = field(default_factory=dict)
     world: tuple[float, float, float] | None = None
+    recognition: Recognition | None = None
 
     @property
     def colour(self) -> str | None:
         return dominant(self.colours)
 
     @property
+    def unsure(self) -> bool:
+        """The recognizer could not tell what this (unlabelled) mark is."""
+        return self.recognition is not None and not self.recognition.known
+
+    @property
+    def class_guess(self) -> str | None:
+        """The class this mark most likely is: its label's class, its label, or the
+        recognizer's best class (even when unsure); None when nothing says."""
+        r = self.recognition
+        best = r.classes[0][0] if r is not None and r.known and r.classes else None
+        return self.label_class or self.label or best
+
+    @property
     def name(self) -> str:
-        """What to call it in a rationale: class, label, or colour + "object"."""
+        """What to call it in a rationale: class, label, the recognizer's guess ("mug?"
+        when unsure), or colour + "object"."""
         if self.label_class:
             return self.label_class
         if self.label:
             return self.label
+        r = self.recognition
+        if r is not None and r.known and r.classes:
+            return r.classes[0][0] + ("" if r.sure else "?")
         c = self.colour
         return f"{c} object" if c else "object"
 
@@ -159,14 +191,24 @@ class Grounder:
     # ------------------------------------------------------------------ helpers
 
     def profile(self, mid: int) -> dict[str, float]:
+        """The mark's colour profile (fractions per colour name): the pixels' measure,
+        blended with the recognizer's colour probabilities by ``recognized_colour``."""
         f = self.facts[mid]
         if not f.colours and self._colours is not None:
             f.colours = self._colours(mid)
+            r, w = f.recognition, self.cfg.recognized_colour
+            if r is not None and r.known and r.colours and w > 0:
+                names = set(f.colours) | {c for c, _ in r.colours}
+                rc = dict(r.colours)
+                f.colours = {n: (1 - w) * f.colours.get(n, 0.0) + w * rc.get(n, 0.0)
+                             for n in names}
         return f.colours
 
     @property
     def labelled(self) -> bool:
-        return any(f.label_class or f.label for f in self.facts.values())
+        """Whether marks say what they are: localizer labels or the recognizer's classes."""
+        return any(f.label_class or f.label or f.recognition is not None
+                   for f in self.facts.values())
 
     def noun_match(self, ref: Referent) -> tuple[ClassMatch | None, dict[str, float]]:
         """Class scores of the referent's noun: embedding (noun and noun with colour),
@@ -184,6 +226,14 @@ class Grounder:
         return matches[0], scores
 
     def mark_noun_score(self, f: MarkFacts, noun: str, scores: dict[str, float]) -> float | None:
+        """How well a mark fits the noun (0..1), None when nothing says what it is."""
+        if not f.label and f.recognition is not None:
+            r = f.recognition
+            if not r.known:
+                return None
+            full = self.cfg.recognized_full
+            return max((scores.get(c, 0.0) * min(1.0, p / full) for c, p in r.classes),
+                       default=0.0)
         if f.label_class is not None:
             s = scores.get(f.label_class, 0.0)
             if f.label_conf < 1.0 and f.label:
@@ -192,6 +242,11 @@ class Grounder:
         if f.label:
             return self.matcher.embedder.similarity(noun, f.label)
         return None
+
+    def _doubtful(self, mid: int) -> bool:
+        """An unlabelled mark the recognizer cannot name, or names under ``MIN_SURE``."""
+        f = self.facts[mid]
+        return not f.label and f.recognition is not None and not f.recognition.sure
 
     # ------------------------------------------------------------------ resolution
 
@@ -222,6 +277,14 @@ class Grounder:
                     if s is not None:
                         fits[i] = s
                         res.scores.setdefault(i, {})["noun"] = round(s, 3)
+                        r = self.facts[i].recognition
+                        if r is not None and not self.facts[i].label:
+                            res.scores[i]["p_noun"] = round(_p_named(r, scores, best_all), 3)
+                unsure = [i for i in res.ids if self.facts[i].unsure]
+                if unsure:
+                    res.notes.append("not sure what " + ", ".join(
+                        f"mark {i} is ({self.facts[i].recognition.reason})"  # type: ignore[union-attr]
+                        for i in unsure))
                 if not fits:
                     return self._fail(res, f"no labelled mark to match '{ref.noun}'")
                 top = max(fits.values())
@@ -229,13 +292,24 @@ class Grounder:
                 if top < self.cfg.min_present or (
                         best_cls != self.facts[present_best].label_class
                         and top < best_all - self.cfg.absent_margin):
-                    seen = sorted({self.facts[i].name for i in fits})
-                    return self._fail(res, (
-                        f"no {best_cls if best_all >= 0.9 else repr(ref.noun)} in the bin "
-                        f"(best fit here: {present_best} ({self.facts[present_best].name}) "
-                        f"{top:.2f}; seen: {', '.join(seen[:8])})"))
-                res.ids = sorted(i for i, s in fits.items() if s >= top - self.cfg.tie_margin)
-                res.steps.append((f"noun '{ref.noun}'", list(res.ids)))
+                    named = best_cls if best_all >= 0.9 else repr(ref.noun)
+                    doubtful = [i for i in res.ids if self._doubtful(i)]
+                    if not doubtful:
+                        seen = sorted({self.facts[i].name for i in fits})
+                        return self._fail(res, (
+                            f"no {named} in the bin (best fit here: {present_best} "
+                            f"({self.facts[present_best].name}) {top:.2f}; seen: "
+                            f"{', '.join(seen[:8])})"))
+                    # nothing is surely it, but what the recognizer cannot name may be
+                    res.notes.append(f"no mark is surely a {named}; the marks it cannot "
+                                     f"name with confidence ({self._names(doubtful, True)}) "
+                                     "may be one")
+                    res.ids = doubtful
+                    res.steps.append((f"noun '{ref.noun}' (marks not surely named)",
+                                      list(res.ids)))
+                else:
+                    res.ids = sorted(i for i, s in fits.items() if s >= top - self.cfg.tie_margin)
+                    res.steps.append((f"noun '{ref.noun}'", list(res.ids)))
             else:
                 # no labels (a depth localizer): the class cannot be checked; its usual
                 # colours can narrow the field
@@ -305,19 +379,20 @@ class Grounder:
                 res.steps.append((f"{ref.relation} {anchor_ids}", list(res.ids)))
         # 5. extreme / ordinal
         if ref.extreme is not None and len(res.ids) > 1:
-            keys = {i: _key(self.facts[i].pos, ref.extreme) for i in res.ids}
+            keys = {i: direction_key(self.facts[i].pos, ref.extreme) for i in res.ids}
             b = min(keys.values())
             res.ids = sorted(i for i, k in keys.items() if k - b < EXTREME_MARGIN)
             res.steps.append((f"extreme {ref.extreme}", list(res.ids)))
         if ref.ordinal is not None and ref.ordinal_from is not None:
-            ranked = sorted(res.ids, key=lambda i: (_key(self.facts[i].pos, ref.ordinal_from), i))
+            ranked = sorted(res.ids, key=lambda i: (
+                direction_key(self.facts[i].pos, ref.ordinal_from), i))
             if ref.ordinal > len(ranked):
                 return self._fail(res, f"asked for number {ref.ordinal} from the "
                                        f"{ref.ordinal_from} but only {len(ranked)} fit: "
                                        f"{self._names(ranked, with_ids=True)}")
-            k = _key(self.facts[ranked[ref.ordinal - 1]].pos, ref.ordinal_from)
-            res.ids = sorted(i for i in ranked
-                             if abs(_key(self.facts[i].pos, ref.ordinal_from) - k) < ORDINAL_GAP)
+            k = direction_key(self.facts[ranked[ref.ordinal - 1]].pos, ref.ordinal_from)
+            res.ids = sorted(i for i in ranked if abs(
+                direction_key(self.facts[i].pos, ref.ordinal_from) - k) < ORDINAL_GAP)
             res.steps.append((f"#{ref.ordinal} from the {ref.ordinal_from}", list(res.ids)))
         # 6. size
         if ref.size is not None and len(res.ids) > 1:
@@ -334,6 +409,12 @@ class Grounder:
             if cs[0][0] >= self.cfg.colour_tie_ratio * max(cs[1][0], 1e-6):
                 res.ids = [cs[0][1]]
                 res.steps.append((f"most {ref.colour}", list(res.ids)))
+        # 8. the recognizer: a mark much likelier to be the named class settles a tie
+        if len(res.ids) > 1 and all("p_noun" in res.scores.get(i, {}) for i in res.ids):
+            ps = sorted(((res.scores[i]["p_noun"], i) for i in res.ids), reverse=True)
+            if ps[0][0] >= self.cfg.recognized_tie_ratio * max(ps[1][0], 1e-6):
+                res.ids = [ps[0][1]]
+                res.steps.append(("likeliest by the recognizer", list(res.ids)))
         if len(res.ids) > 1:
             res.status = "ambiguous"
             res.reason = (f"{len(res.ids)} marks fit '{what}' equally: "
@@ -376,19 +457,9 @@ class Grounder:
         return [], ""
 
     def _geo(self, c: int, a: int, relation: str, cone: float, near: float) -> bool:
-        (cx, cy), (ax, ay) = self.facts[c].pos, self.facts[a].pos
-        dx, dy = cx - ax, cy - ay
-        if relation == "next_to":
-            return math.hypot(dx, dy) <= near or touching(self.graph, a, c)
-        if math.hypot(dx, dy) > near:
-            return False
-        if relation == "left_of":
-            return dx < 0 and -dx >= cone * abs(dy)
-        if relation == "right_of":
-            return dx > 0 and dx >= cone * abs(dy)
-        if relation == "above":
-            return dy < 0 and -dy >= cone * abs(dx)
-        return dy > 0 and dy >= cone * abs(dx)  # below
+        if relation == "next_to" and touching(self.graph, a, c):
+            return True
+        return geometric_relation(self.facts[c].pos, self.facts[a].pos, relation, near, cone)
 
     def _nearest(self, keep: list[int], anchors: list[int]) -> list[int]:
         if len(keep) < 2:
@@ -425,6 +496,12 @@ class Grounder:
         return res
 
 
+def _p_named(r: Recognition, scores: dict[str, float], best: float, margin: float = 0.05) -> float:
+    """The recognizer's probability that the mark is one of the classes the noun names
+    best (within ``margin`` of the best class score)."""
+    return sum(p for c, p in r.classes if scores.get(c, 0.0) >= best - margin)
+
+
 def _names(facts: dict[int, MarkFacts], ids: Sequence[int], with_ids: bool = False) -> str:
     if not ids:
         return "nothing"
@@ -438,10 +515,6 @@ def _where(pos: tuple[float, float]) -> str:
     x = "left" if pos[0] < 1 / 3 else "right" if pos[0] > 2 / 3 else "centre"
     y = "top" if pos[1] < 1 / 3 else "bottom" if pos[1] > 2 / 3 else "middle"
     return f"{y} {x}" if (x, y) != ("centre", "middle") else "middle"
-
-
-def _key(pos: tuple[float, float], direction: str) -> float:
-    return {"left": pos[0], "right": -pos[0], "top": pos[1], "bottom": -pos[1]}[direction]
 
 
 def nearest_to(facts: Sequence[MarkFacts], point: np.ndarray, radius: float) -> int | None:

@@ -21,15 +21,18 @@ def views():
     return [observe(generate_scene(s, n_objects=14)) for s in (11, 12, 13)]
 
 
-def test_oracle_marks_sit_on_their_objects(views) -> None:
+@pytest.mark.parametrize("labelled", [False, True])
+def test_oracle_marks_sit_on_their_objects(views, labelled: bool) -> None:
     for v in views:
-        loc = OracleLocalizer(min_visible=0.0, min_pixels=1)
+        loc = OracleLocalizer(min_visible=0.0, min_pixels=1, labelled=labelled)
+        assert loc.name == ("oracle-labelled" if labelled else "oracle")
         marks = loc.locate(Observation.from_view(v))
         assert [m.id for m in marks] == list(range(1, len(marks) + 1))
         for m in marks:
             inst = loc.last_instances[m.id]
             assert v.instances[int(m.uv[1]), int(m.uv[0])] == inst
-            assert m.label == v.scene.spec(inst).class_name
+            # points only, like Molmo; the true class only in the labelled ablation
+            assert m.label == (v.scene.spec(inst).class_name if labelled else "")
         visible = {i for i in v.object_ids.tolist() if (v.instances == i).any()}
         assert set(loc.last_instances.values()) == visible
 

@@ -63,7 +63,7 @@ def test_graph_from_estimated_regions_is_still_useful(views: list[SceneView]) ->
     results = []
     for v in views:
         obs = Observation.from_view(v)
-        loc = OracleLocalizer()
+        loc = OracleLocalizer(labelled=True)
         marks = loc.locate(obs)
         regions = estimate_regions(v.rgb, v.depth, marks, estimate_bin(v.rgb, v.depth, marks))
         by_instance = {loc.last_instances[k]: r for k, r in regions.items()}
@@ -109,7 +109,7 @@ def test_dataset_instructions_end_to_end(views: list[SceneView], truth_regions: 
     times = []
     for v in views:
         obs = Observation.from_view(v)
-        loc = OracleLocalizer()
+        loc = OracleLocalizer(labelled=True)
         marks = loc.locate(obs)
         inst = loc.last_instances
         extra = {"regions": {k: v.instances == i for k, i in inst.items()}} if truth_regions else {}

@@ -1,0 +1,114 @@
+"""What the recognizer sees of one mark: an image crop of its region and its size in metres.
+
+The crop is the square around the region's bounding box (widened by :data:`MARGIN`),
+resized to ``size`` x ``size`` pixels, with five channels:
+
+0-2. RGB in [0, 1];
+3.   the region (1 inside, 0 outside): which object of a cluttered crop is meant;
+4.   height above the bin floor, ``(floor_depth - depth) / HEIGHT_SCALE``, clipped to
+     [0, 1] (``HEIGHT_SCALE`` [m]); NaN depth reads as the floor.
+
+Resizing to a fixed size loses scale, which tells a tennis ball from an orange and a die
+from a Rubik's cube, so :class:`CropInput` also carries the region's physical extents
+(:data:`SCALAR_NAMES`), from its pixel extents, its median depth and the focal length.
+
+Crops are stored as uint8 (RGB, mask, height quantised to 1/255 of ``HEIGHT_SCALE``) and
+turned into float tensors by :func:`to_tensor`. Top-down views have no preferred
+orientation, so the eight flips and quarter turns of a crop are the same object
+(:func:`dihedral`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+CROP_SIZE = 48  # [px]
+MARGIN = 0.15  # fraction of the box side added around the region
+HEIGHT_SCALE = 0.15  # [m] of height mapped to 1.0
+MIN_REGION_PIXELS = 12  # below this a region is "nothing": no crop is made
+SCALAR_NAMES = ("log_long_m", "log_short_m", "log_area_m2", "top_height_m")
+CHANNELS = 5
+
+
+@dataclass(frozen=True)
+class CropInput:
+    """One mark's input: ``image`` (CHANNELS, S, S) uint8 and ``scalars`` (4,) float32 (see
+    :data:`SCALAR_NAMES`; lengths in [m], ``top_height_m`` scaled by 10)."""
+
+    image: np.ndarray
+    scalars: np.ndarray
+
+
+def floor_depth_of(depth: np.ndarray) -> float:
+    """The bin floor's depth [m] as seen from a top-down camera: the farthest common
+    depth (99th percentile of the finite depths)."""
+    d = depth[np.isfinite(depth)]
+    return float(np.percentile(d, 99)) if len(d) else 1.0
+
+
+def make_crop(rgb: np.ndarray, depth: np.ndarray, region: np.ndarray, fx: float,
+              floor_depth: float, size: int = CROP_SIZE,
+              jitter: np.random.Generator | None = None) -> CropInput | None:
+    """The crop of ``region`` (H, W) bool in an RGB-D image, or None when the region has
+    fewer than :data:`MIN_REGION_PIXELS` pixels. ``fx`` focal length [px], ``floor_depth``
+    [m]. ``jitter`` (training only) shifts and scales the box by a few per cent."""
+    vs, us = np.nonzero(region)
+    if len(us) < MIN_REGION_PIXELS:
+        return None
+    u0, u1, v0, v1 = int(us.min()), int(us.max()) + 1, int(vs.min()), int(vs.max()) + 1
+    cu, cv = 0.5 * (u0 + u1), 0.5 * (v0 + v1)
+    side = max(u1 - u0, v1 - v0) * (1 + 2 * MARGIN) + 4
+    if jitter is not None:
+        side *= float(jitter.uniform(0.9, 1.15))
+        cu += float(jitter.uniform(-0.06, 0.06)) * side
+        cv += float(jitter.uniform(-0.06, 0.06)) * side
+    half = 0.5 * side
+    # an affine map from the box to the crop; pixels outside the image read as zero
+    scale = size / side
+    M = np.array([[scale, 0.0, (half - cu) * scale], [0.0, scale, (half - cv) * scale]])
+    height = np.clip((floor_depth - np.nan_to_num(depth, nan=floor_depth)) / HEIGHT_SCALE, 0, 1)
+    planes = np.dstack([rgb.astype(np.uint8), (region * 255).astype(np.uint8),
+                        (height * 255).astype(np.uint8)])
+    warped = np.stack([cv2.warpAffine(np.ascontiguousarray(planes[..., k]), M, (size, size),
+                                      flags=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR,
+                                      borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+                       for k in range(planes.shape[2])])
+    return CropInput(warped, region_scalars(depth, region, us, vs, fx, floor_depth))
+
+
+def region_scalars(depth: np.ndarray, region: np.ndarray, us: np.ndarray, vs: np.ndarray,
+                   fx: float, floor_depth: float) -> np.ndarray:
+    """Physical size of a region: log of its long and short extents [m] (principal axes of
+    its pixels), log of its area [m^2], and the height of its top above the floor [m x 10]."""
+    z = depth[region]
+    z = z[np.isfinite(z)]
+    zm = float(np.median(z)) if len(z) else floor_depth
+    m_per_px = max(zm, 1e-3) / fx
+    pts = np.stack([us, vs], 1).astype(np.float64)
+    pts -= pts.mean(0)
+    if len(pts) > 2:
+        _, evecs = np.linalg.eigh(np.cov(pts.T))  # ascending: short axis first
+        proj = pts @ evecs
+        ext = proj.max(0) - proj.min(0) + 1
+        short, long_ = float(ext[0]), float(ext[1])
+    else:
+        short = long_ = 1.0
+    top = float(floor_depth - np.percentile(z, 5)) if len(z) else 0.0
+    return np.array([np.log(long_ * m_per_px), np.log(short * m_per_px),
+                     np.log(len(us) * m_per_px**2), 10 * max(top, 0.0)], dtype=np.float32)
+
+
+def to_tensor(images: np.ndarray) -> np.ndarray:
+    """(N, CHANNELS, S, S) uint8 -> float32 in [0, 1], RGB centred on 0."""
+    x = images.astype(np.float32) / 255.0
+    x[:, :3] -= 0.5
+    return x
+
+
+def dihedral(images: np.ndarray, k: int) -> np.ndarray:
+    """One of the eight flips and quarter turns (``k`` in 0..7) of (N, C, S, S) crops."""
+    out = np.rot90(images, k % 4, axes=(2, 3))
+    return out[..., ::-1] if k >= 4 else out

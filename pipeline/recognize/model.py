@@ -1,0 +1,73 @@
+"""The recognizer network: a small CNN in plain torch over a mark's crop and size.
+
+``RecognizerNet`` maps a batch of crops (N, 5, S, S) (see :mod:`pipeline.recognize.crops`)
+and their physical sizes (N, 4) to class logits (N, n_classes), colour logits
+(N, n_colours) and a feature vector (N, width) (used to tell unseen objects apart, see
+:mod:`pipeline.recognize.recognizer`). Four 3x3 convolution blocks (batch norm, ReLU,
+2x2 max pool after the first three), global average pooling, the sizes concatenated,
+one hidden layer, two heads. About 0.36 M parameters (1.5 MB): the 20 marks of a full bin
+take about 13 ms on this machine's two CPU cores.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+
+from pipeline.recognize.crops import CHANNELS, CROP_SIZE, SCALAR_NAMES
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """Layer widths (``channels`` per convolution block), ``hidden`` units, input size."""
+
+    n_classes: int
+    n_colours: int
+    channels: tuple[int, ...] = (32, 64, 128, 192)
+    hidden: int = 192
+    crop_size: int = CROP_SIZE
+    in_channels: int = CHANNELS
+    n_scalars: int = len(SCALAR_NAMES)
+    dropout: float = 0.2
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, d: dict) -> NetConfig:
+        d = dict(d)
+        d["channels"] = tuple(int(c) for c in d["channels"])
+        return cls(**d)
+
+
+def _block(cin: int, cout: int, pool: bool) -> nn.Sequential:
+    layers: list[nn.Module] = [nn.Conv2d(cin, cout, 3, padding=1, bias=False),
+                               nn.BatchNorm2d(cout), nn.ReLU(inplace=True)]
+    if pool:
+        layers.append(nn.MaxPool2d(2))
+    return nn.Sequential(*layers)
+
+
+class RecognizerNet(nn.Module):
+    def __init__(self, config: NetConfig) -> None:
+        super().__init__()
+        self.config = config
+        widths = (config.in_channels, *config.channels)
+        n = len(config.channels)
+        self.features = nn.Sequential(*(_block(widths[k], widths[k + 1], pool=k < n - 1)
+                                        for k in range(n)))
+        self.scalar_norm = nn.BatchNorm1d(config.n_scalars)
+        self.hidden = nn.Sequential(
+            nn.Linear(config.channels[-1] + config.n_scalars, config.hidden),
+            nn.ReLU(inplace=True), nn.Dropout(config.dropout))
+        self.classes = nn.Linear(config.hidden, config.n_classes)
+        self.colours = nn.Linear(config.hidden, config.n_colours)
+
+    def forward(self, images: torch.Tensor, scalars: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(class logits, colour logits, hidden features) of a batch."""
+        x = self.features(images).mean(dim=(2, 3))
+        h = self.hidden(torch.cat([x, self.scalar_norm(scalars)], dim=1))
+        return self.classes(h), self.colours(h), h

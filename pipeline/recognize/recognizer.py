@@ -1,0 +1,129 @@
+"""The ``learned`` recognizer: what object, of which colour, is under each mark.
+
+It is the embedded stand-in for what a VLM does by looking: for every mark, the crop of
+its region (:mod:`pipeline.recognize.crops`) goes through the trained CNN
+(:mod:`pipeline.recognize.model`), and the answer is a calibrated distribution over the
+catalog's classes and the colour names (:class:`pipeline.records.Recognition`). It never
+reads simulator truth.
+
+It says so when it cannot tell:
+
+* a region under :data:`~pipeline.recognize.crops.MIN_REGION_PIXELS` pixels (a mark on
+  nothing, a sliver) -> ``known=False``, "nothing to see";
+* an object whose features lie farther from its predicted class's centroid (cosine), or
+  from every class mean (Mahalanobis, shared covariance), than the calibrated thresholds
+  (an object of a class it never saw) -> ``known=False``, "unlike any object it was
+  trained on";
+* otherwise the softmax (with the calibrated temperature); a best class under
+  ``Recognition.MIN_SURE`` is reported as not sure by the reasoner.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.recognize.crops import floor_depth_of, make_crop, to_tensor
+from pipeline.recognize.labels import COLOURS, class_list
+from pipeline.recognize.weights import REBUILD, RecognizerError, RecognizerWeights, load_weights
+from pipeline.records import Mark, Recognition
+from scenes.views import Observation
+
+MIN_PROBABILITY = 0.01  # classes and colours listed in a Recognition
+TOO_SMALL = "nothing to see: the mark's region is a few pixels"
+UNSEEN = "unlike any object it was trained on"
+
+
+class LearnedRecognizer:
+    """The trained CNN as a pipeline stage. ``weights``: a file or folder (default: the
+    shipped ``pipeline/recognize/weights``); loaded on first use or by :meth:`warm_up`."""
+
+    name = "learned"
+
+    def __init__(self, weights: Path | str | None = None) -> None:
+        self._path = Path(weights) if weights is not None else None
+        self._w: RecognizerWeights | None = None
+        self._lock = threading.Lock()
+
+    @property
+    def weights(self) -> RecognizerWeights:
+        with self._lock:
+            if self._w is None:
+                w = load_weights(self._path)
+                if tuple(w.classes) != class_list() or tuple(w.colours) != COLOURS:
+                    raise RecognizerError(
+                        f"{w.path}: trained for another vocabulary ({len(w.classes)} classes, "
+                        f"{len(w.colours)} colours; the catalog has {len(class_list())} and "
+                        f"{len(COLOURS)}); retrain it with `{REBUILD}`")
+                self._w = w
+            return self._w
+
+    def warm_up(self) -> None:
+        self.weights  # noqa: B018 (loads the file)
+
+    def recognize(self, obs: Observation, marks: Sequence[Mark],
+                  regions: Mapping[int, np.ndarray]) -> dict[int, Recognition]:
+        """A Recognition for every mark (regions: (H, W) bool per mark id)."""
+        import torch
+
+        w = self.weights
+        fx = obs.camera.intrinsics.fx
+        floor = floor_depth_of(obs.depth)
+        crops, ids, out = [], [], {}
+        for m in marks:
+            region = regions.get(m.id)
+            crop = make_crop(obs.rgb, obs.depth, region, fx, floor,
+                             size=w.net.config.crop_size) if region is not None else None
+            if crop is None:
+                out[m.id] = Recognition(m.id, (), (), known=False, reason=TOO_SMALL)
+                continue
+            crops.append(crop)
+            ids.append(m.id)
+        if not crops:
+            return out
+        x = torch.from_numpy(to_tensor(np.stack([c.image for c in crops])))
+        s = torch.from_numpy(np.stack([c.scalars for c in crops]).astype(np.float32))
+        with torch.inference_mode():
+            lc, lk, feats = w.net(x, s)
+        cal = w.calibration
+        p_cls = torch.softmax(lc / cal.temperature, dim=1).numpy()
+        p_col = torch.softmax(lk, dim=1).numpy()
+        unseen = np.zeros(len(ids), bool)
+        if cal.centroids is not None:
+            f = torch.nn.functional.normalize(feats, dim=1)
+            d = 1.0 - (f * cal.centroids[lc.argmax(1)]).sum(1)
+            unseen = (d > cal.threshold).numpy()
+        if cal.means is not None and cal.precision is not None:
+            dm = mahalanobis_to_nearest(feats.numpy(), cal.means.numpy(), cal.precision.numpy())
+            unseen |= dm > cal.mahalanobis_threshold
+        for k, mid in enumerate(ids):
+            out[mid] = Recognition(mid, _ranked(w.classes, p_cls[k]), _ranked(w.colours, p_col[k]),
+                                   known=not unseen[k], reason=UNSEEN if unseen[k] else "")
+        return out
+
+
+def mahalanobis_to_nearest(features: np.ndarray, means: np.ndarray,
+                           precision: np.ndarray) -> np.ndarray:
+    """Squared Mahalanobis distance (N,) of each feature (N, F) to the nearest of the class
+    means (C, F) under the shared ``precision`` (F, F)."""
+    d = features[:, None, :].astype(np.float64) - means[None].astype(np.float64)
+    return np.einsum("nci,ij,ncj->nc", d, precision.astype(np.float64), d).min(axis=1)
+
+
+def _ranked(names: Sequence[str], p: np.ndarray) -> tuple[tuple[str, float], ...]:
+    order = np.argsort(-p)
+    return tuple((names[i], round(float(p[i]), 4)) for i in order if p[i] >= MIN_PROBABILITY) \
+        or ((names[int(order[0])], round(float(p[order[0]]), 4)),)
+
+
+class NoRecognizer:
+    """``none``: marks stay as the localizer left them (a VLM reasoner recognises by itself)."""
+
+    name = "none"
+
+    def recognize(self, obs: Observation, marks: Sequence[Mark],
+                  regions: Mapping[int, np.ndarray]) -> dict[int, Recognition]:
+        return {}

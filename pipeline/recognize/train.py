@@ -1,0 +1,440 @@
+"""Training the recognizer: ``freegrasp train recognizer``.
+
+1. Crops of ``scenes`` training scenes (:mod:`pipeline.recognize.training_data`), cached
+   in ``data_dir`` so a second run with the same scenes and seed reuses them.
+2. A split by scene: ``held_out`` of the scenes never trained on, half of them to fit
+   the calibration (softmax temperature, unseen-object threshold), half to report.
+3. AdamW with a one-cycle schedule, cross-entropy on classes plus ``colour_weight`` x
+   cross-entropy on colours (label smoothing), each batch in one of the eight flips and
+   quarter turns of a top-down view, brightness and size jitter.
+4. The report (top-1 per class and per colour, the class confusion matrix as JSON and
+   PNG), the weights (:mod:`pipeline.recognize.weights`) and a model card.
+
+Reproducible from the seed on a CPU: the seed fixes the scenes, the split, the batches,
+the augmentations and torch's initialisation and dropout (deterministic algorithms, a
+fixed thread count).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from pipeline.recognize.crops import dihedral, to_tensor
+from pipeline.recognize.model import NetConfig, RecognizerNet
+from pipeline.recognize.recognizer import mahalanobis_to_nearest
+from pipeline.recognize.training_data import CropSet, build_crops
+from pipeline.recognize.weights import Calibration, RecognizerWeights, load_weights, save_weights
+
+Progress = Callable[[int, int, str], None]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """``scenes`` rendered for training (``held_out`` of them kept apart), ``epochs`` over
+    the training crops in batches of ``batch``; ``lr`` peak learning rate; ``threads`` the
+    torch CPU threads (fixed so a run is reproducible)."""
+
+    scenes: int = 2000
+    seed: int = 0
+    epochs: int = 30
+    batch: int = 128
+    lr: float = 3e-3
+    weight_decay: float = 1e-4
+    colour_weight: float = 0.5
+    label_smoothing: float = 0.05
+    held_out: float = 0.1
+    workers: int = 2
+    threads: int = 2
+    channels: tuple[int, ...] = (32, 64, 128, 192)
+    hidden: int = 192
+    ood_quantile: float = 0.995
+
+
+@dataclass
+class TrainReport:
+    config: TrainConfig
+    crops: dict[str, int]
+    seconds: dict[str, float]
+    class_top1: float
+    colour_top1: float
+    per_class: dict[str, dict[str, float]]
+    per_colour: dict[str, dict[str, float]]
+    confusion: list[list[int]]
+    classes: tuple[str, ...]
+    colours: tuple[str, ...]
+    temperature: float
+    ood_threshold: float
+    unknown_rate_held_out: float
+    history: list[dict[str, float]] = field(default_factory=list)
+    command: str = ""
+    ood_mahalanobis_threshold: float = float("inf")
+    recalibrated: bool = False  # calibrated again later by --calibrate-only
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["config"] = asdict(self.config)
+        return d
+
+
+def _seed_everything(seed: int, threads: int) -> None:
+    torch.manual_seed(seed)
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(True)
+
+
+def split_scenes(scenes: np.ndarray, held_out: float, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Masks (train, calibration, test) over crops, by scene: a scene is in one only."""
+    ids = np.unique(scenes)
+    rng = np.random.default_rng([seed, 3])
+    order = rng.permutation(ids)
+    n_out = max(2, int(round(held_out * len(ids)))) if len(ids) >= 4 else 0
+    cal, test = set(order[: n_out // 2].tolist()), set(order[n_out // 2: n_out].tolist())
+    is_cal = np.isin(scenes, list(cal))
+    is_test = np.isin(scenes, list(test))
+    return ~(is_cal | is_test), is_cal, is_test
+
+
+def _batches(n: int, size: int, rng: np.random.Generator) -> list[np.ndarray]:
+    order = rng.permutation(n)
+    return [order[k:k + size] for k in range(0, n, size)]
+
+
+def _augment(images: np.ndarray, scalars: np.ndarray, rng: np.random.Generator
+             ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each crop in one of its eight flips and quarter turns, brightness x 0.8-1.2, sizes
+    jittered by 3 %."""
+    turns = rng.integers(8, size=len(images))
+    x = np.empty(images.shape, np.float32)
+    for k in range(8):
+        sel = turns == k
+        if sel.any():
+            x[sel] = to_tensor(np.ascontiguousarray(dihedral(images[sel], k)))
+    gain = rng.uniform(0.8, 1.2, size=(len(x), 1, 1, 1)).astype(np.float32)
+    x[:, :3] = np.clip((x[:, :3] + 0.5) * gain, 0.0, 1.0) - 0.5
+    s = scalars + rng.normal(0.0, 0.03, size=scalars.shape).astype(np.float32)
+    return torch.from_numpy(x), torch.from_numpy(s)
+
+
+@torch.no_grad()
+def predict(net: RecognizerNet, data: CropSet, batch: int = 512
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(class logits, colour logits, features) of every crop, in eval mode."""
+    net.eval()
+    outs: list[list[np.ndarray]] = [[], [], []]
+    for k in range(0, len(data), batch):
+        x = torch.from_numpy(to_tensor(data.images[k:k + batch]))
+        s = torch.from_numpy(data.scalars[k:k + batch].astype(np.float32))
+        for o, t in zip(outs, net(x, s)):
+            o.append(t.numpy())
+    return tuple(np.concatenate(o) if o else np.zeros((0, 0)) for o in outs)  # type: ignore[return-value]
+
+
+def fit_temperature(logits: np.ndarray, labels: np.ndarray) -> float:
+    """The softmax temperature in [0.5, 5] that minimises the negative log-likelihood."""
+    if not len(labels):
+        return 1.0
+    best, best_nll = 1.0, float("inf")
+    for t in np.exp(np.linspace(np.log(0.5), np.log(5.0), 61)):
+        z = logits / t
+        z = z - z.max(1, keepdims=True)
+        nll = float(np.mean(np.log(np.exp(z).sum(1)) - z[np.arange(len(z)), labels]))
+        if nll < best_nll:
+            best, best_nll = float(t), nll
+    return best
+
+
+def class_centroids(features: np.ndarray, labels: np.ndarray, n: int) -> np.ndarray:
+    """(n, F) unit mean of the unit features of each class (zero for absent classes)."""
+    f = features / np.maximum(np.linalg.norm(features, axis=1, keepdims=True), 1e-9)
+    out = np.zeros((n, f.shape[1]), np.float32)
+    for c in range(n):
+        sel = labels == c
+        if sel.any():
+            m = f[sel].mean(0)
+            out[c] = m / max(float(np.linalg.norm(m)), 1e-9)
+    return out
+
+
+def feature_density(features: np.ndarray, labels: np.ndarray, n: int
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The Gaussian model of the trained classes' raw features: class means (n, F) (zero
+    for absent classes) and the precision (F, F) of the shared covariance of the features
+    about their class means, shrunk by Ledoit-Wolf (scikit-learn) so it inverts."""
+    from sklearn.covariance import LedoitWolf
+
+    f = features.astype(np.float64)
+    means = np.zeros((n, f.shape[1]))
+    for c in range(n):
+        if (labels == c).any():
+            means[c] = f[labels == c].mean(0)
+    precision = LedoitWolf(assume_centered=True).fit(f - means[labels.astype(int)]).precision_
+    return means.astype(np.float32), precision.astype(np.float32)
+
+
+def centroid_distance(features: np.ndarray, centroids: np.ndarray, predicted: np.ndarray) -> np.ndarray:
+    """Cosine distance of each feature to the centroid of its predicted class."""
+    f = features / np.maximum(np.linalg.norm(features, axis=1, keepdims=True), 1e-9)
+    return 1.0 - np.einsum("ij,ij->i", f, centroids[predicted])
+
+
+def train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None = None,
+                     progress: Progress | None = None, command: str = "") -> tuple[RecognizerWeights, TrainReport]:
+    """Train on ``data``; write the weights, report and model card to ``out_dir`` (if
+    given)."""
+    t_start = time.perf_counter()
+    _seed_everything(config.seed, config.threads)
+    train, cal, test = split_scenes(data.scene, config.held_out, config.seed)
+    tr = data.subset(train)
+    n_cls, n_col = len(data.class_names), len(data.colour_names)
+    net = RecognizerNet(NetConfig(n_cls, n_col, tuple(config.channels), config.hidden,
+                                  crop_size=data.images.shape[-1]))
+    opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    steps = config.epochs * max(1, -(-len(tr) // config.batch))
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=config.lr, total_steps=steps)
+    loss_cls = nn.CrossEntropyLoss(label_smoothing=config.label_smoothing)
+    loss_col = nn.CrossEntropyLoss(label_smoothing=config.label_smoothing)
+    rng = np.random.default_rng([config.seed, 11])
+    history: list[dict[str, float]] = []
+    y_cls = torch.from_numpy(tr.classes.astype(np.int64))
+    y_col = torch.from_numpy(tr.colours.astype(np.int64))
+    held = data.subset(cal | test)
+    step = 0
+    if progress:
+        progress(0, config.epochs, "")
+    for epoch in range(config.epochs):
+        net.train()
+        total, correct, seen = 0.0, 0, 0
+        for idx in _batches(len(tr), config.batch, rng):
+            if len(idx) < 2:  # batch norm needs two samples
+                continue
+            x, s = _augment(tr.images[idx], tr.scalars[idx], rng)
+            lc, lk, _ = net(x, s)
+            loss = loss_cls(lc, y_cls[idx]) + config.colour_weight * loss_col(lk, y_col[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            if step < steps - 1:
+                sched.step()
+            step += 1
+            total += float(loss.detach()) * len(idx)
+            correct += int((lc.argmax(1) == y_cls[idx]).sum())
+            seen += len(idx)
+        row = {"epoch": epoch + 1, "loss": total / max(seen, 1), "train_top1": correct / max(seen, 1)}
+        if len(held):
+            lc, lk, _ = predict(net, held)
+            row["held_out_class_top1"] = float((lc.argmax(1) == held.classes).mean())
+            row["held_out_colour_top1"] = float((lk.argmax(1) == held.colours).mean())
+        history.append(row)
+        if progress:
+            progress(epoch + 1, config.epochs, " ".join(
+                f"{k} {v:.3f}" for k, v in row.items() if k != "epoch"))
+    t_train = time.perf_counter() - t_start
+    weights, report = _calibrate_and_report(net, data, tr, cal, test, config, history)
+    report.seconds = {"train": round(t_train, 1), "total": round(time.perf_counter() - t_start, 1)}
+    report.command = command
+    weights.training = {"command": command, "seed": config.seed, "scenes": config.scenes,
+                        "crops": report.crops, "epochs": config.epochs,
+                        "held_out_class_top1": report.class_top1,
+                        "held_out_colour_top1": report.colour_top1}
+    if out_dir is not None:
+        write_outputs(Path(out_dir), weights, report)
+    return weights, report
+
+
+def _calibrate_and_report(net: RecognizerNet, data: CropSet, tr: CropSet, cal_mask: np.ndarray,
+                          test_mask: np.ndarray, config: TrainConfig,
+                          history: list[dict[str, float]]) -> tuple[RecognizerWeights, TrainReport]:
+    n_cls = len(data.class_names)
+    cal = data.subset(cal_mask)
+    test = data.subset(test_mask) if test_mask.any() else cal
+    _, _, f_tr = predict(net, tr)
+    centroids = class_centroids(f_tr, tr.classes, n_cls)
+    lc_cal, _, f_cal = predict(net, cal)
+    temperature = fit_temperature(lc_cal, cal.classes.astype(np.int64))
+    means, precision = feature_density(f_tr, tr.classes, n_cls)
+    if len(cal):
+        d_cal = centroid_distance(f_cal, centroids, lc_cal.argmax(1))
+        threshold = float(np.quantile(d_cal, config.ood_quantile))
+        m_threshold = float(np.quantile(mahalanobis_to_nearest(f_cal, means, precision),
+                                        config.ood_quantile))
+    else:
+        threshold, m_threshold = 1.0, float("inf")
+    lc, lk, f = predict(net, test)
+    pc, pk = lc.argmax(1), lk.argmax(1)
+    confusion = np.zeros((n_cls, n_cls), int)
+    np.add.at(confusion, (test.classes.astype(int), pc), 1)
+    per_class = {name: {"n": int((test.classes == c).sum()),
+                        "top1": float((pc[test.classes == c] == c).mean()) if (test.classes == c).any() else float("nan")}
+                 for c, name in enumerate(data.class_names)}
+    per_colour = {name: {"n": int((test.colours == c).sum()),
+                         "top1": float((pk[test.colours == c] == c).mean()) if (test.colours == c).any() else float("nan")}
+                  for c, name in enumerate(data.colour_names)}
+    unseen = (centroid_distance(f, centroids, pc) > threshold) | (
+        mahalanobis_to_nearest(f, means, precision) > m_threshold)
+    unknown = float(unseen.mean()) if len(test) else 0.0
+    report = TrainReport(
+        config=config,
+        crops={"total": len(data), "train": len(tr), "calibration": int(cal_mask.sum()),
+               "test": int(test_mask.sum()), "train_scenes": len(np.unique(tr.scene)),
+               "held_out_scenes": len(np.unique(data.scene[cal_mask | test_mask]))},
+        seconds={}, class_top1=float((pc == test.classes).mean()) if len(test) else float("nan"),
+        colour_top1=float((pk == test.colours).mean()) if len(test) else float("nan"),
+        per_class=per_class, per_colour=per_colour, confusion=confusion.tolist(),
+        classes=data.class_names, colours=data.colour_names, temperature=temperature,
+        ood_threshold=threshold, unknown_rate_held_out=unknown, history=history,
+        ood_mahalanobis_threshold=m_threshold)
+    cal_obj = Calibration(temperature, torch.from_numpy(centroids), threshold,
+                          torch.from_numpy(means), torch.from_numpy(precision), m_threshold)
+    return RecognizerWeights(net.eval(), data.class_names, data.colour_names, cal_obj), report
+
+
+# ----------------------------------------------------------------------------- outputs
+
+
+def write_outputs(out: Path, weights: RecognizerWeights, report: TrainReport) -> None:
+    """``recognizer.safetensors``, ``report.json``, ``confusion.png``, ``MODEL_CARD.md``."""
+    from scenes.files import atomic_write_bytes, atomic_write_json, atomic_write_text
+
+    out.mkdir(parents=True, exist_ok=True)
+    save_weights(out / "recognizer.safetensors", weights)
+    atomic_write_json(out / "report.json", report.to_json())
+    atomic_write_bytes(out / "confusion.png", confusion_png(report))
+    atomic_write_text(out / "MODEL_CARD.md", model_card(report))
+
+
+def confusion_png(report: TrainReport, cell: int = 14) -> bytes:
+    """The class confusion matrix (rows: truth, columns: prediction), each row normalised,
+    class names on the left, as PNG bytes."""
+    import cv2
+
+    M = np.asarray(report.confusion, float)
+    n = len(M)
+    rows = M / np.maximum(M.sum(1, keepdims=True), 1)
+    left, top = 130, 20
+    img = np.full((top + n * cell + 10, left + n * cell + 10, 3), 255, np.uint8)
+    for i in range(n):
+        for j in range(n):
+            v = rows[i, j]
+            colour = (int(255 * (1 - v)), int(255 * (1 - v)), 255) if i != j else \
+                (int(255 * (1 - v)), 255, int(255 * (1 - v)))
+            cv2.rectangle(img, (left + j * cell, top + i * cell),
+                          (left + (j + 1) * cell - 1, top + (i + 1) * cell - 1), colour, -1)
+        cv2.putText(img, report.classes[i][:18], (4, top + i * cell + cell - 3),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.33, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, f"held-out top-1 {report.class_top1:.3f} (rows: truth, columns: predicted)",
+                (left, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    ok, buf = cv2.imencode(".png", img[..., ::-1])
+    assert ok
+    return buf.tobytes()
+
+
+def model_card(r: TrainReport) -> str:
+    c = r.config
+    worst = sorted(r.per_class.items(), key=lambda kv: kv[1]["top1"])[:5]
+    lines = [
+        "# FreeGrasp recognizer", "",
+        "A small CNN (plain torch) that names the object under a mark: one of the "
+        f"{len(r.classes)} catalog classes and one of {len(r.colours)} colour names, from "
+        "the RGB, region and height crop of the mark's region and its size in metres "
+        "(`pipeline/recognize/`).", "",
+        "## How it was made", "",
+        f"- Command: `{r.command or 'freegrasp train recognizer'}`"
+        + (" (calibration and report redone later with the same arguments and "
+           "`--calibrate-only`)" if r.recalibrated else ""),
+        f"- Seed {c.seed}; {c.scenes} generated scenes (4-20 objects, both camera presets, "
+        "depth noise on), crops from the oracle points with watershed regions, the depth "
+        "localizer's segments and the true visible masks",
+        f"- Crops: {r.crops['total']} ({r.crops['train']} train from {r.crops['train_scenes']} "
+        f"scenes; {r.crops['calibration']} calibration and {r.crops['test']} test from "
+        f"{r.crops['held_out_scenes']} held-out scenes)",
+        f"- {c.epochs} epochs, batch {c.batch}, AdamW lr {c.lr}, {c.threads} CPU threads",
+        f"- Time on this machine (2 CPU cores): rendering the crops "
+        f"{r.seconds.get('render', r.seconds.get('data', 0)):.0f} s"
+        + (" (by an earlier run of the same command; this one read them from its cache in "
+           f"{r.seconds.get('data', 0):.0f} s)"
+           if r.seconds.get("render", 0) > r.seconds.get("data", 0) + 1 else "")
+        + f", training {r.seconds.get('train', 0):.0f} s "
+        f"({r.seconds.get('total', 0):.0f} s with calibration)", "",
+        "## Held-out results (test scenes, never trained or calibrated on)", "",
+        f"- Class top-1: **{r.class_top1:.3f}**; colour top-1: **{r.colour_top1:.3f}**",
+        f"- Softmax temperature {r.temperature:.2f}; unseen-object thresholds (the "
+        f"{100 * c.ood_quantile:.1f} % quantile on the calibration crops): cosine distance to "
+        f"the class centroid {r.ood_threshold:.3f}, squared Mahalanobis distance to the "
+        f"nearest class mean {r.ood_mahalanobis_threshold:.0f}; together they flag "
+        f"{100 * r.unknown_rate_held_out:.1f} % of held-out crops",
+        "- Weakest classes: " + ", ".join(f"{k} {v['top1']:.2f} (n={v['n']})" for k, v in worst),
+        "", "| class | n | top-1 |", "| --- | --- | --- |",
+        *[f"| {k} | {v['n']} | {v['top1']:.3f} |" for k, v in r.per_class.items()],
+        "", "| colour | n | top-1 |", "| --- | --- | --- |",
+        *[f"| {k} | {v['n']} | {v['top1']:.3f} |" for k, v in r.per_colour.items()],
+        "", "`confusion.png` shows the class confusion matrix; `report.json` has every figure "
+        "and the per-epoch history.", ""]
+    return "\n".join(lines)
+
+
+def train_command(out: Path, config: TrainConfig, data_dir: Path,
+                  progress_scenes: Progress | None = None,
+                  progress_epochs: Progress | None = None, command: str = "") -> TrainReport:
+    """Render (or reuse) the crops, train, write everything to ``out``."""
+    data_dir.mkdir(parents=True, exist_ok=True)
+    cache = data_dir / f"crops-{config.scenes}-seed{config.seed}.npz"
+    rendered = cache.with_suffix(".json")  # how long the cached crops took to render
+    t0 = time.perf_counter()
+    if cache.exists():
+        data = CropSet.load(cache)
+    else:
+        data = build_crops(config.scenes, config.seed, config.workers,
+                           progress=(lambda d, t: progress_scenes(d, t, "scenes rendered"))
+                           if progress_scenes else None)
+        tmp = cache.with_name(cache.stem + ".partial.npz")
+        data.save(tmp)
+        tmp.replace(cache)
+        from scenes.files import atomic_write_json
+
+        atomic_write_json(rendered, {"render_s": round(time.perf_counter() - t0, 1)})
+    t_data = time.perf_counter() - t0
+    _, report = train_recognizer(data, config, out, progress_epochs, command)
+    report.seconds["data"] = round(t_data, 1)
+    try:
+        report.seconds["render"] = float(json.loads(rendered.read_bytes())["render_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        report.seconds["render"] = report.seconds["data"]
+    from scenes.files import atomic_write_json, atomic_write_text
+
+    atomic_write_json(out / "report.json", report.to_json())
+    atomic_write_text(out / "MODEL_CARD.md", model_card(report))
+    return report
+
+
+def recalibrate_command(out: Path, config: TrainConfig, data_dir: Path) -> TrainReport:
+    """Calibrate the weights already in ``out`` again on their cached crops (the same split
+    of scenes from ``config``'s seed), without training: the temperature, both unseen-object
+    tests and the held-out report are recomputed; the training history, times and command
+    are kept from ``out/report.json``."""
+    cache = data_dir / f"crops-{config.scenes}-seed{config.seed}.npz"
+    if not cache.exists():
+        raise FileNotFoundError(f"{cache}: no cached crops for --scenes {config.scenes} "
+                                f"--seed {config.seed}; train without --calibrate-only")
+    w = load_weights(out / "recognizer.safetensors")
+    old = json.loads((out / "report.json").read_bytes())
+    data = CropSet.load(cache)
+    _seed_everything(config.seed, config.threads)
+    tr_mask, cal_mask, test_mask = split_scenes(data.scene, config.held_out, config.seed)
+    weights, report = _calibrate_and_report(w.net, data, data.subset(tr_mask), cal_mask,
+                                            test_mask, config, old.get("history", []))
+    report.seconds = dict(old.get("seconds", {}))
+    report.command = old.get("command", "")
+    report.recalibrated = True
+    weights.training = {**w.training, "held_out_class_top1": report.class_top1,
+                        "held_out_colour_top1": report.colour_top1, "recalibrated": True}
+    write_outputs(out, weights, report)
+    return report

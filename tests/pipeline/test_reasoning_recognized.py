@@ -1,0 +1,88 @@
+"""The geometric reasoner on unlabelled marks named by a recognizer: it grounds by the
+recognizer's classes (so a wrong recognition misleads it: it reads no truth), says when it
+is not sure what a mark is, and breaks ties by the recognizer's probabilities. The
+recognitions are written by hand here, so the test does not depend on the trained model."""
+
+from __future__ import annotations
+
+import pytest
+from test_reasoning_scenes import Case, Put, case
+
+from pipeline.reasoning import GeometricReasoner
+from pipeline.records import Recognition
+from pipeline.stages import ReasonContext
+
+
+@pytest.fixture(scope="module")
+def reasoner() -> GeometricReasoner:
+    r = GeometricReasoner()
+    r.warm_up()
+    return r
+
+
+@pytest.fixture(scope="module")
+def scene() -> Case:
+    return case([Put("mug", (0.0, 0.09), "blue"), Put("rubik's cube", (0.0, -0.09)),
+                 Put("banana", (0.09, 0.0)), Put("sponge", (-0.09, 0.0))], labels=False)
+
+
+def sure(c: Case, inst: int, cls: str, p: float = 0.95) -> Recognition:
+    return Recognition(c.mark_of[inst], ((cls, p), ("cup", round(1 - p, 3))), (("blue", 0.9),))
+
+
+def recognitions(c: Case, names: dict[int, str]) -> dict[int, Recognition]:
+    return {c.mark_of[i]: sure(c, i, n) for i, n in names.items()}
+
+
+TRUE = {1: "mug", 2: "rubik's cube", 3: "banana", 4: "sponge"}
+
+
+def run(r: GeometricReasoner, c: Case, text: str, recs: dict[int, Recognition]):
+    ctx = ReasonContext(extra={"regions": c.regions}, recognitions=recs)
+    return r.decide(c.obs.without_truth(), c.obs.rgb, c.marks, text, ctx)
+
+
+def test_recognised_classes_ground_the_noun(reasoner, scene: Case) -> None:
+    for inst, text in ((1, "the mug"), (2, "the rubik's cube"), (3, "the yellow fruit"),
+                       (4, "grab the sponge")):
+        d = run(reasoner, scene, text, recognitions(scene, TRUE))
+        assert d.ok and d.target_id == scene.mark_of[inst], (text, d.rationale)
+
+
+def test_a_wrong_recognition_misleads_it(reasoner, scene: Case) -> None:
+    swapped = recognitions(scene, {**TRUE, 1: "sponge", 4: "mug"})
+    d = run(reasoner, scene, "the mug", swapped)
+    assert d.ok and d.target_id == scene.mark_of[4]
+
+
+def test_a_mark_it_cannot_tell_is_reported(reasoner, scene: Case) -> None:
+    recs = recognitions(scene, TRUE)
+    recs[scene.mark_of[2]] = Recognition(scene.mark_of[2], (), (), known=False,
+                                         reason="unlike any object it was trained on")
+    d = run(reasoner, scene, "the mug", recs)
+    assert d.ok and d.target_id == scene.mark_of[1]
+    assert f"not sure what mark {scene.mark_of[2]} is (unlike any object" in d.rationale
+    d = run(reasoner, scene, "the rubik's cube", recs)
+    assert not d.ok and d.status == "not_found"
+
+
+def test_an_unsure_guess_still_counts_and_is_named_with_a_question_mark(reasoner, scene) -> None:
+    recs = recognitions(scene, TRUE)
+    m = scene.mark_of[1]
+    recs[m] = Recognition(m, (("mug", 0.42), ("cup", 0.38), ("bowl", 0.1)), (("blue", 0.8),))
+    d = run(reasoner, scene, "the mug", recs)
+    assert d.ok and d.target_id == m
+    assert '"recognized": "mug 0.42, cup 0.38; blue 0.80"' in d.raw
+
+
+def test_the_recognizer_breaks_a_tie(reasoner) -> None:
+    two = case([Put("mug", (0.0, 0.09), "blue"), Put("mug", (0.0, -0.09), "blue"),
+                Put("banana", (0.09, 0.0))], labels=False)
+    a, b = two.mark_of[1], two.mark_of[2]
+    recs = {a: Recognition(a, (("mug", 0.9), ("cup", 0.1)), (("blue", 0.9),)),
+            b: Recognition(b, (("cup", 0.7), ("mug", 0.3)), (("blue", 0.9),)),
+            two.mark_of[3]: Recognition(two.mark_of[3], (("banana", 0.99),), (("yellow", 0.9),))}
+    d = run(reasoner, two, "the mug", recs)
+    assert d.ok and d.target_id == a and "likeliest by the recognizer" in d.rationale
+    recs[b] = Recognition(b, (("mug", 0.85), ("cup", 0.15)), (("blue", 0.9),))
+    assert run(reasoner, two, "the mug", recs).status == "ambiguous"

@@ -1,0 +1,176 @@
+"""The recognizer: crops against hand-computed geometry, a tiny model that learns and
+trains reproducibly, its weights file (round trip, missing, corrupt, wrong vocabulary),
+and the answers it gives when it cannot tell."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline.recognize.crops import CHANNELS, dihedral, make_crop, to_tensor
+from pipeline.recognize.labels import COLOURS, class_list
+from pipeline.recognize.recognizer import TOO_SMALL, LearnedRecognizer
+from pipeline.recognize.train import TrainConfig, split_scenes, train_recognizer
+from pipeline.recognize.training_data import CropSet, view_crops
+from pipeline.recognize.weights import RecognizerError, load_weights, save_weights
+from pipeline.records import Mark
+from scenes.generate import ObjectSpec, Pose, Scene
+from scenes.views import Observation, observe
+
+TINY = dict(channels=(8, 16, 24), hidden=24, epochs=10, batch=32, lr=1e-2, threads=1,
+            held_out=0.3)
+CLASSES = ("tennis ball", "banana", "rubik's cube", "mug")
+
+
+# ----------------------------------------------------------------------------- crops
+
+
+def test_crop_sizes_match_the_geometry() -> None:
+    """A 40 x 20 px rectangle 5 cm above a floor at 0.55 m, seen at 0.5 m with fx 500:
+    40 mm by 20 mm, 800 mm^2, top 0.05 m above the floor."""
+    H, W = 120, 160
+    depth = np.full((H, W), 0.55, np.float32)
+    region = np.zeros((H, W), bool)
+    region[50:70, 60:100] = True
+    depth[region] = 0.5
+    rgb = np.zeros((H, W, 3), np.uint8)
+    rgb[region] = (200, 30, 30)
+    crop = make_crop(rgb, depth, region, fx=500.0, floor_depth=0.55, size=32)
+    assert crop is not None and crop.image.shape == (CHANNELS, 32, 32)
+    long_m, short_m, area_m2, top = math.exp(crop.scalars[0]), math.exp(crop.scalars[1]), \
+        math.exp(crop.scalars[2]), crop.scalars[3] / 10
+    assert long_m == pytest.approx(0.040, rel=0.03) and short_m == pytest.approx(0.020, rel=0.06)
+    assert area_m2 == pytest.approx(800 * 0.001**2, rel=1e-6)
+    assert top == pytest.approx(0.05, abs=1e-6)
+    # the region fills the crop's middle; height channel reads 0.05 / 0.15 of full scale
+    mask, height = crop.image[3] > 127, crop.image[4]
+    assert mask[16, 16] and not mask[1, 1]
+    assert int(height[16, 16]) == round(0.05 / 0.15 * 255)
+    assert crop.image[0][16, 16] > 150 and crop.image[1][16, 16] < 60
+
+
+def test_nothing_to_crop_and_the_eight_symmetries() -> None:
+    depth = np.full((50, 50), 0.5, np.float32)
+    tiny = np.zeros((50, 50), bool)
+    tiny[10, 10:13] = True
+    assert make_crop(np.zeros((50, 50, 3), np.uint8), depth, tiny, 500.0, 0.55) is None
+    x = np.arange(2 * 5 * 4 * 4).reshape(2, 5, 4, 4)
+    views = {dihedral(x, k).tobytes() for k in range(8)}
+    assert len(views) == 8 and all(dihedral(x, k).sum() == x.sum() for k in range(8))
+    t = to_tensor(np.full((1, 5, 2, 2), 255, np.uint8))
+    assert t[0, 0, 0, 0] == pytest.approx(0.5) and t[0, 3, 0, 0] == pytest.approx(1.0)
+
+
+# ----------------------------------------------------------------------------- a tiny model
+
+
+def _hand_placed(k: int, rng: np.random.Generator) -> Scene:
+    """Three objects of CLASSES on the bin floor, random places, yaws and colours."""
+    from scenes.catalog import get_class
+
+    objects, poses = [], {}
+    spots = rng.permutation([(x, y) for x in (0.42, 0.5, 0.58) for y in (-0.12, 0.0, 0.12)])[:3]
+    for i, (x, y) in enumerate(spots, 1):
+        cls = get_class(CLASSES[int(rng.integers(len(CLASSES)))])
+        size = float(rng.uniform(*cls.size_range))
+        colour = cls.colours[int(rng.integers(len(cls.colours)))].name
+        yaw = float(rng.uniform(0, 2 * np.pi))
+        model = cls.build(size, colour)
+        z = 0.01 - float(model.mesh.bounds[0][2])
+        objects.append(ObjectSpec(i, cls.name, colour, size))
+        poses[i] = Pose((float(x), float(y), z), (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)))
+    return Scene(k, tuple(objects), poses)
+
+
+@pytest.fixture(scope="module")
+def tiny_crops() -> CropSet:
+    rng = np.random.default_rng(5)
+    parts = [view_crops(observe(_hand_placed(k, rng)), k, rng) for k in range(30)]
+    return CropSet.concat([p for p in parts if p is not None])
+
+
+@pytest.fixture(scope="module")
+def tiny_trained(tiny_crops: CropSet):
+    return train_recognizer(tiny_crops, TrainConfig(scenes=30, seed=3, **TINY))
+
+
+def test_a_tiny_recognizer_learns(tiny_crops: CropSet, tiny_trained) -> None:
+    _, report = tiny_trained
+    assert report.crops["test"] >= 20 and report.crops["train"] >= 100
+    # chance among the four classes present is 0.25 (0.025 over the 40 outputs)
+    assert report.class_top1 >= 0.7, report.class_top1
+    assert report.history[-1]["loss"] < report.history[0]["loss"]
+    present = {class_list()[c] for c in np.unique(tiny_crops.classes)}
+    assert present == set(CLASSES)
+
+
+def test_training_is_reproducible_from_the_seed(tiny_crops: CropSet, tiny_trained) -> None:
+    w1, r1 = tiny_trained
+    w2, r2 = train_recognizer(tiny_crops, TrainConfig(scenes=30, seed=3, **TINY))
+    s1, s2 = w1.net.state_dict(), w2.net.state_dict()
+    assert all(torch.equal(s1[k], s2[k]) for k in s1)
+    assert r1.class_top1 == r2.class_top1 and r1.temperature == r2.temperature
+
+
+def test_held_out_scenes_are_never_trained_on() -> None:
+    scenes = np.repeat(np.arange(20), 5)
+    train, cal, test = split_scenes(scenes, 0.2, seed=0)
+    assert not (train & cal).any() and not (train & test).any() and not (cal & test).any()
+    assert set(scenes[cal | test]).isdisjoint(set(scenes[train]))
+    assert len(set(scenes[cal | test])) == 4
+
+
+# ----------------------------------------------------------------------------- the file
+
+
+def test_weights_round_trip_and_bad_files(tiny_trained, tmp_path: Path) -> None:
+    w, _ = tiny_trained
+    path = save_weights(tmp_path / "w.safetensors", w)
+    back = load_weights(path)
+    x = torch.zeros(2, CHANNELS, 48, 48)
+    s = torch.zeros(2, 4)
+    with torch.inference_mode():
+        a, b = w.net.eval()(x, s), back.net(x, s)
+    assert all(torch.allclose(p, q) for p, q in zip(a, b))
+    assert back.classes == class_list() and back.colours == COLOURS
+    assert back.calibration.threshold == pytest.approx(w.calibration.threshold)
+    with pytest.raises(RecognizerError, match=r"missing; rebuild it with `freegrasp train recognizer"):
+        load_weights(tmp_path / "nope.safetensors")
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(b"\x08\x00\x00\x00\x00\x00\x00\x00{notjson")
+    with pytest.raises(RecognizerError, match=f"{bad}: not a readable recognizer weights file"):
+        load_weights(bad)
+    half = tmp_path / "half.safetensors"
+    half.write_bytes(path.read_bytes()[:5000])
+    with pytest.raises(RecognizerError, match="not a readable"):
+        load_weights(half)
+
+
+def test_weights_for_another_catalog_are_refused(tiny_trained, tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    w, _ = tiny_trained
+    other = replace(w, classes=(*w.classes[:-1], "unicorn"))
+    path = save_weights(tmp_path / "other.safetensors", other)
+    with pytest.raises(RecognizerError, match="another vocabulary"):
+        LearnedRecognizer(path).warm_up()
+
+
+def test_a_mark_on_nothing_is_not_recognised(tiny_trained, tmp_path: Path) -> None:
+    w, _ = tiny_trained
+    path = save_weights(tmp_path / "w.safetensors", w)
+    scene = _hand_placed(0, np.random.default_rng(1))
+    v = observe(scene)
+    obs = Observation(v.rgb, v.depth, v.camera)
+    sliver = np.zeros(v.depth.shape, bool)
+    sliver[5, 5:8] = True
+    marks = [Mark(1, (6.0, 5.0)), Mark(2, (100.0, 100.0)), Mark(3, (200.0, 200.0))]
+    regions = {1: sliver, 3: v.instances == 1}
+    out = LearnedRecognizer(path).recognize(obs, marks, regions)
+    assert not out[1].known and out[1].reason == TOO_SMALL and out[1].class_name is None
+    assert not out[2].known  # no region at all
+    assert out[3].classes and abs(sum(p for _, p in out[3].classes) - 1) < 0.05
