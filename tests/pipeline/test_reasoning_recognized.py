@@ -62,8 +62,15 @@ def test_a_mark_it_cannot_tell_is_reported(reasoner, scene: Case) -> None:
     d = run(reasoner, scene, "the mug", recs)
     assert d.ok and d.target_id == scene.mark_of[1]
     assert f"not sure what mark {scene.mark_of[2]} is (unlike any object" in d.rationale
+    # nothing is surely a Rubik's cube: the mark it cannot name is the only candidate
     d = run(reasoner, scene, "the rubik's cube", recs)
-    assert not d.ok and d.status == "not_found"
+    assert d.ok and d.target_id == scene.mark_of[2]
+    assert "no mark is surely a rubik's cube" in d.rationale
+
+
+def test_an_absent_object_is_not_found_when_every_mark_is_named(reasoner, scene: Case) -> None:
+    d = run(reasoner, scene, "the tennis ball", recognitions(scene, TRUE))
+    assert not d.ok and d.status == "not_found" and "no tennis ball in the bin" in d.rationale
 
 
 def test_an_unsure_guess_still_counts_and_is_named_with_a_question_mark(reasoner, scene) -> None:
