@@ -55,9 +55,14 @@ def make_crop(rgb: np.ndarray, depth: np.ndarray, region: np.ndarray, fx: float,
     """The crop of ``region`` (H, W) bool in an RGB-D image, or None when the region has
     fewer than :data:`MIN_REGION_PIXELS` pixels. ``fx`` focal length [px], ``floor_depth``
     [m]. ``jitter`` (training only) shifts and scales the box by a few per cent."""
-    vs, us = np.nonzero(region)
+    x, y, w, h = cv2.boundingRect(region.view(np.uint8))  # of the non-zero pixels
+    if w == 0:
+        return None
+    box = np.s_[y:y + h, x:x + w]
+    vs, us = np.nonzero(region[box])
     if len(us) < MIN_REGION_PIXELS:
         return None
+    vs, us = vs + y, us + x
     u0, u1, v0, v1 = int(us.min()), int(us.max()) + 1, int(vs.min()), int(vs.max()) + 1
     cu, cv = 0.5 * (u0 + u1), 0.5 * (v0 + v1)
     side = max(u1 - u0, v1 - v0) * (1 + 2 * MARGIN) + 4
@@ -66,23 +71,38 @@ def make_crop(rgb: np.ndarray, depth: np.ndarray, region: np.ndarray, fx: float,
         cu += float(jitter.uniform(-0.06, 0.06)) * side
         cv += float(jitter.uniform(-0.06, 0.06)) * side
     half = 0.5 * side
-    # an affine map from the box to the crop; pixels outside the image read as zero
+    # only the window the crop reads from (a few pixels wider than its box) is converted
+    H, W = region.shape
+    a0, b0 = max(0, int(np.floor(cu - half)) - 2), max(0, int(np.floor(cv - half)) - 2)
+    a1, b1 = min(W, int(np.ceil(cu + half)) + 3), min(H, int(np.ceil(cv + half)) + 3)
+    if a1 <= a0 or b1 <= b0:
+        return None
+    win = np.s_[b0:b1, a0:a1]
+    # an affine map from the box (window pixels) to the crop; pixels outside the image read
+    # as zero
     scale = size / side
-    M = np.array([[scale, 0.0, (half - cu) * scale], [0.0, scale, (half - cv) * scale]])
-    height = np.clip((floor_depth - np.nan_to_num(depth, nan=floor_depth)) / HEIGHT_SCALE, 0, 1)
-    planes = np.dstack([rgb.astype(np.uint8), (region * 255).astype(np.uint8),
-                        (height * 255).astype(np.uint8)])
-    warped = np.stack([cv2.warpAffine(np.ascontiguousarray(planes[..., k]), M, (size, size),
-                                      flags=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR,
-                                      borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-                       for k in range(planes.shape[2])])
-    return CropInput(warped, region_scalars(depth, region, us, vs, fx, floor_depth))
+    M = np.array([[scale, 0.0, (half - cu + a0) * scale], [0.0, scale, (half - cv + b0) * scale]])
+    d = depth[win]
+    height = np.clip((floor_depth - np.nan_to_num(d, nan=floor_depth)) / HEIGHT_SCALE, 0, 1)
+    flags = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+
+    def warp(plane: np.ndarray) -> np.ndarray:  # channels are resampled independently
+        out = cv2.warpAffine(np.ascontiguousarray(plane), M, (size, size), flags=flags,
+                             borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        return out.reshape(size, size, -1)
+
+    warped = np.concatenate([warp(rgb[win].astype(np.uint8)),
+                             warp((region[win] * 255).astype(np.uint8)),
+                             warp((height * 255).astype(np.uint8))], axis=2).transpose(2, 0, 1)
+    warped = np.ascontiguousarray(warped)
+    return CropInput(warped, region_scalars(depth[box], region[box], us, vs, fx, floor_depth))
 
 
 def region_scalars(depth: np.ndarray, region: np.ndarray, us: np.ndarray, vs: np.ndarray,
                    fx: float, floor_depth: float) -> np.ndarray:
     """Physical size of a region: log of its long and short extents [m] (principal axes of
-    its pixels), log of its area [m^2], and the height of its top above the floor [m x 10]."""
+    its pixels ``us``, ``vs``), log of its area [m^2], and the height of its top above the
+    floor [m x 10]. ``depth`` and ``region`` may be any window holding the region."""
     z = depth[region]
     z = z[np.isfinite(z)]
     zm = float(np.median(z)) if len(z) else floor_depth

@@ -109,8 +109,9 @@ def mahalanobis_to_nearest(features: np.ndarray, means: np.ndarray,
                            precision: np.ndarray) -> np.ndarray:
     """Squared Mahalanobis distance (N,) of each feature (N, F) to the nearest of the class
     means (C, F) under the shared ``precision`` (F, F)."""
-    d = features[:, None, :].astype(np.float64) - means[None].astype(np.float64)
-    return np.einsum("nci,ij,ncj->nc", d, precision.astype(np.float64), d).min(axis=1)
+    n, c = len(features), len(means)
+    d = (features[:, None, :].astype(np.float64) - means[None].astype(np.float64)).reshape(n * c, -1)
+    return ((d @ precision.astype(np.float64)) * d).sum(axis=1).reshape(n, c).min(axis=1)
 
 
 def _ranked(names: Sequence[str], p: np.ndarray) -> tuple[tuple[str, float], ...]:
