@@ -115,6 +115,11 @@ class MarkFacts:
         return self.recognition is not None and not self.recognition.known
 
     @property
+    def doubtful(self) -> bool:
+        """An unlabelled mark the recognizer cannot name, or names under ``MIN_SURE``."""
+        return not self.label and self.recognition is not None and not self.recognition.sure
+
+    @property
     def class_guess(self) -> str | None:
         """The class this mark most likely is: its label's class, its label, or the
         recognizer's best class (even when unsure); None when nothing says."""
@@ -243,11 +248,6 @@ class Grounder:
             return self.matcher.embedder.similarity(noun, f.label)
         return None
 
-    def _doubtful(self, mid: int) -> bool:
-        """An unlabelled mark the recognizer cannot name, or names under ``MIN_SURE``."""
-        f = self.facts[mid]
-        return not f.label and f.recognition is not None and not f.recognition.sure
-
     # ------------------------------------------------------------------ resolution
 
     def resolve(self, ref: Referent, exclude: Sequence[int] = (), depth: int = 0,
@@ -293,7 +293,7 @@ class Grounder:
                         best_cls != self.facts[present_best].label_class
                         and top < best_all - self.cfg.absent_margin):
                     named = best_cls if best_all >= 0.9 else repr(ref.noun)
-                    doubtful = [i for i in res.ids if self._doubtful(i)]
+                    doubtful = [i for i in res.ids if self.facts[i].doubtful]
                     if not doubtful:
                         seen = sorted({self.facts[i].name for i in fits})
                         return self._fail(res, (

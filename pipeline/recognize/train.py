@@ -32,7 +32,13 @@ from pipeline.recognize.crops import dihedral, to_tensor
 from pipeline.recognize.model import NetConfig, RecognizerNet
 from pipeline.recognize.recognizer import mahalanobis_to_nearest
 from pipeline.recognize.training_data import CropSet, build_crops
-from pipeline.recognize.weights import Calibration, RecognizerWeights, load_weights, save_weights
+from pipeline.recognize.weights import (
+    Calibration,
+    RecognizerError,
+    RecognizerWeights,
+    load_weights,
+    save_weights,
+)
 
 Progress = Callable[[int, int, str], None]
 
@@ -381,12 +387,17 @@ def model_card(r: TrainReport) -> str:
     return "\n".join(lines)
 
 
+def crop_cache(data_dir: Path, config: TrainConfig) -> Path:
+    """Where the rendered crops of ``config``'s scenes and seed are cached."""
+    return data_dir / f"crops-{config.scenes}-seed{config.seed}.npz"
+
+
 def train_command(out: Path, config: TrainConfig, data_dir: Path,
                   progress_scenes: Progress | None = None,
                   progress_epochs: Progress | None = None, command: str = "") -> TrainReport:
     """Render (or reuse) the crops, train, write everything to ``out``."""
     data_dir.mkdir(parents=True, exist_ok=True)
-    cache = data_dir / f"crops-{config.scenes}-seed{config.seed}.npz"
+    cache = crop_cache(data_dir, config)
     rendered = cache.with_suffix(".json")  # how long the cached crops took to render
     t0 = time.perf_counter()
     if cache.exists():
@@ -420,12 +431,16 @@ def recalibrate_command(out: Path, config: TrainConfig, data_dir: Path) -> Train
     of scenes from ``config``'s seed), without training: the temperature, both unseen-object
     tests and the held-out report are recomputed; the training history, times and command
     are kept from ``out/report.json``."""
-    cache = data_dir / f"crops-{config.scenes}-seed{config.seed}.npz"
+    cache = crop_cache(data_dir, config)
     if not cache.exists():
-        raise FileNotFoundError(f"{cache}: no cached crops for --scenes {config.scenes} "
-                                f"--seed {config.seed}; train without --calibrate-only")
+        raise RecognizerError(f"{cache}: no cached crops for --scenes {config.scenes} "
+                              f"--seed {config.seed}; train without --calibrate-only")
     w = load_weights(out / "recognizer.safetensors")
-    old = json.loads((out / "report.json").read_bytes())
+    try:
+        old = json.loads((out / "report.json").read_bytes())
+    except (OSError, ValueError) as err:
+        raise RecognizerError(f"{out / 'report.json'}: missing or damaged ({err}); "
+                              "--calibrate-only needs the folder a training run wrote") from err
     data = CropSet.load(cache)
     _seed_everything(config.seed, config.threads)
     tr_mask, cal_mask, test_mask = split_scenes(data.scene, config.held_out, config.seed)
