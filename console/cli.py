@@ -16,6 +16,9 @@ from scenes.limits import MAX_SCENE_OBJECTS as MAX_OBJECTS
 
 STOP_KEYS = ("SPM", "PM", "P")
 CAMERA_PRESETS = ("640x480", "d415")
+FREEZE_WORDS = {"idle": "until something comes near or moves under them",
+                "away": "while the arm is out of the bin", "off": "never"}
+FREEZE_MODES = tuple(FREEZE_WORDS)  # robots.pick_config.FREEZE_MODES, without importing robots
 
 
 def _add_scenes(sub: argparse._SubParsersAction) -> None:
@@ -93,16 +96,18 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                       description="In generated bins of each size, episodes of picks of free "
                       "objects (oracle points, watershed mask, antipodal grasps, the simulated "
                       "UR5e): success rate, wall seconds per simulated second, the split of the "
-                      "wall time (physics, planning, checks) and the wall time of each episode, "
-                      "then one JSON line.")
+                      "wall time (physics, waking frozen objects, planning, checks) and the "
+                      "wall time of each episode, then one JSON line.")
     cl.add_argument("--sizes", type=arg.int_in(1, MAX_OBJECTS, "objects"), nargs="+",
                     default=[4, 10, 20], help="objects per bin (default 4 10 20)")
     cl.add_argument("--scenes", type=arg.positive_int, default=3, help="scenes per size (default 3)")
     cl.add_argument("--picks", type=arg.positive_int, default=3,
                     help="picks per scene, one episode (default 3)")
     cl.add_argument("--seed", type=arg.seed, default=0, help="seed of the scenes (default 0)")
-    cl.add_argument("--no-freeze", action="store_true",
-                    help="keep every object dynamic during picks (the old behaviour, to compare)")
+    cl.add_argument("--freeze", choices=FREEZE_MODES, default="idle",
+                    help="objects at rest made static: 'idle' (default) until something comes "
+                    "near or moves under them, 'away' only while the arm is out of the bin, "
+                    "'off' never (to compare)")
     cl.set_defaults(func=_cmd_bench_clutter)
     ik = s.add_parser("ik", help="our IK vs PyBullet's calculateInverseKinematics on the same poses",
                       description="Solve the same reachable UR5e TCP poses with our pinocchio IK "
@@ -450,15 +455,16 @@ def _cmd_bench_clutter(a: argparse.Namespace) -> None:
     from pipeline.bench_clutter import bench_clutter
 
     bar = ProgressPrinter("clutter")
-    r = bench_clutter(tuple(a.sizes), a.scenes, a.picks, a.seed, freeze=not a.no_freeze,
+    r = bench_clutter(tuple(a.sizes), a.scenes, a.picks, a.seed, freeze=a.freeze,
                       progress=bar)
     bar.close()
-    print(f"picks in clutter ({'far objects frozen' if r['freeze_far'] else 'all objects dynamic'}):")
+    print(f"picks in clutter (objects at rest frozen: {FREEZE_WORDS[r['freeze']]}):")
     for n, v in r["sizes"].items():
         sp = v["split_s"]
         print(f"  {n:>2s} objects: {v['picks']} picks, success {v['success_rate']:.2f}, "
               f"wall/sim {v['wall_per_sim']:.2f} ({v['wall_s_per_pick']:.1f} s wall per "
               f"{v['sim_s_per_pick']:.1f} s simulated pick); physics {sp['physics']:.1f} s, "
+              f"waking {sp['waking']:.1f} s, "
               f"planning {sp['planning']:.1f} s (checks {sp['checks']:.1f} s); episode of "
               f"{a.picks} picks {v['episode_wall_median_s']:.1f} s median")
     print(json.dumps(r))

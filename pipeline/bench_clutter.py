@@ -7,7 +7,8 @@ the watershed mask of the chosen mark and the antipodal grasps (the default back
 then the simulated pick and place. A free object without a grasp, or whose grasp the
 executor refuses, gives way to the next free one. Reported per size: picks, success (the
 chosen object held and placed in the blue bin), wall seconds per simulated second, the
-split of the wall time (physics stepping, planning with its checks, the checks alone),
+split of the wall time (physics stepping, waking frozen objects, planning with its checks,
+the checks alone),
 and the wall time of each episode including perception.
 """
 
@@ -59,7 +60,7 @@ def pick_free_object(world: Any, obs: Observation, rng: np.random.Generator, seg
 
 
 def bench_clutter(sizes: tuple[int, ...] = (4, 10, 20), scenes: int = 3, picks: int = 3,
-                  seed: int = 0, freeze: bool = True,
+                  seed: int = 0, freeze: str = "idle",
                   progress: Any = None) -> dict[str, Any]:
     from robots.pick import PickConfig
     from robots.world import SimWorld
@@ -67,15 +68,15 @@ def bench_clutter(sizes: tuple[int, ...] = (4, 10, 20), scenes: int = 3, picks: 
     localizer = make("localizer", "oracle")
     segmenter = make("segmenter", "watershed")
     grasper = make("grasper", "antipodal")
-    config = replace(PickConfig(), freeze_far=freeze)
-    out: dict[str, Any] = {"freeze_far": freeze, "sizes": {}, "seed": seed}
+    config = replace(PickConfig(), freeze=freeze)
+    out: dict[str, Any] = {"freeze": freeze, "sizes": {}, "seed": seed}
     total = len(sizes) * scenes
     done = 0
     for n in sizes:
         rows: list[dict[str, Any]] = []
         episodes: list[float] = []
         clock0: dict[str, float] = {}
-        split = {"physics": 0.0, "planning": 0.0, "checks": 0.0}
+        split = {"physics": 0.0, "waking": 0.0, "planning": 0.0, "checks": 0.0}
         for k in range(scenes):
             s = _scene_seed(seed, n, k)
             world = SimWorld(generate_scene(s, n_objects=n), settle=0.0, config=config)

@@ -131,7 +131,9 @@ class Executor:
         self.clock.physics += time.perf_counter() - t0
         self.clock.ticks += 1
         if self.after_tick is not None:
+            t1 = time.perf_counter()
             self.after_tick()
+            self.clock.waking += time.perf_counter() - t1
         self.ticks += 1
         self.time = self.ticks * self.dt
         if self.on_joint_state is not None and self.ticks % self.stream_every == 0:

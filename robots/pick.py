@@ -245,7 +245,7 @@ class _Run:
                                 reason=f"refused: {err}", refused=True, expected=expected)
         try:
             with freezer(w.client, w.robot, w.bodies) as fz:
-                self.freezer = fz if self.cfg.freeze_far else None
+                self.freezer = fz if self.cfg.freeze != "off" else None
                 self.ex.after_tick = fz.wake_touched
                 try:
                     return self._execute(plan, expected)
@@ -287,9 +287,10 @@ class _Run:
         w, cfg, ex = self.w, self.cfg, self.ex
         common = dict(expected=expected, grasp=plan.T_grasp, depth_raise=plan.depth_raise)
         w.gripper.open(plan.preshape)
-        self._freeze()  # in free space, above the bin: nothing is touched
+        self._freeze()  # every object at rest static until the arm comes near
         self.move_joint_path(plan.approach, "approach")
-        self._thaw()  # in the bin: every object simulated
+        if self.cfg.freeze == "away":
+            self._thaw()  # in the bin: every object simulated
         self.move_line(plan.descent, "descend", cfg.approach_speed)
         self._timed("close", ex.close_gripper, cfg.close_timeout)
         held = self._pinched(expected)

@@ -39,4 +39,15 @@ class PickConfig:
     release_timeout: float = 1.5
     stream_hz: float = 60.0
     plan_time: float = 2.0
-    freeze_far: bool = True  # objects at rest static while the arm is out of the bin
+    freeze: str = "idle"
+    """Objects at rest made static during a pick (:mod:`robots.freeze`): "idle" for the
+    whole pick, each woken when something comes near or moves under it; "away" only while
+    the arm is out of the bin (every object dynamic for descend, close and lift); "off"
+    never."""
+
+    def __post_init__(self) -> None:
+        if self.freeze not in FREEZE_MODES:
+            raise ValueError(f"PickConfig.freeze must be one of {FREEZE_MODES}, got {self.freeze!r}")
+
+
+FREEZE_MODES = ("idle", "away", "off")

@@ -1,4 +1,5 @@
-"""Where a pick's wall time goes: physics stepping, motion planning, collision checks.
+"""Where a pick's wall time goes: physics stepping, motion planning, collision checks,
+waking frozen objects.
 
 A :class:`CycleClock` belongs to a world; the executor, the collision checker and the
 planner calls of a pick add to it. ``freegrasp bench clutter`` reads it.
@@ -15,11 +16,13 @@ from dataclasses import dataclass, fields
 @dataclass
 class CycleClock:
     """Wall seconds [s] per kind of work, and counts. ``planning`` includes the collision
-    checks made while planning (``checks`` counts every check, planned or not)."""
+    checks made while planning (``checks`` counts every check, planned or not); ``waking``
+    is the freezer's work after each tick (:mod:`robots.freeze`)."""
 
     physics: float = 0.0
     planning: float = 0.0
     checks: float = 0.0
+    waking: float = 0.0
     ticks: int = 0
     check_calls: int = 0
 

@@ -1,4 +1,5 @@
-"""Objects at rest made static while the arm is away, woken when touched, restored after."""
+"""Objects at rest made static, woken when something comes near or moves under them, frozen
+again once at rest, restored after."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import pytest
 from scene_builders import box_scene
 
 from robots.freeze import Freezer, freezer
+from robots.pick_config import FREEZE_MODES
 from robots.world import SimWorld
 
 
@@ -68,7 +70,61 @@ def test_a_frozen_object_that_is_hit_wakes_and_moves(world: SimWorld) -> None:
     fz.thaw()
 
 
-def test_a_pick_with_and_without_freezing_ends_the_same(world: SimWorld) -> None:
+@pytest.fixture
+def stack():
+    """A cube on a cube, and a ball apart."""
+    scene = box_scene([("rubik's cube", 0.055, (0.50, 0.0, 0.03)),
+                       ("rubik's cube", 0.055, (0.50, 0.0, 0.09)),
+                       ("tennis ball", 0.065, (0.40, 0.12, 0.05))])
+    w = SimWorld(scene, settle=1.5)
+    yield w
+    w.close()
+
+
+def test_what_rests_on_a_moved_body_wakes_and_falls(stack: SimWorld) -> None:
+    c = stack.client
+    top0 = stack.object_pose(2)[:3, 3]
+    fz = Freezer(c, stack.robot, stack.sim.bodies)
+    fz.freeze(keep={1})  # the bottom cube may move; the top cube rests on it
+    assert fz.frozen == {2, 3}
+    stack.executor.after_tick = fz.wake_touched
+    try:
+        stack.executor.wait(0.3, "test")  # the bottom cube at rest: the top stays frozen
+        assert fz.frozen == {2, 3} and not fz.woken
+        bottom = stack.body(1)
+        p, q = c.getBasePositionAndOrientation(bottom)
+        c.resetBasePositionAndOrientation(bottom, [p[0], p[1] + 0.06, p[2]], q)  # pulled away
+        stack.executor.wait(0.6, "test")
+    finally:
+        stack.executor.after_tick = None
+    assert fz.woken == [2]
+    assert stack.object_pose(2)[2, 3] < top0[2] - 0.03  # it fell to the floor
+    assert 3 in fz.frozen
+    fz.thaw()
+
+
+def test_a_woken_object_at_rest_away_from_movers_is_frozen_again(world: SimWorld) -> None:
+    c = world.client
+    p0 = world.object_pose(1)[:3, 3]
+    ball = world.body(3)
+    c.resetBasePositionAndOrientation(ball, [p0[0], p0[1] + 0.12, p0[2]], [0, 0, 0, 1])
+    fz = Freezer(c, world.robot, world.sim.bodies)
+    fz.freeze(keep={3})
+    c.resetBaseVelocity(ball, [0.0, -0.6, 0.0], [0.0, 0.0, 0.0])  # a gentle push
+    world.executor.after_tick = fz.wake_touched
+    try:
+        world.executor.wait(2.5, "test")
+    finally:
+        world.executor.after_tick = None
+    assert fz.woken[0] == 1 and 1 in fz.refrozen and 1 in fz.frozen
+    assert 3 not in fz.frozen  # kept: never frozen again
+    assert world.client.getDynamicsInfo(world.body(1), -1)[0] == 0.0
+    fz.thaw()
+    assert _masses(world)[1] > 0
+
+
+@pytest.mark.parametrize("mode", FREEZE_MODES)
+def test_a_pick_ends_the_same_in_every_freeze_mode(world: SimWorld, mode: str) -> None:
     from dataclasses import replace
 
     from robots.grasp_oracle import top_down_grasps
@@ -76,11 +132,22 @@ def test_a_pick_with_and_without_freezing_ends_the_same(world: SimWorld) -> None
     grasps = top_down_grasps(world.model(1), world.object_pose(1), world.workcell.red_bin.floor_z)
     assert grasps
     g = grasps[0]
-    results = []
-    for freeze in (True, False):
-        world.reset()
-        world.config = replace(world.config, freeze_far=freeze)
-        r = world.pick_and_place(g.T_world_tcp, g.width, 1)
-        results.append((r.held, r.placed, r.failure))
-        assert _masses(world)[2] > 0  # nothing left static after the pick
-    assert results[0] == results[1] == (1, True, None)
+    world.config = replace(world.config, freeze=mode)
+    before = _masses(world)
+    r = world.pick_and_place(g.T_world_tcp, g.width, 1)
+    assert (r.held, r.placed, r.failure) == (1, True, None)
+    assert _masses(world) == before  # nothing left static after the pick
+    assert np.allclose(world.object_pose(2)[:3, 3], world.scene.poses[2].position, atol=0.01)
+
+
+def test_an_unknown_freeze_mode_is_refused() -> None:
+    from robots.pick_config import PickConfig
+
+    with pytest.raises(ValueError, match="freeze must be one of"):
+        PickConfig(freeze="sometimes")
+
+
+def test_the_cli_offers_the_same_freeze_modes() -> None:
+    from console.cli import FREEZE_MODES as CLI_MODES
+
+    assert CLI_MODES == FREEZE_MODES
