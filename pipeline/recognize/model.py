@@ -11,6 +11,7 @@ take about 13 ms on this machine's two CPU cores.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import asdict, dataclass
 
 import torch
@@ -71,3 +72,20 @@ class RecognizerNet(nn.Module):
         x = self.features(images).mean(dim=(2, 3))
         h = self.hidden(torch.cat([x, self.scalar_norm(scalars)], dim=1))
         return self.classes(h), self.colours(h), h
+
+
+def fused_for_inference(net: RecognizerNet) -> RecognizerNet:
+    """A copy of ``net`` in eval mode whose convolutions absorb their batch norms (the
+    same function up to float rounding, about 1e-5 on the logits; 2x fewer passes over
+    each feature map). Not for training or saving: the copy has no BatchNorm2d layers."""
+    from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+    out = copy.deepcopy(net).eval()
+    for block in out.features:
+        layers = list(block)
+        if isinstance(layers[0], nn.Conv2d) and isinstance(layers[1], nn.BatchNorm2d):
+            layers = [fuse_conv_bn_eval(layers[0], layers[1]), *layers[2:]]
+            block._modules.clear()
+            for k, layer in enumerate(layers):
+                block.add_module(str(k), layer)
+    return out

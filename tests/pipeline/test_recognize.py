@@ -174,3 +174,31 @@ def test_a_mark_on_nothing_is_not_recognised(tiny_trained, tmp_path: Path) -> No
     assert not out[1].known and out[1].reason == TOO_SMALL and out[1].class_name is None
     assert not out[2].known  # no region at all
     assert out[3].classes and abs(sum(p for _, p in out[3].classes) - 1) < 0.05
+
+
+def test_the_inference_net_with_fused_batch_norms_computes_the_same_function() -> None:
+    import torch
+
+    from pipeline.recognize.model import fused_for_inference
+    from pipeline.recognize.weights import load_weights
+
+    net = load_weights().net
+    fused = fused_for_inference(net)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in fused.modules())
+    assert any(isinstance(m, torch.nn.BatchNorm2d) for m in net.modules())  # untouched
+    g = torch.Generator().manual_seed(0)
+    x, s = torch.rand(16, 5, 48, 48, generator=g), torch.randn(16, 4, generator=g)
+    with torch.inference_mode():
+        for a, b in zip(net(x, s), fused(x, s)):
+            assert torch.allclose(a, b, atol=1e-4, rtol=1e-4)
+
+
+def test_mahalanobis_distance_to_the_nearest_mean_matches_a_brute_force_loop() -> None:
+    from pipeline.recognize.recognizer import mahalanobis_to_nearest
+
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(6, 6))
+    precision = a @ a.T + 6 * np.eye(6)  # symmetric positive definite
+    features, means = rng.normal(size=(9, 6)), rng.normal(size=(4, 6)) * 3
+    brute = [min(float((f - m) @ precision @ (f - m)) for m in means) for f in features]
+    assert np.allclose(mahalanobis_to_nearest(features, means, precision), brute, rtol=1e-9)
