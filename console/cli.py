@@ -219,10 +219,23 @@ def _add_backend_flags(p: argparse.ArgumentParser, grasper: bool = False) -> Non
     default = BackendChoice()
     stages = ("localizer", "recognizer", "reasoner", "segmenter",
               *(("grasper",) if grasper else ()))
+    p.add_argument("--config", type=Path, default=None, metavar="TOML",
+                   help="backends and their settings from a TOML file (see README, "
+                   "'Model backends'); the flags below override it")
     for stage in stages:
         choice = getattr(default, stage)
-        p.add_argument(f"--{stage}", default=choice, choices=tuple(REGISTRY[stage]),
-                       help=f"{stage} backend (default {choice})")
+        p.add_argument(f"--{stage}", default=None, choices=tuple(REGISTRY[stage]),
+                       help=f"{stage} backend (default {choice}, or the config's)")
+
+
+def _add_call_flags(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--record-calls", type=Path, default=None, metavar="DIR",
+                   help="store every model call (prompt, image hash, answer, tokens, latency; "
+                   "never the key) in DIR/model_calls.jsonl")
+    g.add_argument("--replay", type=Path, default=None, metavar="DIR",
+                   help="answer the model backends from DIR/model_calls.jsonl instead of "
+                   "calling the model (no key, no network)")
 
 
 def _add_eval(sub: argparse._SubParsersAction) -> None:
@@ -238,6 +251,7 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--limit", type=arg.positive_int, default=None,
                    help="evaluate at most this many rows")
     _add_backend_flags(p)
+    _add_call_flags(p)
     p.set_defaults(func=_cmd_eval)
 
 
@@ -258,6 +272,7 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-steps", type=arg.positive_int, default=8, help="step limit (default 8)")
     p.add_argument("--out", type=Path, help="folder for the episode record")
     _add_backend_flags(p, grasper=True)
+    _add_call_flags(p)
     p.set_defaults(func=_cmd_run)
 
 
@@ -298,7 +313,31 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run(sub)
     _add_console(sub)
     _add_annotations(sub)
+    _add_doctor(sub)
     return parser
+
+
+def _add_doctor(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("doctor", help="which backends are usable here, and what the others need",
+                       description="List every registered backend per stage: usable, or what "
+                       "is missing (a package, the weights file, an API key) and what to do. "
+                       "Touches no network and loads no large model. With --config, the "
+                       "config's settings (base URL, key variable) are the ones checked. Ends "
+                       "with one JSON line.")
+    p.add_argument("--config", type=Path, default=None, metavar="TOML",
+                   help="check the backends with this config's settings")
+    p.set_defaults(func=_cmd_doctor)
+
+
+def _cmd_doctor(a: argparse.Namespace) -> None:
+    from pipeline.backend_config import load_backend_config
+    from pipeline.doctor import diagnose
+
+    statuses = diagnose(load_backend_config(a.config) if a.config else None)
+    for st in statuses:
+        print(printable(st.line()))
+    print(json.dumps([{"stage": st.stage, "name": st.name, "usable": st.usable,
+                       "problems": list(st.problems)} for st in statuses]))
 
 
 # ----------------------------------------------------------------------------- commands
@@ -356,8 +395,8 @@ def _cmd_eval(a: argparse.Namespace) -> None:
     from pipeline.evaluate import evaluate_dataset
 
     bar = ProgressPrinter("evaluating")
-    r = evaluate_dataset(a.dataset, a.localizer, a.reasoner, a.segmenter, a.limit, bar.line,
-                         recognizer=a.recognizer)
+    r = evaluate_dataset(a.dataset, limit=a.limit, progress=bar.line, choice=arg.backend_choice(a), record_calls=a.record_calls,
+                         replay=a.replay)
     bar.close()
     print(r.format())
     print(json.dumps({"backends": r.backends, "labels": r.labels, "table": r.table(),
@@ -425,11 +464,9 @@ def _cmd_train_recognizer(a: argparse.Namespace) -> None:
 
 
 def _cmd_bench_grounding(a: argparse.Namespace) -> None:
-    from pipeline.backends import BackendChoice
     from pipeline.handwritten import grounding_report
 
-    r = grounding_report(BackendChoice(a.localizer, a.reasoner, a.segmenter,
-                                       recognizer=a.recognizer))
+    r = grounding_report(arg.backend_choice(a))
     for row in r.rows:
         if not row["grounded"]:
             print(printable(f"miss: scene {row['scene']} {row['text']!r}: meant {row['target']}, "
@@ -519,12 +556,12 @@ def _cmd_console(a: argparse.Namespace) -> None:
     from console.app import ConsoleApp
     from console.controller import Controller
     from console.session import SessionRecorder, new_session_folder
-    from pipeline.backends import BackendChoice
+    from pipeline.backend_config import public_options
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    choice = BackendChoice(a.localizer, a.reasoner, a.segmenter, a.grasper, a.recognizer)
+    choice = arg.backend_choice(a)
     recorder = SessionRecorder(a.session or new_session_folder(),
-                               {"backends": choice.__dict__, "seed": a.seed})
+                               {"backends": public_options(choice), "seed": a.seed})
     from pipeline.episode import STOP_SETTINGS
 
     ctl = Controller(choice, recorder, speed=a.speed, data_roots=roots,

@@ -15,8 +15,12 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from scenes.errors import FreeGraspError
+
+if TYPE_CHECKING:
+    from pipeline.backends import BackendChoice
 
 MAX_SEED = 2**63 - 1
 
@@ -111,3 +115,12 @@ def os_error_text(err: OSError) -> str:
     if err.filename is not None:
         return f"{os.fsdecode(err.filename)}: {reason}"
     return reason
+
+
+def backend_choice(a: argparse.Namespace) -> BackendChoice:
+    """The backends a command was given: ``--config``'s, then the flags over it."""
+    from pipeline.backend_config import STAGES, load_backend_config, with_flags
+    from pipeline.backends import BackendChoice
+
+    base = load_backend_config(a.config) if getattr(a, "config", None) else BackendChoice()
+    return with_flags(base, **{s: getattr(a, s, None) for s in STAGES})

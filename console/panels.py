@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import functools
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -19,6 +19,7 @@ import viser
 
 from console.controller import Controller
 from console.state import FAILURE_KINDS, Annotation, ConsoleState
+from pipeline.vlm.record import ModelCall
 
 log = logging.getLogger("freegrasp.console")
 NONE = "—"
@@ -90,7 +91,35 @@ def decision_markdown(state: ConsoleState) -> str:
              f"Times [s]: localize {t.localize:.2f} · mark {t.mark:.2f} · reason {t.reason:.2f} · "
              f"segment {t.segment:.2f} · grasp {t.grasp:.2f} · **decision {t.decision:.2f}**"
              + (f" · execute {t.execute:.1f}" if t.execute else "")]
+    if p.model_calls:
+        lines += ["", model_calls_markdown(p.model_calls)]
     return "\n".join(lines)
+
+
+MAX_SHOWN_CHARS = 600  # of a prompt or an answer in the decision panel
+FENCE = "`" * 3
+
+
+def model_calls_markdown(calls: Sequence[ModelCall]) -> str:
+    """Per model call of a step: model, server, tokens, latency, the user prompt sent and
+    the raw answer (each cut to :data:`MAX_SHOWN_CHARS`)."""
+
+    def block(text: str) -> list[str]:
+        text = text.replace(FENCE, "'''")
+        if len(text) > MAX_SHOWN_CHARS:
+            text = text[:MAX_SHOWN_CHARS] + " …"
+        return [FENCE, text, FENCE]
+
+    out: list[str] = []
+    for k, c in enumerate(calls, 1):
+        r = c.request
+        tokens = (f"{c.prompt_tokens} + {c.completion_tokens} tokens"
+                  if c.prompt_tokens is not None else "tokens not reported")
+        failed = f" · **failed**: {c.error}" if c.error else ""
+        out += [f"**Model call {k}**: {r.model} at {r.base_url} · {tokens} · "
+                f"{c.latency_s:.2f} s{failed}", "", "Prompt:", *block(r.user),
+                "Answer:", *block(c.text or c.refusal or "(none)")]
+    return "\n".join(out)
 
 
 def outcome_markdown(state: ConsoleState) -> str:
@@ -368,24 +397,31 @@ class DatasetPanel:
 
 
 class BackendPanel:
+    """The backends in use; dropdowns offer the usable ones (``freegrasp doctor``'s view)
+    plus the one in use, and a switch keeps the config's options of unchanged stages."""
+
     def __init__(self, gui: viser.GuiApi, ctl: Controller) -> None:
         from pipeline.backends import REGISTRY
+        from pipeline.doctor import diagnose, usable_names
 
         self.ctl = ctl
         self.stages: dict[str, viser.GuiDropdownHandle] = {}
+        usable = usable_names(diagnose(ctl.choice))
         with gui.add_folder("Backends", order=7, expand_by_default=False):
             for stage, options in REGISTRY.items():
+                current = getattr(ctl.choice, stage)
+                offered = [n for n in options if n in usable.get(stage, ()) or n == current]
                 self.stages[stage] = gui.add_dropdown(
-                    stage.capitalize(), tuple(options),
-                    initial_value=getattr(ctl.choice, stage))
+                    stage.capitalize(), tuple(offered or [current]), initial_value=current)
             self.apply = gui.add_button("Apply backends", icon=viser.Icon.PLUG)
             self.text = gui.add_markdown("")
         self.apply.on_click(guarded(ctl, lambda _e: self.on_apply()))
 
     def on_apply(self) -> None:
-        from pipeline.backends import BackendChoice
+        from pipeline.backend_config import with_flags
 
-        self.ctl.set_backends(BackendChoice(**{s: str(d.value) for s, d in self.stages.items()}))
+        self.ctl.set_backends(with_flags(self.ctl.choice,
+                                         **{s: str(d.value) for s, d in self.stages.items()}))
 
     def refresh(self, state: ConsoleState, changed: frozenset[str]) -> None:
         self.apply.disabled = state.busy is not None

@@ -8,12 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
+from console.cli_args import backend_choice
 from console.terminal import printable
-from pipeline.backends import BackendChoice
 from pipeline.episode import STOP_SETTINGS, EpisodeConfig, run_episode
 from pipeline.records import StepRecord
 from pipeline.step import Proposal
 from pipeline.storage import EpisodeWriter
+from pipeline.vlm.replay import use_call_store
 from scenes.errors import FreeGraspError
 
 
@@ -77,9 +78,10 @@ def run_command(a: argparse.Namespace) -> int:
         raise FreeGraspError(f"--target {target} is not an object of the scene; its objects "
                              f"are {ids}")
     print(f"instruction: {instruction!r}")
-    choice = BackendChoice(a.localizer, a.reasoner, a.segmenter, a.grasper, a.recognizer)
+    choice = backend_choice(a)
     print(f"labels: {choice.labels}")
     pipeline = choice.build()
+    use_call_store(pipeline, a.record_calls, a.replay)
     writer = EpisodeWriter(a.out, {"instruction": instruction, "target": target,
                                    "backends": pipeline.backends}) if a.out else None
 

@@ -3,18 +3,14 @@ fail with a message naming the missing package, weights file or API key."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from scenes.errors import FreeGraspError
+from pipeline.backend_errors import BackendError
 
 if TYPE_CHECKING:  # the registry itself stays light: the CLI reads its names for --help
     from pipeline.step import Pipeline
-
-
-class BackendError(FreeGraspError):
-    """An unknown backend name, or a backend that cannot start (missing package, key...)."""
 
 
 def _oracle_localizer(**kw: Any):
@@ -71,20 +67,46 @@ def _watershed_segmenter(**kw: Any):
     return WatershedSegmenter(**kw)
 
 
+def _molmo_api_localizer(**kw: Any):
+    from pipeline.localize.molmo_api import MolmoApiLocalizer
+
+    return MolmoApiLocalizer.from_options(**kw)
+
+
+def _openai_reasoner(**kw: Any):
+    from pipeline.reasoning.openai_reasoner import OpenAIReasoner
+
+    return OpenAIReasoner.from_options(**kw)
+
+
+def _gdino_sam_segmenter(**kw: Any):
+    from pipeline.segment.gdino_sam import GdinoSamSegmenter
+
+    return GdinoSamSegmenter.from_options(**kw)
+
+
 def _antipodal_grasper(**kw: Any):
     from pipeline.grasping import AntipodalGrasper
 
     return AntipodalGrasper(**kw)
 
 
+__all__ = ["REGISTRY", "BackendChoice", "BackendError", "make"]
+
 REGISTRY: dict[str, dict[str, Callable[..., Any]]] = {
     # "oracle" points like Molmo, without labels; "oracle-labelled" adds the true class
     # names (an ablation: what perfect recognition gives)
+    # "molmo-api": Molmo behind any OpenAI-compatible server (e.g. vLLM)
     "localizer": {"oracle": _oracle_localizer, "depth": _depth_localizer,
-                  "oracle-labelled": _oracle_labelled_localizer},
+                  "oracle-labelled": _oracle_labelled_localizer,
+                  "molmo-api": _molmo_api_localizer},
     "recognizer": {"learned": _learned_recognizer, "none": _no_recognizer},
-    "reasoner": {"geometric": _geometric_reasoner, "oracle": _oracle_reasoner},
-    "segmenter": {"oracle": _oracle_segmenter, "watershed": _watershed_segmenter},
+    # "openai": GPT-4o or any OpenAI-compatible VLM with the paper's prompt structure
+    "reasoner": {"geometric": _geometric_reasoner, "oracle": _oracle_reasoner,
+                 "openai": _openai_reasoner},
+    # "gdino-sam": GroundingDINO + SAM on transformers (the paper's LangSAM)
+    "segmenter": {"oracle": _oracle_segmenter, "watershed": _watershed_segmenter,
+                  "gdino-sam": _gdino_sam_segmenter},
     "grasper": {"antipodal": _antipodal_grasper},
 }
 
@@ -103,21 +125,33 @@ def make(stage: str, name: str, **kwargs: Any) -> Any:
 class BackendChoice:
     """Backend names per stage (the CLI's ``--localizer`` ... flags). The default is the
     truth-free combination: oracle points without labels (the paper's GT localization),
-    the learned recognizer, the geometric reasoner, the watershed segmenter."""
+    the learned recognizer, the geometric reasoner, the watershed segmenter.
+
+    ``options`` holds each stage's keyword arguments for its backend (e.g. ``{"reasoner":
+    {"base_url": ..., "model": ...}}``, from a config file: :mod:`pipeline.backend_config`);
+    API keys never go here (they come from the environment)."""
 
     localizer: str = "oracle"
     reasoner: str = "geometric"
     segmenter: str = "watershed"
     grasper: str = "antipodal"
     recognizer: str = "learned"
+    options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict, compare=False)
+
+    def make(self, stage: str) -> Any:
+        """The backend of ``stage``, built with its options."""
+        return make(stage, getattr(self, stage), **dict(self.options.get(stage, {})))
 
     def build(self) -> Pipeline:
         from pipeline.step import Pipeline
 
-        recognizer = make("recognizer", self.recognizer)
-        return Pipeline(make("localizer", self.localizer), make("reasoner", self.reasoner),
-                        make("segmenter", self.segmenter), make("grasper", self.grasper),
-                        recognizer if self.recognizer != "none" else None)
+        recognizer = self.make("recognizer")
+        return Pipeline(self.make("localizer"), self.make("reasoner"), self.make("segmenter"),
+                        self.make("grasper"), recognizer if self.recognizer != "none" else None)
+
+    def __str__(self) -> str:
+        return (f"localizer {self.localizer}, recognizer {self.recognizer}, reasoner "
+                f"{self.reasoner}, segmenter {self.segmenter}, grasper {self.grasper}")
 
     @property
     def labels(self) -> str:

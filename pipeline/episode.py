@@ -322,7 +322,8 @@ def step_record(k: int, p: Proposal, outcome: Outcome, grasp: int | None, operat
         chosen_instance=attr.chosen_instance if attr else None,
         failure=attr.failure if attr else outcome.failure,
         notes={"acceptable": list(attr.acceptable)} if attr else {},
-        recognitions=tuple(p.recognitions[i] for i in sorted(p.recognitions)))
+        recognitions=tuple(p.recognitions[i] for i in sorted(p.recognitions)),
+        model_calls=tuple(c.to_json() for c in p.model_calls))
 
 
 def remember_target(context: ReasonContext, p: Proposal, outcome: Outcome) -> ReasonContext:

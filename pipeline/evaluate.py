@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.backends import BackendChoice, make
+from pipeline.backends import BackendChoice
 from pipeline.firewall import observation_for
 from pipeline.metrics import (
     localization_score,
@@ -30,6 +30,7 @@ from pipeline.metrics import (
 from pipeline.records import GraspCandidate, Mask
 from pipeline.stages import ReasonContext
 from pipeline.step import Perception, Pipeline
+from pipeline.vlm.replay import use_call_store
 from scenes.dataset_build import CATEGORIES, category_name
 from scenes.errors import DatasetError
 from scenes.freegraspdata import FreeGraspDataset
@@ -105,20 +106,26 @@ class EvalReport:
 def evaluate_dataset(root: Path, localizer: str = "oracle", reasoner: str = "geometric",
                      segmenter: str = "watershed", limit: int | None = None,
                      progress: Callable[[str], None] | None = None,
-                     recognizer: str = "learned") -> EvalReport:
+                     recognizer: str = "learned",
+                     choice: BackendChoice | None = None, record_calls: Path | None = None,
+                     replay: Path | None = None) -> EvalReport:
     """Evaluate our dataset at ``root`` (needs its ``scenes/`` folders for depth and
-    truth); ``limit`` rows at most (spread over the categories). The stages run behind the
-    truth firewall (:mod:`pipeline.firewall`), as in an episode."""
+    truth); ``limit`` rows at most (spread over the categories). ``choice`` (backends with
+    their options, e.g. from a config file) replaces the four names; ``record_calls`` /
+    ``replay`` a folder the model backends' calls are stored in / answered from
+    (:mod:`pipeline.vlm.replay`). The stages run behind the truth firewall
+    (:mod:`pipeline.firewall`), as in an episode."""
     ds = FreeGraspDataset(root)
     if not (Path(root) / "scenes").exists():
         raise DatasetError(f"{root}: no scenes/ folder; static evaluation needs our scene "
                            "folders (depth, camera). The published FreeGraspData has no depth.")
     if limit is not None and limit < 1:
         raise DatasetError(f"limit must be >= 1 row, got {limit}")
-    choice = BackendChoice(localizer, reasoner, segmenter, recognizer=recognizer)
-    pipeline = Pipeline(make("localizer", localizer), make("reasoner", reasoner),
-                        make("segmenter", segmenter), _NoGrasps(),
-                        make("recognizer", recognizer) if recognizer != "none" else None)
+    choice = choice or BackendChoice(localizer, reasoner, segmenter, recognizer=recognizer)
+    pipeline = Pipeline(choice.make("localizer"), choice.make("reasoner"),
+                        choice.make("segmenter"), _NoGrasps(),
+                        choice.make("recognizer") if choice.recognizer != "none" else None)
+    use_call_store(pipeline, record_calls, replay)
     chosen = list(range(len(ds)))
     if limit is not None and limit < len(ds):
         chosen = sorted(set(np.linspace(0, len(ds) - 1, limit).round().astype(int).tolist()))

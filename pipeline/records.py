@@ -207,6 +207,7 @@ class StepRecord:
     failure: str | None = None  # S, P, M attribution against ground truth
     notes: dict[str, Any] = field(default_factory=dict)
     recognitions: tuple[Recognition, ...] = ()
+    model_calls: tuple[dict[str, Any], ...] = ()  # ModelCall.to_json() of each model call
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,7 @@ from pipeline.stages import (
     Recognizer,
     Segmenter,
 )
+from pipeline.vlm.record import ModelCall, model_calls
 from scenes.views import Observation
 
 
@@ -62,6 +63,7 @@ class Proposal:
     grasps: tuple[GraspCandidate, ...]
     times: StageTimes
     recognitions: dict[int, Recognition] = field(default_factory=dict)
+    model_calls: tuple[ModelCall, ...] = ()  # the model backends' requests and answers
 
     @property
     def executable(self) -> bool:
@@ -115,8 +117,9 @@ class Pipeline:
         t0 = time.perf_counter()
         decision = self.decide(obs, seen, instruction, context)
         times = replace(seen.times, reason=time.perf_counter() - t0)
+        calls = tuple(model_calls(self.localizer, self.reasoner))
         proposal = Proposal(obs, instruction, seen.marks, seen.marked, seen.regions, decision,
-                            None, (), times, seen.recognitions)
+                            None, (), times, seen.recognitions, calls)
         return self._segment_and_grasp(proposal)
 
     def revise(self, proposal: Proposal, mark_id: int, rationale: str = "operator override") -> Proposal:

@@ -204,10 +204,13 @@ def test_dataset_panel_shows_a_real_image_row(make_app, tmp_path: Path) -> None:
     assert any("no simulated scene" in body for _, _, _, body in app.notifications)
 
 
-def test_backend_panel_applies_and_reports_errors(make_app) -> None:
+def test_backend_panel_applies_and_reports_errors(make_app, monkeypatch) -> None:
+    monkeypatch.delenv("OPENAI_API_KEY", raising=False)
     app = make_app()
     assert "reasoner **names**" in app.backends.text.content
+    # only usable backends are offered: "openai" needs a key, "molmo-api" a local server
     assert app.backends.stages["reasoner"].options == ("geometric", "oracle")
+    assert "molmo-api" in app.backends.stages["localizer"].options
     app.backends.stages["reasoner"].value = "oracle"
     app.backends.stages["segmenter"].value = "oracle"
     click(app.backends.apply)
@@ -262,3 +265,17 @@ def test_robot_view_animates_from_joint_states(make_app) -> None:
     click(app.execute.execute)
     app.ctl.wait(30)
     assert app.robot.updates >= n0 + 8  # 12 states in 0.24 s, throttled to 60 Hz
+
+
+def test_the_decision_panel_shows_each_model_call() -> None:
+    from console.panels import MAX_SHOWN_CHARS, model_calls_markdown
+    from pipeline.vlm import ModelCall, ModelRequest
+
+    req = ModelRequest("gpt-4o", "https://api.openai.com/v1", "system", "Grasp the mug " * 100)
+    ok = ModelCall(req, text='{"mark_id": 3}', prompt_tokens=812, completion_tokens=41,
+                   latency_s=2.345)
+    failed = ModelCall(req, error="rate-limited after 2 retries", error_kind="rate_limited")
+    md = model_calls_markdown([ok, failed])
+    assert "**Model call 1**: gpt-4o at https://api.openai.com/v1 · 812 + 41 tokens · 2.35 s" in md
+    assert '{"mark_id": 3}' in md and "**failed**: rate-limited after 2 retries" in md
+    assert "Grasp the mug " * 3 in md and len(md) < 4 * MAX_SHOWN_CHARS  # prompts are cut
