@@ -80,12 +80,23 @@ def _gdino_sam(choice: BackendChoice) -> tuple[list[str], str]:
                             f"({c.dtype}, thresholds {c.box_threshold}/{c.text_threshold})")
 
 
+def _contact_graspnet(choice: BackendChoice) -> tuple[list[str], str]:
+    options = choice.options.get("grasper", {}) if choice.grasper == "contact-graspnet" else {}
+    try:
+        grasper = BackendChoice(grasper="contact-graspnet",
+                                options={"grasper": options}).make("grasper")
+    except Exception as err:  # a bad option in the config: say which
+        return [f"cannot be built with the config's options: {err}"], ""
+    return grasper.problems(), grasper.note()
+
+
 CHECKS: dict[tuple[str, str], Callable[[BackendChoice], tuple[list[str], str]]] = {
     ("recognizer", "learned"): _learned,
     ("reasoner", "geometric"): _geometric,
     ("localizer", "molmo-api"): _model_backend("localizer", "molmo-api"),
     ("reasoner", "openai"): _model_backend("reasoner", "openai"),
     ("segmenter", "gdino-sam"): _gdino_sam,
+    ("grasper", "contact-graspnet"): _contact_graspnet,
 }
 
 
