@@ -200,7 +200,7 @@ class AntipodalGrasper:
 
 
 @dataclass(frozen=True)
-class _Candidates:
+class Candidates:
     """N grasps as arrays: TCP ``origin`` (N, 3), ``R`` (N, 3, 3) columns approach,
     closing, binormal; ``width`` opening, ``depth`` tip beyond the TCP, ``score``."""
 
@@ -211,21 +211,21 @@ class _Candidates:
     score: np.ndarray
 
     @classmethod
-    def empty(cls) -> _Candidates:
+    def empty(cls) -> Candidates:
         z = np.zeros(0)
         return cls(np.zeros((0, 3)), np.zeros((0, 3, 3)), z, z, z)
 
     def __len__(self) -> int:
         return len(self.score)
 
-    def take(self, idx: np.ndarray) -> _Candidates:
-        return _Candidates(self.origin[idx], self.R[idx], self.width[idx], self.depth[idx],
+    def take(self, idx: np.ndarray) -> Candidates:
+        return Candidates(self.origin[idx], self.R[idx], self.width[idx], self.depth[idx],
                            self.score[idx])
 
     @staticmethod
-    def concat(parts: list[_Candidates]) -> _Candidates:
-        return _Candidates(*(np.concatenate([getattr(p, f.name) for p in parts])
-                             for f in fields(_Candidates)))
+    def concat(parts: list[Candidates]) -> Candidates:
+        return Candidates(*(np.concatenate([getattr(p, f.name) for p in parts])
+                             for f in fields(Candidates)))
 
 
 @dataclass(frozen=True)
@@ -275,7 +275,7 @@ def _topdown_rotations(closing_xy: np.ndarray) -> np.ndarray:
 
 
 def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: AntipodalConfig,
-                     pixel: float) -> _Candidates:
+                     pixel: float) -> Candidates:
     """Top-down grasps from slabs of the object cloud (see the module docstring)."""
     g, r = cfg.gripper, cfg.cell
     K = cfg.n_angles
@@ -322,7 +322,7 @@ def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: Anti
     keep[:, (np.arange(nr) % cfg.row_stride) != 0] = False
     kk, ii = np.nonzero(keep)
     if len(kk) == 0:
-        return _Candidates.empty()
+        return Candidates.empty()
     s0 = smin_w[kk, ii] - 0.5 * pixel  # sampled points lie up to half a pixel inside
     s1 = smax_w[kk, ii] + 0.5 * pixel
     extent = s1 - s0
@@ -336,7 +336,7 @@ def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: Anti
     score[extent + 2 * cfg.min_clearance > g.stroke] = 0.0
     ok = score > 0
     if not ok.any():
-        return _Candidates.empty()
+        return Candidates.empty()
     s0, s1, extent, tc, Ck, Bk, mid_xy, score = (a[ok] for a in (s0, s1, extent, tc, Ck, Bk,
                                                                  mid_xy, score))
     zt = ztop[kk, ii][ok]
@@ -377,19 +377,19 @@ def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: Anti
     ok = insertion >= cfg.min_insertion
     depth = g.tip_offset(extent)
     origin = np.column_stack([mid_xy, z_tip + depth])
-    return _Candidates(origin[ok], _topdown_rotations(Ck[ok]), width[ok], depth[ok], score[ok])
+    return Candidates(origin[ok], _topdown_rotations(Ck[ok]), width[ok], depth[ok], score[ok])
 
 
 def _pair_candidates(obj: np.ndarray, fp: _Footprint, cfg: AntipodalConfig,
                      rng: np.random.Generator, camera_position: np.ndarray,
-                     pixel: float) -> tuple[_Candidates, float]:
+                     pixel: float) -> tuple[Candidates, float]:
     """Two-contact antipodal grasps; also returns the seconds spent on normals."""
     from scenes.o3d import open3d as o3d
 
     g = cfg.gripper
     pn = obj[voxel_representatives(obj, cfg.normal_voxel)]
     if len(pn) < 10:
-        return _Candidates.empty(), 0.0
+        return Candidates.empty(), 0.0
     t0 = time.perf_counter()
     pcd = o3d.geometry.PointCloud()
     pcd.points = o3d.utility.Vector3dVector(pn)
@@ -403,7 +403,7 @@ def _pair_candidates(obj: np.ndarray, fp: _Footprint, cfg: AntipodalConfig,
     nz_max = np.sin(min(np.radians(cfg.max_approach_deg) + np.arctan(cfg.friction), np.pi / 2))
     eligible = np.nonzero(np.abs(nrm[:, 2]) <= nz_max + 1e-9)[0]
     if len(eligible) < 2:
-        return _Candidates.empty(), t_normals
+        return Candidates.empty(), t_normals
 
     def pick(n_max: int) -> np.ndarray:
         if len(eligible) <= n_max:
@@ -422,7 +422,7 @@ def _pair_candidates(obj: np.ndarray, fp: _Footprint, cfg: AntipodalConfig,
     ok = (length >= cfg.min_pair_width) & (length <= max_len) & (c1 >= cone) & (c2 >= cone)
     has = ok.any(axis=1)
     if not has.any():
-        return _Candidates.empty(), t_normals
+        return Candidates.empty(), t_normals
     # the nearest opposing point: where the closing line first leaves the object
     a_i = np.nonzero(has)[0]
     first = np.where(ok[a_i], length[a_i], np.inf).argmin(axis=1)
@@ -450,21 +450,23 @@ def _pair_candidates(obj: np.ndarray, fp: _Footprint, cfg: AntipodalConfig,
     depth = g.tip_offset(extent)
     # seeds close together find the same pair: keep the best of each (finer than the
     # final suppression, so collision-free neighbours of a colliding pair survive)
-    first = _Candidates(mid, R, width, depth, base)
+    first = Candidates(mid, R, width, depth, base)
     order = np.argsort(-base, kind="stable")
-    keep = order[_nms(first.take(order), 0.5 * cfg.nms_distance, 0.5 * cfg.nms_angle_deg)]
+    keep = order[nms(first.take(order), 0.5 * cfg.nms_distance, 0.5 * cfg.nms_angle_deg)]
     mid, R, a, width, depth, base = mid[keep], R[keep], a[keep], width[keep], depth[keep], base[keep]
     parts = []
     for lift in cfg.pair_lifts:
         m_d = np.clip((depth - lift) / cfg.good_insertion, 0.0, 1.0)
-        parts.append(_Candidates(mid - lift * a, R, width, depth, base * m_d))
-    return _Candidates.concat(parts), t_normals
+        parts.append(Candidates(mid - lift * a, R, width, depth, base * m_d))
+    return Candidates.concat(parts), t_normals
 
 
 # ----------------------------------------------------------------------------- checks
 
 
-def _in_mask(camera: Camera, mask: np.ndarray, points: np.ndarray) -> np.ndarray:
+def in_mask(camera: Camera, mask: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(N,) bool: which world ``points`` (N, 3) [m] project into ``mask`` (H, W) in front
+    of ``camera`` (the paper's in-mask filter on grasp centres)."""
     uv, z = camera.project(points)
     with np.errstate(invalid="ignore"):
         ui = np.rint(uv[:, 0])
@@ -486,7 +488,7 @@ def _project(points: np.ndarray, axes: np.ndarray, origins: np.ndarray) -> np.nd
     return out
 
 
-def _collision_free(c: _Candidates, pts: np.ndarray, near: np.ndarray, inside: np.ndarray,
+def collision_free(c: Candidates, pts: np.ndarray, near: np.ndarray, inside: np.ndarray,
                     cfg: AntipodalConfig) -> np.ndarray:
     """(N,) bool: nothing in the gripper body, nothing foreign between the fingers, and
     at least ``min_inner_points`` target points between them.
@@ -535,7 +537,7 @@ def _collision_free(c: _Candidates, pts: np.ndarray, near: np.ndarray, inside: n
     return out
 
 
-def _nms(c: _Candidates, dist: float, angle_deg: float) -> np.ndarray:
+def nms(c: Candidates, dist: float, angle_deg: float) -> np.ndarray:
     """Indices kept by greedy suppression, ``c`` sorted best first: a grasp within
     ``dist`` [m] of a kept one whose approach and (unsigned) closing axes are both within
     ``angle_deg`` of it is dropped."""
@@ -594,7 +596,7 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
                   collision_points=len(vox))
     lap("clouds")
 
-    slabs = pairs = _Candidates.empty()
+    slabs = pairs = Candidates.empty()
     if "slabs" in cfg.generators:
         slabs = _slab_candidates(obj, fp, hmap, cfg, clouds.pixel_size)
     lap("slabs")
@@ -603,25 +605,25 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
         pairs, times["normals"] = _pair_candidates(obj, fp, cfg, rng, camera.position,
                                                    clouds.pixel_size)
     lap("pairs")
-    cand = _Candidates.concat([slabs, pairs])
+    cand = Candidates.concat([slabs, pairs])
     counts.update(slab_candidates=len(slabs), pair_candidates=len(pairs))
 
     upright = cand.R[:, :, 0] @ DOWN >= np.cos(np.radians(cfg.max_approach_deg)) - 1e-9
     ok = (cand.score > 0) & upright
-    ok[ok] = _in_mask(camera, mask, cand.origin[ok])
+    ok[ok] = in_mask(camera, mask, cand.origin[ok])
     cand = cand.take(np.nonzero(ok)[0])
     order = np.argsort(-cand.score, kind="stable")[: cfg.max_checked]
     cand = cand.take(order)
     counts["checked"] = len(cand)
     lap("filters")
 
-    free = _collision_free(cand, clouds.scene_points[vox], clouds.scene_near_mask[vox],
+    free = collision_free(cand, clouds.scene_points[vox], clouds.scene_near_mask[vox],
                            clouds.scene_in_mask[vox], cfg)
     cand = cand.take(np.nonzero(free)[0])
     counts["collision_free"] = len(cand)
     lap("collision")
 
-    cand = cand.take(_nms(cand, cfg.nms_distance, cfg.nms_angle_deg)[: cfg.max_grasps])
+    cand = cand.take(nms(cand, cfg.nms_distance, cfg.nms_angle_deg)[: cfg.max_grasps])
     T_cam_world = camera.T_cam_world
     grasps = []
     for k in range(len(cand)):

@@ -59,11 +59,11 @@ from pipeline.backend_errors import BackendError
 from pipeline.grasping.antipodal import (
     DOWN,
     AntipodalConfig,
+    Candidates,
     GraspPlan,
-    _Candidates,
-    _collision_free,
-    _in_mask,
-    _nms,
+    collision_free,
+    in_mask,
+    nms,
 )
 from pipeline.grasping.clouds import build_clouds, voxel_representatives
 from pipeline.grasping.gripper_model import GripperModel
@@ -348,7 +348,7 @@ class ContactGraspNetGrasper:
         counts["confident"] = int(ok.sum())
         ok &= R[:, :, 0] @ DOWN >= np.cos(np.radians(cfg.max_approach_deg)) - 1e-9
         counts["upright"] = int(ok.sum())
-        ok[ok] = _in_mask(camera, mask, origin[ok])
+        ok[ok] = in_mask(camera, mask, origin[ok])
         counts["in_mask"] = int(ok.sum())
         k = np.nonzero(ok)[0]
         k = k[np.argsort(-score[k], kind="stable")[: cfg.max_checked]]
@@ -362,20 +362,20 @@ class ContactGraspNetGrasper:
                                        recentre=False)  # the pads moved: measure again
         width, fits = np.maximum(width, width2), fits & fits2
         if len(o):
-            fits &= _in_mask(camera, mask, o)
-        cand = _Candidates(o[fits], R[k][fits], width[fits], g.tip_offset(width[fits]),
+            fits &= in_mask(camera, mask, o)
+        cand = Candidates(o[fits], R[k][fits], width[fits], g.tip_offset(width[fits]),
                            score[k][fits])
         counts["checked"] = len(cand)
         lap("filters")
 
-        free = _collision_free(cand, pts, near, clouds.scene_in_mask[vox], acfg)
+        free = collision_free(cand, pts, near, clouds.scene_in_mask[vox], acfg)
         cand = cand.take(np.nonzero(free)[0])
         counts["collision_free"] = len(cand)
         lap("collision")
 
         order = np.argsort(-cand.score, kind="stable")
         cand = cand.take(order)
-        cand = cand.take(_nms(cand, cfg.nms_distance, cfg.nms_angle_deg)[: cfg.max_grasps])
+        cand = cand.take(nms(cand, cfg.nms_distance, cfg.nms_angle_deg)[: cfg.max_grasps])
         T_cam_world = camera.T_cam_world
         grasps = []
         for i in range(len(cand)):
