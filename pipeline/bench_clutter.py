@@ -17,7 +17,7 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 from statistics import median
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +25,9 @@ from pipeline.backends import make
 from pipeline.records import Decision
 from scenes.generate import generate_scene
 from scenes.views import Observation
+
+if TYPE_CHECKING:
+    from robots.pick_config import FreezeMode
 
 
 def _scene_seed(seed: int, n: int, k: int) -> int:
@@ -60,7 +63,7 @@ def pick_free_object(world: Any, obs: Observation, rng: np.random.Generator, seg
 
 
 def bench_clutter(sizes: tuple[int, ...] = (4, 10, 20), scenes: int = 3, picks: int = 3,
-                  seed: int = 0, freeze: str = "idle",
+                  seed: int = 0, freeze: FreezeMode = "idle",
                   progress: Any = None) -> dict[str, Any]:
     from robots.pick import PickConfig
     from robots.world import SimWorld

@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.util
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from pipeline.backends import REGISTRY, BackendChoice
 
@@ -56,47 +57,43 @@ def _learned(_: BackendChoice) -> tuple[list[str], str]:
     return [], f"embedded CNN, weights {w.path.name}"
 
 
-def _model_backend(stage: str, name: str) -> Callable[[BackendChoice], tuple[list[str], str]]:
+Check = Callable[[BackendChoice], tuple[list[str], str]]
+
+
+def _built(stage: str, name: str, problems: Callable[[Any], list[str]],
+           note: Callable[[Any], str]) -> Check:
+    """A check that builds the backend (with the choice's options when it is the chosen
+    one; building loads nothing) and asks it ``problems`` and ``note``."""
     def check(choice: BackendChoice) -> tuple[list[str], str]:
         options = choice.options.get(stage, {}) if getattr(choice, stage) == name else {}
         try:
             backend = BackendChoice(**{stage: name}, options={stage: options}).make(stage)
         except Exception as err:  # a bad option in the config: say which
             return [f"cannot be built with the config's options: {err}"], ""
-        s = backend.settings
-        return s.problems(), f"calls {s.model} at {s.public_base_url}"
+        return problems(backend), note(backend)
     return check
 
 
-def _gdino_sam(choice: BackendChoice) -> tuple[list[str], str]:
-    options = choice.options.get("segmenter", {}) if choice.segmenter == "gdino-sam" else {}
-    try:
-        seg = BackendChoice(segmenter="gdino-sam",
-                            options={"segmenter": options}).make("segmenter")
-    except Exception as err:  # a bad option in the config: say which
-        return [f"cannot be built with the config's options: {err}"], ""
-    c = seg.config
-    return seg.problems(), (f"GroundingDINO {c.detector} + SAM {c.sam} on {c.device} "
-                            f"({c.dtype}, thresholds {c.box_threshold}/{c.text_threshold})")
+def _calls(b: Any) -> str:
+    return f"calls {b.settings.model} at {b.settings.public_base_url}"
 
 
-def _contact_graspnet(choice: BackendChoice) -> tuple[list[str], str]:
-    options = choice.options.get("grasper", {}) if choice.grasper == "contact-graspnet" else {}
-    try:
-        grasper = BackendChoice(grasper="contact-graspnet",
-                                options={"grasper": options}).make("grasper")
-    except Exception as err:  # a bad option in the config: say which
-        return [f"cannot be built with the config's options: {err}"], ""
-    return grasper.problems(), grasper.note()
+def _gdino_sam_note(b: Any) -> str:
+    c = b.config
+    return (f"GroundingDINO {c.detector} + SAM {c.sam} on {c.device} ({c.dtype}, thresholds "
+            f"{c.box_threshold}/{c.text_threshold})")
 
 
-CHECKS: dict[tuple[str, str], Callable[[BackendChoice], tuple[list[str], str]]] = {
+CHECKS: dict[tuple[str, str], Check] = {
     ("recognizer", "learned"): _learned,
     ("reasoner", "geometric"): _geometric,
-    ("localizer", "molmo-api"): _model_backend("localizer", "molmo-api"),
-    ("reasoner", "openai"): _model_backend("reasoner", "openai"),
-    ("segmenter", "gdino-sam"): _gdino_sam,
-    ("grasper", "contact-graspnet"): _contact_graspnet,
+    ("localizer", "molmo-api"): _built("localizer", "molmo-api",
+                                       lambda b: b.settings.problems(), _calls),
+    ("reasoner", "openai"): _built("reasoner", "openai", lambda b: b.settings.problems(), _calls),
+    ("segmenter", "gdino-sam"): _built("segmenter", "gdino-sam", lambda b: b.problems(),
+                                       _gdino_sam_note),
+    ("grasper", "contact-graspnet"): _built("grasper", "contact-graspnet",
+                                            lambda b: b.problems(), lambda b: b.note()),
 }
 
 

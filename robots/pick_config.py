@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,6 +17,10 @@ Array = NDArray[np.float64]
 PARK_Q: Array = np.array([-1.534, -1.653, 1.750, -1.668, -math.pi / 2, 0.0])
 """Parking configuration [rad]: tcp about (0.15, -0.45, 0.30) m pointing down, above the
 blue bin, every link outside the default top-down camera's view."""
+
+
+FreezeMode = Literal["idle", "away", "off"]
+FREEZE_MODES: tuple[str, ...] = get_args(FreezeMode)
 
 
 @dataclass(frozen=True)
@@ -39,7 +44,7 @@ class PickConfig:
     release_timeout: float = 1.5
     stream_hz: float = 60.0
     plan_time: float = 2.0
-    freeze: str = "idle"
+    freeze: FreezeMode = "idle"
     """Objects at rest made static during a pick (:mod:`robots.freeze`): "idle" for the
     whole pick, each woken when something comes near or moves under it; "away" only while
     the arm is out of the bin (every object dynamic for descend, close and lift); "off"
@@ -50,4 +55,3 @@ class PickConfig:
             raise ValueError(f"PickConfig.freeze must be one of {FREEZE_MODES}, got {self.freeze!r}")
 
 
-FREEZE_MODES = ("idle", "away", "off")

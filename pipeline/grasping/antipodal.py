@@ -227,6 +227,38 @@ class Candidates:
         return Candidates(*(np.concatenate([getattr(p, f.name) for p in parts])
                              for f in fields(Candidates)))
 
+    def grasps(self, camera: Camera, pad_width: float,
+               object_id: int = -1) -> tuple[GraspCandidate, ...]:
+        """The candidates as :class:`GraspCandidate` records, in world and ``camera``
+        frames, in their order."""
+        out = []
+        for k in range(len(self)):
+            T = np.eye(4)
+            T[:3, :3] = self.R[k]
+            T[:3, 3] = self.origin[k]
+            out.append(GraspCandidate(T, camera.T_cam_world @ T, float(self.width[k]),
+                                      float(self.depth[k]), float(self.score[k]),
+                                      float(pad_width), int(object_id)))
+        return tuple(out)
+
+
+class StageClock:
+    """Wall seconds [s] per stage of a grasp plan: :meth:`lap` closes the stage since the
+    previous lap, :meth:`finish` adds the total."""
+
+    def __init__(self) -> None:
+        self.times: dict[str, float] = {}
+        self._start = self._t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.times[name] = now - self._t
+        self._t = now
+
+    def finish(self) -> dict[str, float]:
+        self.times["total"] = time.perf_counter() - self._start
+        return self.times
+
 
 @dataclass(frozen=True)
 class _Footprint:
@@ -566,23 +598,15 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     from ``camera``; best first (maybe none). Pure: the same inputs give the same plan."""
     cfg = config or AntipodalConfig()
     g = cfg.gripper
-    times: dict[str, float] = {}
+    clock = StageClock()
+    lap = clock.lap
     counts: dict[str, int] = {}
-    t_start = t = time.perf_counter()
-
-    def lap(name: str) -> None:
-        nonlocal t
-        now = time.perf_counter()
-        times[name] = now - t
-        t = now
-
     mask = np.asarray(mask, dtype=bool)
     clouds = build_clouds(depth, camera, mask, cfg.crop_margin, cfg.mask_dilate_px,
                           cfg.scene_spacing)
     if clouds is None or len(clouds.object_points) < cfg.min_object_points:
         counts["object_points"] = 0 if clouds is None else len(clouds.object_points)
-        times["total"] = time.perf_counter() - t_start
-        return GraspPlan((), times, counts)
+        return GraspPlan((), clock.finish(), counts)
     rng = np.random.default_rng(cfg.seed)
     obj = clouds.object_points
     if len(obj) > cfg.max_object_points:
@@ -600,10 +624,10 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     if "slabs" in cfg.generators:
         slabs = _slab_candidates(obj, fp, hmap, cfg, clouds.pixel_size)
     lap("slabs")
-    times["normals"] = 0.0
+    clock.times["normals"] = 0.0
     if "pairs" in cfg.generators:
-        pairs, times["normals"] = _pair_candidates(obj, fp, cfg, rng, camera.position,
-                                                   clouds.pixel_size)
+        pairs, clock.times["normals"] = _pair_candidates(obj, fp, cfg, rng,
+                                                         camera.position, clouds.pixel_size)
     lap("pairs")
     cand = Candidates.concat([slabs, pairs])
     counts.update(slab_candidates=len(slabs), pair_candidates=len(pairs))
@@ -624,16 +648,7 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     lap("collision")
 
     cand = cand.take(nms(cand, cfg.nms_distance, cfg.nms_angle_deg)[: cfg.max_grasps])
-    T_cam_world = camera.T_cam_world
-    grasps = []
-    for k in range(len(cand)):
-        T = np.eye(4)
-        T[:3, :3] = cand.R[k]
-        T[:3, 3] = cand.origin[k]
-        grasps.append(GraspCandidate(T, T_cam_world @ T, float(cand.width[k]),
-                                     float(cand.depth[k]), float(cand.score[k]),
-                                     float(g.pad_width), int(object_id)))
+    grasps = cand.grasps(camera, g.pad_width, object_id)
     counts["grasps"] = len(grasps)
     lap("nms")
-    times["total"] = time.perf_counter() - t_start
-    return GraspPlan(tuple(grasps), times, counts)
+    return GraspPlan(grasps, clock.finish(), counts)

@@ -373,8 +373,7 @@ def test_thresholds_must_lie_in_zero_one() -> None:
 def test_the_registry_builds_it_and_reports_bad_options_as_its_backend_error() -> None:
     from pipeline import backends
 
-    if "gdino-sam" not in backends.REGISTRY["segmenter"]:
-        pytest.skip("gdino-sam is not registered in pipeline.backends yet")
+    assert "gdino-sam" in backends.REGISTRY["segmenter"]
     assert backends.BackendError is BackendError  # re-exported from pipeline.backend_errors
     seg = backends.make("segmenter", "gdino-sam", detector="/x/gdino", sam="/x/sam")
     assert isinstance(seg, GdinoSamSegmenter) and not seg.loaded

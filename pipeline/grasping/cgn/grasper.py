@@ -61,6 +61,7 @@ from pipeline.grasping.antipodal import (
     AntipodalConfig,
     Candidates,
     GraspPlan,
+    StageClock,
     collision_free,
     in_mask,
     nms,
@@ -314,23 +315,15 @@ class ContactGraspNetGrasper:
         from ``camera``, best first, with stage timings and counts."""
         cfg, g = self.config, self.config.gripper
         acfg = cfg.antipodal()
-        times: dict[str, float] = {}
+        clock = StageClock()
+        lap = clock.lap
         counts: dict[str, int] = {}
-        t_start = t = time.perf_counter()
-
-        def lap(name: str) -> None:
-            nonlocal t
-            now = time.perf_counter()
-            times[name] = now - t
-            t = now
-
         mask = np.asarray(mask, dtype=bool)
         clouds = build_clouds(depth, camera, mask, cfg.crop_margin, cfg.mask_dilate_px,
                               cfg.scene_spacing)
         if clouds is None or len(clouds.object_points) < cfg.min_object_points:
             counts["object_points"] = 0 if clouds is None else len(clouds.object_points)
-            times["total"] = time.perf_counter() - t_start
-            return GraspPlan((), times, counts)
+            return GraspPlan((), clock.finish(), counts)
         vox = voxel_representatives(clouds.scene_points, cfg.voxel_size)
         counts.update(object_points=len(clouds.object_points),
                       scene_points=len(clouds.scene_points), collision_points=len(vox))
@@ -376,19 +369,10 @@ class ContactGraspNetGrasper:
         order = np.argsort(-cand.score, kind="stable")
         cand = cand.take(order)
         cand = cand.take(nms(cand, cfg.nms_distance, cfg.nms_angle_deg)[: cfg.max_grasps])
-        T_cam_world = camera.T_cam_world
-        grasps = []
-        for i in range(len(cand)):
-            T = np.eye(4)
-            T[:3, :3] = cand.R[i]
-            T[:3, 3] = cand.origin[i]
-            grasps.append(GraspCandidate(T, T_cam_world @ T, float(cand.width[i]),
-                                         float(cand.depth[i]), float(cand.score[i]),
-                                         float(g.pad_width), int(object_id)))
+        grasps = cand.grasps(camera, g.pad_width, object_id)
         counts["grasps"] = len(grasps)
         lap("nms")
-        times["total"] = time.perf_counter() - t_start
-        return GraspPlan(tuple(grasps), times, counts)
+        return GraspPlan(grasps, clock.finish(), counts)
 
 
 def regularize_indices(n: int, target: int, rng: np.random.Generator) -> np.ndarray:
