@@ -73,6 +73,12 @@ def _molmo_api_localizer(**kw: Any):
     return MolmoApiLocalizer.from_options(**kw)
 
 
+def _molmo_localizer(**kw: Any):
+    from pipeline.localize.molmo_local import MolmoLocalizer
+
+    return MolmoLocalizer.from_options(**kw)
+
+
 def _openai_reasoner(**kw: Any):
     from pipeline.reasoning.openai_reasoner import OpenAIReasoner
 
@@ -91,21 +97,22 @@ def _antipodal_grasper(**kw: Any):
     return AntipodalGrasper(**kw)
 
 
-__all__ = ["REGISTRY", "BackendChoice", "BackendError", "make"]
-
 def _contact_graspnet_grasper(**kw: Any):
     from pipeline.grasping.cgn import ContactGraspNetGrasper
 
     return ContactGraspNetGrasper.from_options(**kw)
 
 
+__all__ = ["REGISTRY", "BackendChoice", "BackendError", "make"]
+
 REGISTRY: dict[str, dict[str, Callable[..., Any]]] = {
     # "oracle" points like Molmo, without labels; "oracle-labelled" adds the true class
     # names (an ablation: what perfect recognition gives)
-    # "molmo-api": Molmo behind any OpenAI-compatible server (e.g. vLLM)
+    # "molmo": Molmo2 in this process (transformers); "molmo-api": Molmo behind any
+    # OpenAI-compatible server (e.g. vLLM)
     "localizer": {"oracle": _oracle_localizer, "depth": _depth_localizer,
                   "oracle-labelled": _oracle_labelled_localizer,
-                  "molmo-api": _molmo_api_localizer},
+                  "molmo": _molmo_localizer, "molmo-api": _molmo_api_localizer},
     "recognizer": {"learned": _learned_recognizer, "none": _no_recognizer},
     # "openai": GPT-4o or any OpenAI-compatible VLM with the paper's prompt structure
     "reasoner": {"geometric": _geometric_reasoner, "oracle": _oracle_reasoner,

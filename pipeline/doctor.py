@@ -89,6 +89,10 @@ CHECKS: dict[tuple[str, str], Check] = {
     ("reasoner", "geometric"): _geometric,
     ("localizer", "molmo-api"): _built("localizer", "molmo-api",
                                        lambda b: b.settings.problems(), _calls),
+    ("localizer", "molmo"): _built("localizer", "molmo", lambda b: b.problems(),
+                                   lambda b: f"Molmo2 {b.local.config.model} on "
+                                   f"{b.local.config.device} ({b.local.config.torch_dtype}), "
+                                   "no torchvision needed"),
     ("reasoner", "openai"): _built("reasoner", "openai", lambda b: b.settings.problems(), _calls),
     ("segmenter", "gdino-sam"): _built("segmenter", "gdino-sam", lambda b: b.problems(),
                                        _gdino_sam_note),

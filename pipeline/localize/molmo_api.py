@@ -109,10 +109,15 @@ class MolmoApiLocalizer:
             self.last_call = err.call
             raise
         self.last_call = call
-        parsed = parse_points(call.answer, int(W), int(H), self.config.merge_px)
-        self.last_parse = parsed
-        marks = []
-        for p in parsed.points[:max(0, self.config.max_marks)]:
-            label = "" if p.label.lower() in self.config.generic_labels else p.label
-            marks.append(Mark(len(marks) + 1, (float(p.uv[0]), float(p.uv[1])), label))
-        return marks
+        self.last_parse = parse_points(call.answer, int(W), int(H), self.config.merge_px)
+        return marks_from_points(self.last_parse, self.config)
+
+
+def marks_from_points(parsed: PointParse, config: MolmoApiConfig) -> list[Mark]:
+    """Marks 1..N from Molmo's points in output order (at most ``config.max_marks``), each
+    keeping its ``alt`` text as a label unless it is one of ``config.generic_labels``."""
+    marks = []
+    for p in parsed.points[:max(0, config.max_marks)]:
+        label = "" if p.label.lower() in config.generic_labels else p.label
+        marks.append(Mark(len(marks) + 1, (float(p.uv[0]), float(p.uv[1])), label))
+    return marks
