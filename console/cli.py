@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from console import cli_args as arg
+from console.cli_eval import add_eval
 from console.terminal import printable
 from scenes.errors import FreeGraspError
 from scenes.limits import MAX_SCENE_OBJECTS as MAX_OBJECTS
@@ -123,7 +124,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                       "rendered scenes), perceive and decide with the chosen backends, and count "
                       "the instructions whose believed target is the intended object. Prints "
                       "the misses, then one JSON line.")
-    _add_backend_flags(gr)
+    arg.add_backend_flags(gr)
     gr.set_defaults(func=_cmd_bench_grounding)
     fz = s.add_parser("fuzz", help="property-based fuzz: scene.json files and instructions",
                       description="Generate many scene.json documents (a valid scene with one "
@@ -190,7 +191,7 @@ def _add_console(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--speed", type=arg.non_negative_float, default=1.0,
                    help="execution playback: 1 = real time, 2 = twice as fast, 0 = as fast as "
                    "the simulation runs (default 1)")
-    _add_backend_flags(p, grasper=True)
+    arg.add_backend_flags(p, grasper=True)
     p.add_argument("--allow-remote", action="store_true",
                    help="allow binding beyond loopback (the console moves a robot)")
     p.add_argument("--public-name", action="append", default=[], metavar="NAME",
@@ -213,48 +214,6 @@ def _add_annotations(sub: argparse._SubParsersAction) -> None:
     e.set_defaults(func=_cmd_annotations_export)
 
 
-def _add_backend_flags(p: argparse.ArgumentParser, grasper: bool = False) -> None:
-    from pipeline.backends import REGISTRY, BackendChoice
-
-    default = BackendChoice()
-    stages = ("localizer", "recognizer", "reasoner", "segmenter",
-              *(("grasper",) if grasper else ()))
-    p.add_argument("--config", type=Path, default=None, metavar="TOML",
-                   help="backends and their settings from a TOML file (see README, "
-                   "'Model backends'); the flags below override it")
-    for stage in stages:
-        choice = getattr(default, stage)
-        p.add_argument(f"--{stage}", default=None, choices=tuple(REGISTRY[stage]),
-                       help=f"{stage} backend (default {choice}, or the config's)")
-
-
-def _add_call_flags(p: argparse.ArgumentParser) -> None:
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--record-calls", type=Path, default=None, metavar="DIR",
-                   help="store every model call (prompt, image hash, answer, tokens, latency; "
-                   "never the key) in DIR/model_calls.jsonl")
-    g.add_argument("--replay", type=Path, default=None, metavar="DIR",
-                   help="answer the model backends from DIR/model_calls.jsonl instead of "
-                   "calling the model (no key, no network)")
-
-
-def _add_eval(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("eval", help="the paper's RSR / SSR table on a dataset (no arm)",
-                       description="Localize, mark, recognise, reason and segment every row of "
-                       "a dataset built by `freegrasp scenes build`; print the backends, where "
-                       "the marks' labels came from, RSR and SSR per category (mean +- std over "
-                       "the three instruction splits) and localization AP / AR / F1, then one "
-                       "JSON line. The default is truth-free: oracle points without labels, the "
-                       "learned recognizer, the geometric reasoner, watershed masks "
-                       "(--localizer oracle-labelled gives the marks their true classes).")
-    p.add_argument("--dataset", type=Path, required=True, help="dataset folder")
-    p.add_argument("--limit", type=arg.positive_int, default=None,
-                   help="evaluate at most this many rows")
-    _add_backend_flags(p)
-    _add_call_flags(p)
-    p.set_defaults(func=_cmd_eval)
-
-
 def _add_run(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run one headless episode in simulation",
                        description="Run one episode: observe, localize, mark, reason, segment, "
@@ -271,8 +230,8 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help="stop setting: SPM, PM or P (default SPM)")
     p.add_argument("--max-steps", type=arg.positive_int, default=8, help="step limit (default 8)")
     p.add_argument("--out", type=Path, help="folder for the episode record")
-    _add_backend_flags(p, grasper=True)
-    _add_call_flags(p)
+    arg.add_backend_flags(p, grasper=True)
+    arg.add_call_flags(p)
     p.set_defaults(func=_cmd_run)
 
 
@@ -309,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_bench(sub)
     _add_robot(sub)
     _add_train(sub)
-    _add_eval(sub)
+    add_eval(sub)
     _add_run(sub)
     _add_console(sub)
     _add_annotations(sub)
@@ -388,20 +347,6 @@ def _cmd_run(a: argparse.Namespace) -> None:
     code = run_command(a)
     if code:
         raise SystemExit(code)
-
-
-def _cmd_eval(a: argparse.Namespace) -> None:
-    from console.progress import ProgressPrinter
-    from pipeline.evaluate import evaluate_dataset
-
-    bar = ProgressPrinter("evaluating")
-    r = evaluate_dataset(a.dataset, limit=a.limit, progress=bar.line, choice=arg.backend_choice(a), record_calls=a.record_calls,
-                         replay=a.replay)
-    bar.close()
-    print(r.format())
-    print(json.dumps({"backends": r.backends, "labels": r.labels, "table": r.table(),
-                      "localization": r.localization, "rows": len(r.rows),
-                      "median_row_s": r.median_seconds()}))
 
 
 def _cmd_bench_scenes(a: argparse.Namespace) -> None:

@@ -124,3 +124,30 @@ def backend_choice(a: argparse.Namespace) -> BackendChoice:
 
     base = load_backend_config(a.config) if getattr(a, "config", None) else BackendChoice()
     return with_flags(base, **{s: getattr(a, s, None) for s in STAGES})
+
+
+def add_backend_flags(p: argparse.ArgumentParser, grasper: bool = False) -> None:
+    """``--config`` and one ``--STAGE NAME`` flag per stage (the registry's names)."""
+    from pipeline.backends import REGISTRY, BackendChoice
+
+    default = BackendChoice()
+    stages = ("localizer", "recognizer", "reasoner", "segmenter",
+              *(("grasper",) if grasper else ()))
+    p.add_argument("--config", type=Path, default=None, metavar="TOML",
+                   help="backends and their settings from a TOML file (see README, "
+                   "'Model backends'); the flags below override it")
+    for stage in stages:
+        choice = getattr(default, stage)
+        p.add_argument(f"--{stage}", default=None, choices=tuple(REGISTRY[stage]),
+                       help=f"{stage} backend (default {choice}, or the config's)")
+
+
+def add_call_flags(p: argparse.ArgumentParser) -> None:
+    """``--record-calls DIR`` / ``--replay DIR`` (one or the other)."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--record-calls", type=Path, default=None, metavar="DIR",
+                   help="store every model call (prompt, image hash, answer, tokens, latency; "
+                   "never the key) in DIR/model_calls.jsonl")
+    g.add_argument("--replay", type=Path, default=None, metavar="DIR",
+                   help="answer the model backends from DIR/model_calls.jsonl instead of "
+                   "calling the model (no key, no network)")

@@ -49,6 +49,24 @@ def _geometric_reasoner(**kw: Any):
     return GeometricReasoner(**kw)
 
 
+def _thinkgrasp_style_reasoner(**kw: Any):
+    from pipeline.reasoning.baselines import ThinkGraspStyleReasoner
+
+    return ThinkGraspStyleReasoner(**kw)
+
+
+def _random_free_reasoner(**kw: Any):
+    from pipeline.reasoning.baselines import RandomFreeReasoner
+
+    return RandomFreeReasoner(**kw)
+
+
+def _oracle_graph_reasoner(**kw: Any):
+    from pipeline.reasoning.baselines import OracleGraphReasoner
+
+    return OracleGraphReasoner(**kw)
+
+
 def _oracle_reasoner(**kw: Any):
     from pipeline.reason_oracle import OracleReasoner
 
@@ -114,9 +132,12 @@ REGISTRY: dict[str, dict[str, Callable[..., Any]]] = {
                   "oracle-labelled": _oracle_labelled_localizer,
                   "molmo": _molmo_localizer, "molmo-api": _molmo_api_localizer},
     "recognizer": {"learned": _learned_recognizer, "none": _no_recognizer},
-    # "openai": GPT-4o or any OpenAI-compatible VLM with the paper's prompt structure
+    # "openai": GPT-4o or any OpenAI-compatible VLM with the paper's prompt structure;
+    # baselines: "thinkgrasp-style" (always the target), "random-free" (a random free
+    # object); ablation: "oracle-graph" (geometric on the true occlusion graph)
     "reasoner": {"geometric": _geometric_reasoner, "oracle": _oracle_reasoner,
-                 "openai": _openai_reasoner},
+                 "openai": _openai_reasoner, "thinkgrasp-style": _thinkgrasp_style_reasoner,
+                 "random-free": _random_free_reasoner, "oracle-graph": _oracle_graph_reasoner},
     # "gdino-sam": GroundingDINO + SAM on transformers (the paper's LangSAM)
     "segmenter": {"oracle": _oracle_segmenter, "watershed": _watershed_segmenter,
                   "gdino-sam": _gdino_sam_segmenter},

@@ -106,7 +106,7 @@ class GeometricReasoner:
         frame = estimate_bin(rgb, depth, marks)
         regions, region_source = self._regions(obs, marks, context, frame)
         t_regions = time.perf_counter()
-        graph = estimate_occlusion(depth, regions, self.config.occlusion)
+        graph = self.occlusion_graph(obs, marks, regions)
         t_graph = time.perf_counter()
         facts = self._facts(obs, marks, regions, frame, context.recognitions)
         grounder = Grounder(facts, graph, self.matcher, self.config.grounding,
@@ -146,16 +146,30 @@ class GeometricReasoner:
                 f"ambiguous: {res.reason} ({quote}); say which one{trail}",
                 status="ambiguous", tied=tuple(res.ids)))
         target = res.ids[0]
-        plan = plan_pick(graph, target)
+        plan, why = self.plan(graph, target, obs, context)
         raw["plan"] = {"target": plan.target, "pick": plan.pick, "chain": list(plan.chain),
-                       "alternatives": list(plan.alternatives)}
+                       "alternatives": list(plan.alternatives), "policy": self.name}
         tf = by_id[target]
         target_name = tf.label_class or tf.label or res.noun_class or tf.name
         pick = by_id[plan.pick]
         class_name = target_name if plan.free else pick.class_guess or pick.name
-        rationale = _rationale(plan, graph, by_id, target_name, quote) + trail
+        rationale = (why or _rationale(plan, graph, by_id, target_name, quote)) + trail
         return self._finish(raw, t0, Decision(plan.pick, class_name, plan.free, rationale,
                                               target_id=target))
+
+    # ------------------------------------------------------------------ policy hooks
+
+    def occlusion_graph(self, obs: Observation, marks: Sequence[Mark],
+                        regions: Mapping[int, np.ndarray]) -> nx.DiGraph:
+        """The occlusion graph over mark ids (edge a -> b: a lies on b), estimated from
+        depth along shared region borders."""
+        return estimate_occlusion(obs.depth, regions, self.config.occlusion)
+
+    def plan(self, graph: nx.DiGraph, target: int, obs: Observation,
+             context: ReasonContext) -> tuple[PickPlan, str]:
+        """What to grasp for the grounded ``target`` mark, and a rationale ("" for the
+        standard one): the target when free, else the most certain free obstacle."""
+        return plan_pick(graph, target), ""
 
     # ------------------------------------------------------------------ pieces
 

@@ -11,7 +11,7 @@ import pytest
 from console.cli import build_parser, main
 
 COMMANDS = [["scenes", "build"], ["scenes", "show"], ["scenes", "generate"], ["bench", "scenes"],
-            ["bench", "ik"], ["bench", "step"], ["bench", "pick"], ["bench", "console"], ["bench", "fuzz"], ["bench", "grounding"], ["bench", "clutter"], ["robot", "urdf"], ["train", "recognizer"], ["eval"],
+            ["bench", "ik"], ["bench", "step"], ["bench", "pick"], ["bench", "console"], ["bench", "fuzz"], ["bench", "grounding"], ["bench", "clutter"], ["robot", "urdf"], ["train", "recognizer"], ["eval"], ["eval", "static"],
             ["run"], ["console"], ["annotations", "export"]]
 
 

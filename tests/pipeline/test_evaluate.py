@@ -1,12 +1,26 @@
 """Static evaluation on a small built dataset: oracle stages give perfect scores, real
-stages give rates in [0, 1], the table has the paper's shape."""
+stages give rates in [0, 1], the table has the paper's shape; bad datasets are errors
+before any row runs."""
 
 from __future__ import annotations
 
+import itertools
+from pathlib import Path
+
 import pytest
 
-from pipeline.evaluate import evaluate_dataset
+from pipeline.backends import BackendChoice
+from pipeline.evaluation import StaticResults, evaluate_static
 from scenes.errors import DatasetError
+
+_runs = itertools.count()
+
+
+def evaluate_dataset(root: Path, localizer: str = "oracle", reasoner: str = "geometric",
+                     segmenter: str = "watershed", limit: int | None = None) -> StaticResults:
+    """One static run of these backends into a fresh folder beside the dataset."""
+    out = Path(root).parent / f"run{next(_runs)}"
+    return evaluate_static(root, out, BackendChoice(localizer, reasoner, segmenter), limit)
 
 
 def test_oracle_everything_scores_one(small_dataset) -> None:
@@ -65,7 +79,7 @@ def test_an_empty_dataset_is_an_error_and_exit_2(small_dataset, tmp_path, capsys
     write_parquet(root / "freegraspdata.parquet", [])
     with pytest.raises(DatasetError, match="holds no rows"):
         evaluate_dataset(root)
-    assert main(["eval", "--dataset", str(root)]) == 2
+    assert main(["eval", "static", "--dataset", str(root), "--out", str(tmp_path / "o")]) == 2
     assert "holds no rows" in capsys.readouterr().err
 
 

@@ -4,6 +4,7 @@ one the truth or the target instance."""
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -47,11 +48,12 @@ def test_non_oracle_backends_give_the_same_answer_without_truth(obs: Observation
     rec = make("recognizer", "learned")
     with_truth, without = rec.recognize(obs, marks, regions), rec.recognize(blind, marks, regions)
     assert with_truth == without
-    reasoner = make("reasoner", "geometric")
     from pipeline.marks import draw_marks
 
     marked = draw_marks(obs.rgb, marks)
-    for text in ("the mug", "the thing on the left", "the red object at the top"):
+    for reasoner, text in itertools.product(
+            [make("reasoner", n) for n in ("geometric", "thinkgrasp-style", "random-free")],
+            ("the mug", "the thing on the left", "the red object at the top")):
         ctx = ReasonContext(extra={"regions": regions}, recognitions=with_truth)
         a = reasoner.decide(obs, marked, marks, text, ctx)
         b = reasoner.decide(blind, marked, marks, text, ctx)

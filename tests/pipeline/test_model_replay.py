@@ -16,11 +16,19 @@ from pipeline.backend_config import (
     with_flags,
 )
 from pipeline.backends import BackendChoice, BackendError
-from pipeline.evaluate import evaluate_dataset
+from pipeline.evaluation import evaluate_static
 from pipeline.vlm import ModelCallError
 from pipeline.vlm.replay import CALLS_FILE, CallStore
 
 KEY = "sk-test-replay-0123456789abcdef"
+
+
+def evaluate_dataset(root, limit=None, choice=None, record_calls=None, replay=None):
+    """A static run into a fresh folder (each call its own run)."""
+    import tempfile
+
+    out = Path(tempfile.mkdtemp(prefix="run", dir=Path(root).parent))
+    return evaluate_static(root, out, choice, limit, record_calls=record_calls, replay=replay)
 
 
 def _first_mark(_: Recorded) -> Reply:

@@ -1,0 +1,153 @@
+"""Resumable, parallel runs of independent work units (a scene's rows, an episode).
+
+A run lives in its output folder:
+
+- ``run.json``: what the run is (the command's kind, the dataset and its fingerprint, the
+  backends and their public options, the settings that shape results). A run resumed in
+  the same folder must match it, else it is an error naming what differs: results of two
+  settings are never mixed.
+- ``units.jsonl``: one line per finished unit, ``{"key": ..., "result": ...}``, appended
+  by the parent process as each unit finishes; a killed run loses at most the units in
+  flight (a torn last line is ignored and that unit reruns).
+
+Units run in the parent (``workers == 1``) or in ``workers`` spawned processes, each set
+up once by ``init(payload)``; every process runs torch on one thread, so a unit's result
+does not depend on how many workers ran or where a run was interrupted. Results come back
+in the order of ``keys``.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any
+
+from scenes.errors import FreeGraspError
+
+RUN_FILE = "run.json"
+UNITS_FILE = "units.jsonl"
+
+Work = Callable[[str], dict[str, Any]]
+Progress = Callable[[int, int, str], None]
+
+
+class RunError(FreeGraspError):
+    """An output folder that holds another run, or a unit that failed."""
+
+
+def check_run(out: Path, spec: Mapping[str, Any]) -> None:
+    """Create ``out`` with ``run.json`` = ``spec``, or check that the run already there has
+    the same spec."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / RUN_FILE
+    spec = json.loads(json.dumps(spec, sort_keys=True))
+    if path.exists():
+        try:
+            old = json.loads(path.read_text(encoding="utf-8"))
+        except ValueError as err:
+            raise RunError(f"{path}: damaged ({err}); remove the folder or choose another "
+                           "--out") from None
+        if old != spec:
+            keys = sorted(k for k in set(old) | set(spec) if old.get(k) != spec.get(k))
+            raise RunError(f"{out} holds a run with other settings ({', '.join(keys)} differ: "
+                           f"{', '.join(f'{k} {old.get(k)!r} -> {spec.get(k)!r}' for k in keys)}); "
+                           "choose another --out, or remove it to start over")
+        return
+    path.write_text(json.dumps(spec, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+
+
+def finished_units(out: Path) -> dict[str, dict[str, Any]]:
+    """The units already in ``out/units.jsonl`` (a torn or damaged line is skipped)."""
+    path = out / UNITS_FILE
+    done: dict[str, dict[str, Any]] = {}
+    if not path.exists():
+        return done
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            entry = json.loads(line)
+            done[str(entry["key"])] = entry["result"]
+        except (ValueError, KeyError, TypeError):
+            continue
+    return done
+
+
+def _append(out: Path, key: str, result: dict[str, Any]) -> None:
+    with (out / UNITS_FILE).open("a", encoding="utf-8") as f:
+        f.write(json.dumps({"key": key, "result": result}, sort_keys=True) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+# the worker processes' unit function, set by _worker_init
+_WORK: Work | None = None
+
+
+def _worker_init(init: Callable[[Any], Work], payload: Any) -> None:
+    global _WORK
+    import torch
+
+    torch.set_num_threads(1)
+    _WORK = init(payload)
+
+
+def _worker_run(key: str) -> dict[str, Any]:
+    assert _WORK is not None, "worker not initialised"
+    return _WORK(key)
+
+
+def run_units(out: Path, keys: Sequence[str], init: Callable[[Any], Work], payload: Any,
+              workers: int = 1, progress: Progress | None = None) -> list[dict[str, Any]]:
+    """Run every unit of ``keys`` not yet in ``out`` and return all results in ``keys``
+    order. ``init(payload)`` (a module-level function, so a spawned worker can import it)
+    returns the function that runs one unit by key; ``progress(done, total, text)``
+    hears of every finished unit."""
+    done = finished_units(out)
+    todo = [k for k in keys if k not in done]
+    total = len(keys)
+    n_done = total - len(todo)
+    if progress:
+        progress(0, total, f"{n_done} already done" if n_done else "")
+    if todo and workers <= 1:
+        import torch
+
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            work = init(payload)
+            for key in todo:
+                done[key] = work(key)
+                _append(out, key, done[key])
+                n_done += 1
+                if progress:
+                    progress(n_done, total, key)
+        finally:
+            torch.set_num_threads(threads)
+    elif todo:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
+                                 initargs=(init, payload)) as pool:
+            pending: dict[Future, str] = {}
+            queue = list(todo)
+            while queue or pending:
+                while queue and len(pending) < 2 * workers:
+                    key = queue.pop(0)
+                    pending[pool.submit(_worker_run, key)] = key
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    key = pending.pop(fut)
+                    try:
+                        done[key] = fut.result()
+                    except Exception as err:
+                        for f in pending:
+                            f.cancel()
+                        raise RunError(f"unit {key} failed: {type(err).__name__}: {err}; the "
+                                       f"units finished so far are kept in {out}") from err
+                    _append(out, key, done[key])
+                    n_done += 1
+                    if progress:
+                        progress(n_done, total, key)
+    return [done[k] for k in keys]

@@ -1,0 +1,190 @@
+"""Static evaluation (no arm): the paper's RSR / SSR table and localization AP / AR / F1.
+
+Each row is one (scene, target, instruction): localize, mark, recognise, reason and
+segment on the stored view (``scenes/scene{S}/``: RGB-D and camera); the prediction is
+the instance under the chosen mark's point (RSR) and the mask (SSR, IoU >= 0.5), both
+judged against the row's acceptable first picks in the dataset's own masks
+(``npz_file/{S}.npz``, as the published FreeGraspData is judged). Before any row runs,
+every row's target and first picks are checked to be objects of its scene.
+
+The unit of work is a scene (its rows share one perception). Units run through
+:mod:`pipeline.evaluation.runner`: resumable in ``--out``, ``--workers N`` processes,
+results identical for any N. The stages run behind the truth firewall
+(:mod:`pipeline.firewall`), as in an episode.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.backends import BackendChoice
+from pipeline.evaluation.results import RowResult, StaticResults
+from pipeline.evaluation.runner import Progress, check_run, run_units
+from pipeline.firewall import observation_for
+from pipeline.metrics import localization_score, reasoning_success, segmentation_success
+from pipeline.records import GraspCandidate, Mask
+from pipeline.stages import ReasonContext
+from scenes.errors import DatasetError
+from scenes.freegraspdata import FreeGraspDataset
+from scenes.views import Observation
+
+
+class _NoGrasps:
+    """The static evaluation estimates no grasps."""
+
+    name = "none"
+
+    def estimate(self, obs: Observation, mask: Mask) -> list[GraspCandidate]:
+        return []
+
+
+def chosen_rows(n_rows: int, limit: int | None) -> list[int]:
+    """All rows, or ``limit`` rows spread evenly over the dataset (its rows are ordered by
+    category, so every category keeps its share)."""
+    if limit is not None and limit < 1:
+        raise DatasetError(f"limit must be >= 1 row, got {limit}")
+    if limit is None or limit >= n_rows:
+        return list(range(n_rows))
+    return sorted(set(np.linspace(0, n_rows - 1, limit).round().astype(int).tolist()))
+
+
+def dataset_fingerprint(root: Path) -> dict[str, Any]:
+    """What identifies a built dataset for a resumed run: its ``dataset.json`` (seed,
+    scenarios) when there is one, and the size and mtime-free hash of its parquet."""
+    import hashlib
+    import json
+
+    ds = FreeGraspDataset(root)
+    h = hashlib.sha256()
+    for p in ds.parquet_paths:
+        h.update(p.read_bytes())
+    out: dict[str, Any] = {"parquet_sha256": h.hexdigest()[:16], "rows": len(ds)}
+    meta = Path(root) / "dataset.json"
+    if meta.exists():
+        try:
+            doc = json.loads(meta.read_text(encoding="utf-8"))
+        except ValueError:
+            doc = {}
+        for k in ("seed", "scenarios"):
+            if k in doc:
+                out[k] = doc[k]
+    return out
+
+
+@dataclass(frozen=True)
+class StaticJob:
+    """What every worker needs: the dataset, the backends, the rows of each scene (by
+    unit key ``scene{S}``), and the model-call store."""
+
+    root: str
+    choice: BackendChoice
+    rows_by_scene: dict[str, list[int]]
+    record_calls: str | None = None
+    replay: str | None = None
+
+
+def _static_worker(job: StaticJob) -> Callable[[str], dict[str, Any]]:
+    """Build the pipeline once per process; return the function that runs one scene."""
+    from pipeline.step import Pipeline
+    from pipeline.vlm.replay import use_call_store
+    from scenes.scene_store import load_view
+
+    choice = job.choice
+    pipeline = Pipeline(choice.make("localizer"), choice.make("reasoner"),
+                        choice.make("segmenter"), _NoGrasps(),
+                        choice.make("recognizer") if choice.recognizer != "none" else None)
+    use_call_store(pipeline, Path(job.record_calls) if job.record_calls else None,
+                   Path(job.replay) if job.replay else None)
+    ds = FreeGraspDataset(Path(job.root))
+
+    def run_scene(key: str) -> dict[str, Any]:
+        import time
+
+        rows = job.rows_by_scene[key]
+        scene_id = ds[rows[0]].scene_id
+        folder = Path(job.root) / "scenes" / f"scene{scene_id}"
+        view = load_view(folder)
+        instances = ds.masks(scene_id).instances
+        if instances.shape != view.instances.shape:
+            raise DatasetError(f"{job.root}/npz_file/{scene_id}.npz: instance map "
+                               f"{instances.shape} does not match {folder}'s view "
+                               f"{view.instances.shape}")
+        obs = Observation.from_view(view)
+        seen = pipeline.perceive(obs)
+        loc = localization_score([m.uv for m in seen.marks], instances)
+        out_rows = []
+        for k in rows:
+            row = ds[k]
+            t0 = time.perf_counter()
+            ctx = ReasonContext(extra={"target_instance": row.target_instance})
+            decision = pipeline.decide(obs, seen, row.annotation, ctx)
+            t1 = time.perf_counter()
+            predicted, ssr = None, False
+            if decision.ok:
+                m = next(m for m in seen.marks if m.id == decision.mark_id)
+                h, w = instances.shape
+                u = int(np.clip(round(m.uv[0]), 0, w - 1))
+                v = int(np.clip(round(m.uv[1]), 0, h - 1))
+                predicted = int(instances[v, u]) or None
+                mask = pipeline.segmenter.segment(observation_for(pipeline.segmenter, obs),
+                                                  decision, seen.marks)
+                ssr = segmentation_success(mask.mask, instances, row.first_pick_instances)
+            t2 = time.perf_counter()
+            out_rows.append(asdict(RowResult(
+                k, row.scene_id, row.target, row.split, row.category, predicted,
+                reasoning_success(predicted, row.first_pick_instances), ssr, decision.status,
+                decision.mark_id, decision.is_target, reason_s=t1 - t0, segment_s=t2 - t1)))
+        t = seen.times
+        return {"scene_id": scene_id, "rows": out_rows, "marks": len(seen.marks),
+                "localization": asdict(loc),
+                "seconds": {"localize": t.localize, "mark": t.mark, "recognize": t.recognize}}
+
+    return run_scene
+
+
+def evaluate_static(root: Path, out: Path, choice: BackendChoice | None = None,
+                    limit: int | None = None, workers: int = 1,
+                    progress: Progress | None = None, record_calls: Path | None = None,
+                    replay: Path | None = None, name: str = "") -> StaticResults:
+    """Evaluate our dataset at ``root`` (it needs its ``scenes/`` folders for depth and
+    camera) into the run folder ``out``; ``limit`` rows at most (spread over the
+    categories). A run already in ``out`` with the same settings resumes; ``name`` labels
+    it in reports (default: the backends)."""
+    ds = FreeGraspDataset(root)
+    if not (Path(root) / "scenes").exists():
+        raise DatasetError(f"{root}: no scenes/ folder; static evaluation needs our scene "
+                           "folders (depth, camera). The published FreeGraspData has no depth.")
+    choice = choice or BackendChoice()
+    rows = chosen_rows(len(ds), limit)
+    ds.check_rows(rows)
+    by_scene: dict[str, list[int]] = {}
+    for k in rows:
+        by_scene.setdefault(f"scene{ds[k].scene_id}", []).append(k)
+    spec = {"kind": "static", "dataset": str(Path(root).resolve()),
+            "dataset_id": dataset_fingerprint(root), "backends": _backends(choice),
+            "rows": len(rows), "limit": limit}
+    check_run(Path(out), spec)
+    job = StaticJob(str(root), choice, by_scene, str(record_calls) if record_calls else None,
+                    str(replay) if replay else None)
+    units = run_units(Path(out), list(by_scene), _static_worker, job, workers, progress)
+    return StaticResults.from_units(units, spec, choice.labels, name or _label(choice))
+
+
+def _backends(choice: BackendChoice) -> dict[str, Any]:
+    """The backends and their options as a record may hold them (no secrets, no grasper)."""
+    from pipeline.backend_config import public_options
+
+    out = public_options(choice)
+    out.pop("grasper", None)
+    out["options"] = {s: o for s, o in out["options"].items() if s != "grasper" and o}
+    return out
+
+
+def _label(choice: BackendChoice) -> str:
+    return (f"{choice.localizer} + {choice.recognizer} + {choice.reasoner} + "
+            f"{choice.segmenter}")
