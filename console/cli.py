@@ -581,6 +581,7 @@ def _cmd_bench_console(a: argparse.Namespace) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # for the records of the run
     try:
         args.func(args)
     except FreeGraspError as err:

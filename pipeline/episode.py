@@ -74,8 +74,14 @@ def auto_approve(_: Proposal) -> Approval:
 
 @dataclass(frozen=True)
 class EpisodeConfig:
+    """``max_steps`` per episode; ``stop_on`` the failure kinds that end it;
+    ``grasp_tries``: in a step nobody approved (``auto``), how many of the best candidates
+    are tried in turn while the world refuses them before any motion (unreachable, a
+    finger on a wall), as a planner would; an operator's approved grasp is tried alone."""
+
     max_steps: int = 8
     stop_on: tuple[str, ...] = ("S", "P", "M")
+    grasp_tries: int = 3
 
 
 @dataclass(frozen=True)
@@ -218,13 +224,21 @@ class EpisodeStepper:
         if index is None:
             outcome = Outcome(False, failure="P", reason="no grasp candidate on the chosen object")
         else:
-            g = p.grasps[index]
             kw = {} if on_joint_state is None and stop is None else \
                 {"on_joint_state": on_joint_state, "stop": stop}
-            r = self.world.pick_and_place(g.T_world_tcp, g.width, expected_instance(p), **kw)
+            tries = max(1, self.config.grasp_tries) if operator == "auto" else 1
+            refusals = []
+            while True:
+                g = p.grasps[index]
+                r = self.world.pick_and_place(g.T_world_tcp, g.width, expected_instance(p), **kw)
+                refused = bool(getattr(r, "refused", False))
+                if not refused or len(refusals) + 1 >= tries or index + 1 >= len(p.grasps):
+                    break
+                refusals.append(f"grasp {index + 1}: {r.reason}")
+                index += 1
             self.last_pick = r
-            outcome = Outcome(not getattr(r, "refused", False), r.held, r.placed, r.failure,
-                              r.reason, r.stopped)
+            reason = r.reason if not refusals else f"{r.reason} (after {'; '.join(refusals)})"
+            outcome = Outcome(not refused, r.held, r.placed, r.failure, reason, r.stopped)
         p = replace(p, times=replace(p.times, execute=time.perf_counter() - t0))
         rec = step_record(self.k, p, outcome, index, operator, self.target,
                           attribute(p, outcome, self.target))

@@ -44,8 +44,9 @@ ground-truth and with Molmo localization, SSR of FreeGrasp and ThinkGrasp."""
 @dataclass(frozen=True)
 class RowResult:
     """One row: its dataset index, the predicted instance (1-based, None: no object), RSR
-    and SSR, the decision's status, mark and target flag, and seconds of reasoning and
-    segmentation [s] (perception is per scene)."""
+    and SSR, the decision's status, mark and target flag, seconds of reasoning and
+    segmentation [s] (perception is per scene), and ``grounded``: the mark the reasoner
+    took for the target lies on the target (the paper's "GPT score" per instruction)."""
 
     row: int
     scene_id: int
@@ -60,6 +61,7 @@ class RowResult:
     is_target: bool = False
     reason_s: float = 0.0
     segment_s: float = 0.0
+    grounded: bool = False
 
 
 def split_stats(rows: Sequence[Any], metric: str) -> tuple[float, float]:
@@ -215,16 +217,18 @@ def chart_png(runs: Sequence[StaticResults], metric: str) -> bytes:
                          y_label=metric.upper())
 
 
-def write_static(out: Any, runs: Sequence[StaticResults]) -> list[str]:
+def write_static(out: Any, runs: Sequence[StaticResults],
+                 meta: Mapping[str, Any] | None = None) -> list[str]:
     """``results.json``, ``results.md``, ``rsr.png`` and ``ssr.png`` in folder ``out`` for
-    one run (or several side by side); returns the file names written."""
+    one run (or several side by side); ``meta`` (command, machine, commit) goes into the
+    JSON. Returns the file names written."""
     import json
     from pathlib import Path
 
     from scenes.files import atomic_write_bytes
 
     out = Path(out)
-    doc = runs[0].to_json() if len(runs) == 1 else {"runs": [r.to_json() for r in runs]}
+    doc = {"kind": "static", "meta": dict(meta or {}), "runs": [r.to_json() for r in runs]}
     atomic_write_bytes(out / "results.json", (json.dumps(doc, indent=1) + "\n").encode())
     md = ["# Static evaluation", "", *markdown_tables(runs)]
     atomic_write_bytes(out / "results.md", ("\n".join(md) + "\n").encode())

@@ -15,7 +15,7 @@ results identical for any N. The stages run behind the truth firewall
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -27,7 +27,7 @@ from pipeline.evaluation.results import RowResult, StaticResults
 from pipeline.evaluation.runner import Progress, check_run, run_units
 from pipeline.firewall import observation_for
 from pipeline.metrics import localization_score, reasoning_success, segmentation_success
-from pipeline.records import GraspCandidate, Mask
+from pipeline.records import GraspCandidate, Mark, Mask
 from pipeline.stages import ReasonContext
 from scenes.errors import DatasetError
 from scenes.freegraspdata import FreeGraspDataset
@@ -74,6 +74,18 @@ def dataset_fingerprint(root: Path) -> dict[str, Any]:
             if k in doc:
                 out[k] = doc[k]
     return out
+
+
+def instance_under(marks: Sequence[Mark], mark_id: int | None,
+                   instances: np.ndarray) -> int | None:
+    """The instance (1-based) under mark ``mark_id``'s point, None for no mark or none."""
+    m = next((m for m in marks if m.id == mark_id), None)
+    if m is None:
+        return None
+    h, w = instances.shape
+    u = int(np.clip(round(m.uv[0]), 0, w - 1))
+    v = int(np.clip(round(m.uv[1]), 0, h - 1))
+    return int(instances[v, u]) or None
 
 
 @dataclass(frozen=True)
@@ -125,12 +137,11 @@ def _static_worker(job: StaticJob) -> Callable[[str], dict[str, Any]]:
             decision = pipeline.decide(obs, seen, row.annotation, ctx)
             t1 = time.perf_counter()
             predicted, ssr = None, False
+            target_mark = decision.target_id if decision.target_id is not None else (
+                decision.mark_id if decision.is_target else None)
+            grounded = instance_under(seen.marks, target_mark, instances) == row.target_instance
             if decision.ok:
-                m = next(m for m in seen.marks if m.id == decision.mark_id)
-                h, w = instances.shape
-                u = int(np.clip(round(m.uv[0]), 0, w - 1))
-                v = int(np.clip(round(m.uv[1]), 0, h - 1))
-                predicted = int(instances[v, u]) or None
+                predicted = instance_under(seen.marks, decision.mark_id, instances)
                 mask = pipeline.segmenter.segment(observation_for(pipeline.segmenter, obs),
                                                   decision, seen.marks)
                 ssr = segmentation_success(mask.mask, instances, row.first_pick_instances)
@@ -138,7 +149,8 @@ def _static_worker(job: StaticJob) -> Callable[[str], dict[str, Any]]:
             out_rows.append(asdict(RowResult(
                 k, row.scene_id, row.target, row.split, row.category, predicted,
                 reasoning_success(predicted, row.first_pick_instances), ssr, decision.status,
-                decision.mark_id, decision.is_target, reason_s=t1 - t0, segment_s=t2 - t1)))
+                decision.mark_id, decision.is_target, reason_s=t1 - t0, segment_s=t2 - t1,
+                grounded=grounded)))
         t = seen.times
         return {"scene_id": scene_id, "rows": out_rows, "marks": len(seen.marks),
                 "localization": asdict(loc),

@@ -137,3 +137,42 @@ def test_unknown_backend_lists_valid_options() -> None:
         make("localizer", "molmo7b")
     with pytest.raises(BackendError, match="stages: localizer"):
         make("planner", "x")
+
+
+@dataclass
+class Refused(Picked):
+    refused: bool = True
+
+
+class RefusingWorld(VanishingWorld):
+    """Refuses the first ``n`` grasps before any motion (say, a finger on a wall)."""
+
+    def __init__(self, scene: Scene, n: int):
+        super().__init__(scene)
+        self.n = n
+        self.tried = 0
+
+    def pick_and_place(self, T_world_tcp, width=None, expected=None):
+        self.tried += 1
+        if self.tried <= self.n:
+            return Refused(None, False, "P", f"refused: finger on a wall ({self.tried})")
+        return super().pick_and_place(T_world_tcp, width, expected)
+
+
+def test_a_refused_grasp_is_followed_by_the_next_candidate_when_nobody_approved() -> None:
+    world = RefusingWorld(box_scene([cube(0.5, 0.0)]), n=2)
+    ep = run_episode(world, oracle_pipeline(), "the cube", target=1)
+    first = ep.steps[0]
+    assert ep.success and world.tried == 3 and first.chosen_grasp == 2
+    assert "after grasp 1: refused: finger on a wall (1); grasp 2" in first.outcome.reason
+    # one try only: the refusal ends the step as a P failure, nothing moved
+    world = RefusingWorld(box_scene([cube(0.5, 0.0)]), n=1)
+    ep = run_episode(world, oracle_pipeline(), "the cube", target=1,
+                     config=EpisodeConfig(grasp_tries=1))
+    assert not ep.success and world.tried == 1 and not ep.steps[0].outcome.executed
+    assert ep.steps[0].failure == "P"
+    # an operator's approved grasp is tried alone
+    world = RefusingWorld(box_scene([cube(0.5, 0.0)]), n=1)
+    ep = run_episode(world, oracle_pipeline(), "the cube", target=1,
+                     approve=lambda p: Approval())
+    assert world.tried == 1 and ep.steps[0].operator == "approved"

@@ -116,7 +116,7 @@ def test_eval_static_command_writes_the_tables_and_charts(small_dataset, tmp_pat
                  "--name", "oracle stages"]) == 0
     text = capsys.readouterr().out
     assert "RSR" in text and "localization AP 1.00" in text
-    doc = json.loads((out / "results.json").read_text())
+    doc = json.loads((out / "results.json").read_text())["runs"][0]
     assert doc["rows"] == 6 and doc["spec"]["backends"]["reasoner"] == "oracle"
     assert all(v["rsr"] == [1.0, 0.0] for v in doc["table"].values())
     md = (out / "results.md").read_text()

@@ -1,0 +1,158 @@
+"""``freegrasp eval report DIR``: one Markdown report of the evaluation files under DIR.
+
+It reads what the evaluation commands wrote (``results.json`` of ``eval static`` and
+``eval baselines``, ``episodes.json`` of ``eval episodes``, ``stats.json`` of ``eval
+stats``; DIR itself and one or two levels down) and writes the tables, links to the
+charts beside them, and for every part the command, the machine, the backends, the
+dataset (folder, build seed, scenarios, rows) and the git commit that made it. Nothing is
+recomputed: the report says exactly what the files say.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from pipeline.evaluation.episodes import EpisodeResults
+from pipeline.evaluation.results import (
+    RowResult,
+    StaticResults,
+    markdown_tables,
+)
+from scenes.errors import DatasetError
+
+LIKE_FOR_LIKE = (
+    "Like for like: our rows run on scenes and instructions our generator made (the paper's "
+    "FreeGraspData is real photographs with instructions people wrote) over the 40-class "
+    "catalog our recognizer was trained on (GPT-4o is open-vocabulary and saw only the "
+    "numbered image). Our side also had a depth image and a region per mark; the paper's "
+    "GPT-4o had the RGB image alone. Our episodes run in simulation (PyBullet, UR5e + "
+    "2F-85); the paper's episode table is a real robot, 10 episodes per cell. No decision "
+    "backend sees the simulator's truth except those named oracle-*, which say so.")
+
+
+def _load(path: Path) -> dict[str, Any]:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise DatasetError(f"{path}: not readable JSON ({err}); rerun the command that "
+                           "wrote it") from None
+    if not isinstance(doc, dict):
+        raise DatasetError(f"{path}: not an evaluation file")
+    return doc
+
+
+class _RecordedStatic(StaticResults):
+    """A static run read back from ``results.json``: its localization summary and stage
+    seconds as recorded."""
+
+    recorded_localization: dict[str, float] = {}  # noqa: RUF012  (set per instance)
+    recorded_seconds: dict[str, float] = {}  # noqa: RUF012
+
+    @property
+    def localization(self) -> dict[str, float]:
+        return self.recorded_localization
+
+    def stage_seconds(self) -> dict[str, float]:
+        return self.recorded_seconds
+
+
+def read_static(doc: dict[str, Any]) -> list[StaticResults]:
+    """The runs of a ``results.json``."""
+    out: list[StaticResults] = []
+    for r in doc.get("runs", []):
+        run = _RecordedStatic([RowResult(**x) for x in r.get("per_row", [])],
+                              [], [], r.get("spec", {}),
+                              r.get("labels", ""), r.get("name", ""))
+        run.recorded_localization = dict(r.get("localization", {"AP": 0, "AR": 0, "F1": 0}))
+        run.recorded_seconds = dict(r.get("stage_seconds", {}))
+        out.append(run)
+    return out
+
+
+def _provenance(doc: dict[str, Any], spec: dict[str, Any]) -> list[str]:
+    meta = doc.get("meta", {})
+    ds = spec.get("dataset_id", {})
+    lines = []
+    if meta.get("command"):
+        lines.append(f"- command: `{meta['command']}`")
+    lines.append(f"- dataset: `{spec.get('dataset', '?')}` (build seed {ds.get('seed', '?')}, "
+                 f"{ds.get('scenarios', '?')} scenarios, {ds.get('rows', '?')} rows; "
+                 f"{spec.get('rows', '?')} evaluated)")
+    b = spec.get("backends", {})
+    if b:
+        names = ", ".join(f"{k} {b[k]}" for k in ("localizer", "recognizer", "reasoner",
+                                                   "segmenter", "grasper") if k in b)
+        lines.append(f"- backends: {names}")
+    bits = [f"{k} {meta[k]}" for k in ("machine", "python", "torch", "commit", "date")
+            if meta.get(k)]
+    if bits:
+        lines.append("- " + "; ".join(bits))
+    return lines
+
+
+def _found(folder: Path, name: str) -> list[Path]:
+    paths = [folder / name, *sorted(folder.glob(f"*/{name}")),
+             *sorted(folder.glob(f"*/*/{name}"))]
+    return [p for p in paths if p.is_file()]
+
+
+def build_report(folder: Path) -> str:
+    """The report's Markdown for the evaluation files under ``folder``."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DatasetError(f"{folder}: not a folder; give the folder the eval commands "
+                           "wrote into")
+    parts = ["# FreeGrasp evaluation report", ""]
+    found = 0
+    static = [(path, doc, read_static(doc)) for path in _found(folder, "results.json")
+              for doc in [_load(path)]]
+    # single runs (the static table) before side-by-side ones (baselines)
+    for path, doc, runs in sorted(static, key=lambda t: (len(t[2]) > 1, str(t[0]))):
+        if not runs:
+            continue
+        found += 1
+        rel = os.path.relpath(path.parent, folder)
+        title = "Baselines and ablations" if len(runs) > 1 else "Static evaluation"
+        parts += [f"## {title} (`{rel}`)", "", *_provenance(doc, runs[0].spec), "",
+                  *markdown_tables(runs), f"![RSR]({rel}/rsr.png) ![SSR]({rel}/ssr.png)", ""]
+    for path in _found(folder, "episodes.json"):
+        doc = _load(path)
+        found += 1
+        rel = os.path.relpath(path.parent, folder)
+        res = EpisodeResults(doc.get("per_episode", []), doc.get("spec", {}),
+                             doc.get("name", ""))
+        md = res.markdown().split("\n", 2)[2]  # without its own title
+        parts += [f"## Simulated episodes (`{rel}`)", "", *_provenance(doc, res.spec), "",
+                  f"Median episode {doc.get('median_episode_s', 0):.1f} s.", "", md,
+                  f"![episode SR]({rel}/episodes_sr.png)", "",
+                  f"Contact sheets of failed episodes: `{rel}/episodes/row*/contact_sheet.png`",
+                  ""]
+    for path in _found(folder, "stats.json"):
+        doc = _load(path)
+        found += 1
+        rel = os.path.relpath(path.parent, folder)
+        md = str(doc.get("markdown", "")).split("\n", 2)[-1]
+        meta = doc.get("meta", {})
+        parts += [f"## {doc.get('title', 'Instruction statistics')} (`{rel}`)", ""]
+        if meta.get("command"):
+            parts += [f"- command: `{meta['command']}`", ""]
+        parts += [md, f"![embedding]({rel}/embedding_hist.png) ![Rouge-L]({rel}/rouge_hist.png)",
+                  ""]
+    if not found:
+        raise DatasetError(f"{folder}: no results.json, episodes.json or stats.json here or "
+                           "one or two levels down; run `freegrasp eval static|baselines|"
+                           "episodes|stats --out` into it first")
+    parts += ["## Like for like", "", LIKE_FOR_LIKE, ""]
+    return "\n".join(parts)
+
+
+def write_report(folder: Path, out: Path | None = None) -> Path:
+    from scenes.files import atomic_write_bytes
+
+    text = build_report(folder)
+    path = Path(out) if out is not None else Path(folder) / "report.md"
+    atomic_write_bytes(path, text.encode())
+    return path

@@ -1,0 +1,71 @@
+"""Baselines and ablations in one harness: the same rows, each variant its own static run
+(``OUT/<variant>/``, resumable like any run), then one table with all of them beside the
+paper's rows.
+
+Every variant changes one thing of the base choice (the command's backends, by default the
+truth-free combination), so a row of the table differs from ``ours`` in one decision:
+
+========================  ==================================================================
+``ours``                  the base choice
+``depth-marks``           ``depth`` localizer (marks from depth, no truth) instead of oracle points
+``thinkgrasp-style``      always the grounded target (no obstruction reasoning)
+``random-free``           a random object with nothing on it
+``oracle-decision``       the true decision (``oracle`` reasoner): what perception allows
+``true-graph``            the paper's rule on the true occlusion graph (``oracle-graph``)
+``true-labels``           marks carry the true class (``oracle-labelled``, no recognizer)
+``oracle-masks``          the true mask of the chosen object (``oracle`` segmenter)
+========================  ==================================================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+
+from pipeline.backends import BackendChoice
+from pipeline.evaluation.results import StaticResults
+from pipeline.evaluation.runner import Progress
+from pipeline.evaluation.static import evaluate_static
+from scenes.errors import FreeGraspError
+
+VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
+    "ours": ("the base choice", {}),
+    "depth-marks": ("marks from depth (no truth)", {"localizer": "depth"}),
+    "thinkgrasp-style": ("always the target", {"reasoner": "thinkgrasp-style"}),
+    "random-free": ("a random free object", {"reasoner": "random-free"}),
+    "oracle-decision": ("the true decision", {"reasoner": "oracle"}),
+    "true-graph": ("true occlusion graph", {"reasoner": "oracle-graph"}),
+    "true-labels": ("true class labels", {"localizer": "oracle-labelled",
+                                          "recognizer": "none"}),
+    "oracle-masks": ("true masks", {"segmenter": "oracle"}),
+}
+"""name -> (what it changes, the stages it changes)."""
+
+
+def variant_choice(base: BackendChoice, name: str) -> BackendChoice:
+    """``base`` with variant ``name``'s stages replaced (their options dropped)."""
+    if name not in VARIANTS:
+        raise FreeGraspError(f"unknown variant {name!r}; variants: {', '.join(VARIANTS)}")
+    changes = VARIANTS[name][1]
+    options = {s: o for s, o in base.options.items() if s not in changes}
+    return replace(base, options=options, **changes)
+
+
+def evaluate_suite(root: Path, out: Path, base: BackendChoice | None = None,
+                   variants: Sequence[str] | None = None, limit: int | None = None,
+                   workers: int = 1,
+                   progress: Progress | None = None) -> list[StaticResults]:
+    """One static run per variant (default: all of :data:`VARIANTS`) in ``out/<variant>/``."""
+    base = base or BackendChoice()
+    names = list(variants or VARIANTS)
+    for n in names:
+        variant_choice(base, n)  # every name checked before the first run
+    runs = []
+    for k, name in enumerate(names):
+        def tell(done: int, total: int, text: str, k: int = k, name: str = name) -> None:
+            if progress:
+                progress(done, total, f"{name} ({k + 1}/{len(names)}) {text}".strip())
+        runs.append(evaluate_static(root, Path(out) / name, variant_choice(base, name), limit,
+                                    workers, tell, name=f"{name}: {VARIANTS[name][0]}"))
+    return runs
