@@ -36,6 +36,10 @@ def _add_scenes(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--seed", type=arg.seed, default=0, help="build seed >= 0 (default 0)")
     b.add_argument("--workers", type=arg.workers, default=1,
                    help="worker processes, at most the CPU count (default 1)")
+    b.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="build on a Ray cluster instead (auto, ray://HEAD:10001, or local; "
+                   "needs the ray extra and --out on a file system the nodes share); the same "
+                   "build as a local one")
     b.set_defaults(func=_cmd_build)
 
     sh = s.add_parser("show", help="draw a scene: outlines and ids beside its occlusion graph",
@@ -308,7 +312,8 @@ def _cmd_build(a: argparse.Namespace) -> None:
 
     arg.output_folder(a.out)
     bar = ProgressPrinter("building")
-    r = build_dataset(a.out, a.scenarios, seed=a.seed, workers=a.workers, progress=bar.line)
+    r = build_dataset(a.out, a.scenarios, seed=a.seed, workers=a.workers, progress=bar.line,
+                      ray=a.ray)
     bar.close()
     print(f"{a.out}: {r.scenarios} scenarios ({r.scenarios * 3} rows) from {r.scenes} scenes "
           f"({r.resumed} resumed, {r.failed} failed) in {r.seconds:.1f} s")

@@ -33,6 +33,10 @@ def _add_run_flags(p: argparse.ArgumentParser) -> None:
                    help="evaluate at most this many rows, spread over the categories")
     p.add_argument("--workers", type=arg.workers, default=1,
                    help="worker processes (default 1; results are the same for any number)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run on a Ray cluster instead (auto, ray://HEAD:10001, or local; needs "
+                   "the ray extra, FreeGrasp on every node and --dataset / --out on a shared "
+                   "file system); same results as a local run")
 
 
 def add_eval(sub: argparse._SubParsersAction) -> None:
@@ -126,12 +130,15 @@ def _progress(label: str):
 
 
 def _cmd_static(a: argparse.Namespace) -> None:
+    import time
+
     from pipeline.evaluation import evaluate_static, write_static
 
     arg.output_folder(a.out)
+    t0 = time.perf_counter()
     bar = _progress("evaluating scenes")
     r = evaluate_static(a.dataset, a.out, arg.backend_choice(a), a.limit, a.workers, bar,
-                        a.record_calls, a.replay, a.name)
+                        a.record_calls, a.replay, a.name, a.ray)
     bar.close()
     written = write_static(a.out, [r], run_meta(a.argv))
     print(r.format())
@@ -139,7 +146,7 @@ def _cmd_static(a: argparse.Namespace) -> None:
     print(json.dumps({"backends": r.backends, "labels": r.labels, "rows": len(r.rows),
                       "table": r.to_json()["table"], "localization": r.localization,
                       "stage_seconds": r.stage_seconds(), "workers": a.workers,
-                      "cpus": os.cpu_count()}))
+                      "cpus": os.cpu_count(), "wall_s": round(time.perf_counter() - t0, 1)}))
 
 
 def _cmd_baselines(a: argparse.Namespace) -> None:
@@ -149,7 +156,7 @@ def _cmd_baselines(a: argparse.Namespace) -> None:
     arg.output_folder(a.out)
     bar = _progress("baselines")
     runs = evaluate_suite(a.dataset, a.out, arg.backend_choice(a), a.variants, a.limit,
-                          a.workers, bar)
+                          a.workers, bar, a.ray)
     bar.close()
     written = write_static(a.out, runs, run_meta(a.argv))
     for r in runs:
@@ -162,12 +169,15 @@ def _cmd_baselines(a: argparse.Namespace) -> None:
 
 
 def _cmd_episodes(a: argparse.Namespace) -> None:
+    import time
+
     from pipeline.evaluation.episodes import evaluate_episodes, write_episodes
 
     arg.output_folder(a.out)
+    t0 = time.perf_counter()
     bar = _progress("episodes")
     r = evaluate_episodes(a.dataset, a.out, arg.backend_choice(a), a.limit, a.workers,
-                          a.max_steps, bar, a.name)
+                          a.max_steps, bar, a.name, a.ray)
     bar.close()
     written = write_episodes(a.out, r, run_meta(a.argv))
     print(r.markdown())
@@ -177,7 +187,7 @@ def _cmd_episodes(a: argparse.Namespace) -> None:
     print(json.dumps({"episodes": doc["episodes"], "all": {s: t.get("all") for s, t in
                                                            doc["table"].items()},
                       "failures": doc["failures"], "median_episode_s": doc["median_episode_s"],
-                      "workers": a.workers}))
+                      "workers": a.workers, "wall_s": round(time.perf_counter() - t0, 1)}))
 
 
 def run_meta(argv: list[str]) -> dict[str, object]:
@@ -243,7 +253,7 @@ def _cmd_all(a: argparse.Namespace) -> None:
     meta = run_meta(a.argv)
     bar = _progress("static")
     static = evaluate_static(a.dataset, out / "static", choice, a.limit, a.workers, bar,
-                             name="ours: " + str(choice))
+                             name="ours: " + str(choice), ray=a.ray)
     bar.close()
     write_static(out / "static", [static], meta)
     print(static.format())
@@ -251,13 +261,13 @@ def _cmd_all(a: argparse.Namespace) -> None:
         bar = _progress("baselines")
         rows = a.baseline_rows if a.baseline_rows is not None else a.limit
         runs = evaluate_suite(a.dataset, out / "baselines", choice, a.variants, rows,
-                              a.workers, bar)
+                              a.workers, bar, a.ray)
         bar.close()
         write_static(out / "baselines", runs, meta)
     if a.episodes:
         bar = _progress("episodes")
         eps = evaluate_episodes(a.dataset, out / "episodes", choice, a.episodes, a.workers,
-                                a.max_steps, bar, "ours")
+                                a.max_steps, bar, "ours", a.ray)
         bar.close()
         write_episodes(out / "episodes", eps, meta)
         print(eps.markdown())

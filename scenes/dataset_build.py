@@ -160,8 +160,12 @@ def quotas(n_scenarios: int) -> dict[tuple[str, bool], int]:
 
 def build_dataset(out: Path, n_scenarios: int, seed: int = 0, workers: int = 1,
                   config: GenerationConfig | None = None,
-                  progress: Callable[[str], None] | None = None) -> BuildReport:
-    """Build a FreeGraspData-style dataset of ``n_scenarios`` scenarios into ``out``."""
+                  progress: Callable[[str], None] | None = None,
+                  ray: str | None = None) -> BuildReport:
+    """Build a FreeGraspData-style dataset of ``n_scenarios`` scenarios into ``out``, on
+    ``workers`` processes or on a Ray cluster at address ``ray`` (:mod:`scenes.distributed`;
+    ``out`` on a file system its nodes share). Scenes are consumed in seed order, so the
+    build is the same whatever runs it."""
     out = Path(out)
     if seed < 0:
         raise DatasetError(f"the build seed must be >= 0, got {seed}")
@@ -214,7 +218,25 @@ def build_dataset(out: Path, n_scenarios: int, seed: int = 0, workers: int = 1,
                      f"{time.perf_counter() - t0:.0f} s")
 
     jobs = (SceneJob(str(out), k, scene_seed(seed, k), config) for k in range(max_scenes))
-    if workers <= 1:
+    if ray is not None:
+        from scenes.distributed import cluster_cpus, connect
+
+        r = connect(ray)
+        remote = r.remote(num_cpus=1)(build_scene)
+        window = 2 * cluster_cpus(r)
+        refs: deque = deque()
+        for job in jobs:
+            refs.append(remote.remote(job))
+            if len(refs) < window:
+                continue
+            consume(r.get(refs.popleft()))
+            if full():
+                break
+        while refs and not full():
+            consume(r.get(refs.popleft()))
+        for ref in refs:
+            r.cancel(ref)
+    elif workers <= 1:
         for job in jobs:
             consume(build_scene(job))
             if full():

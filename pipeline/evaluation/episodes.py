@@ -289,9 +289,11 @@ class EpisodeResults:
 
 def evaluate_episodes(root: Path, out: Path, choice: BackendChoice | None = None,
                       limit: int | None = None, workers: int = 1, max_steps: int = 8,
-                      progress: Progress | None = None, name: str = "") -> EpisodeResults:
+                      progress: Progress | None = None, name: str = "",
+                      ray: str | None = None) -> EpisodeResults:
     """Run every chosen row of our dataset at ``root`` as a simulated episode into the run
-    folder ``out`` (resumable; any worker count gives the same results)."""
+    folder ``out`` (resumable; any worker count, or a Ray cluster at ``ray``, gives the
+    same results)."""
     ds = FreeGraspDataset(root)
     if not (Path(root) / "scenes").exists():
         raise DatasetError(f"{root}: no scenes/ folder; episodes need our scene folders")
@@ -307,7 +309,7 @@ def evaluate_episodes(root: Path, out: Path, choice: BackendChoice | None = None
     check_run(Path(out), spec)
     keys = {f"row{k}": k for k in rows}
     job = EpisodeJob(str(root), str(out), choice, max_steps, keys)
-    units = run_units(Path(out), list(keys), _episode_worker, job, workers, progress)
+    units = run_units(Path(out), list(keys), _episode_worker, job, workers, progress, ray)
     return EpisodeResults(units, spec, name or f"{choice}")
 
 

@@ -10,8 +10,8 @@ A run lives in its output folder:
   by the parent process as each unit finishes; a killed run loses at most the units in
   flight (a torn last line is ignored and that unit reruns).
 
-Units run in the parent (``workers == 1``) or in ``workers`` spawned processes, each set
-up once by ``init(payload)``; every process runs torch on one thread, so a unit's result
+Units run in the parent (``workers == 1``), in ``workers`` spawned processes, or on a Ray
+cluster (one actor per CPU), each set up once by ``init(payload)``; every process runs torch on one thread, so a unit's result
 does not depend on how many workers ran or where a run was interrupted. Results come back
 in the order of ``keys``.
 """
@@ -99,19 +99,62 @@ def _worker_run(key: str) -> dict[str, Any]:
     return _WORK(key)
 
 
+class _RayWorker:
+    """A Ray actor: set up once by ``init(payload)``, then runs units by key."""
+
+    def __init__(self, init: Callable[[Any], Work], payload: Any) -> None:
+        import torch
+
+        torch.set_num_threads(1)
+        self.work = init(payload)
+
+    def run(self, key: str) -> tuple[str, dict[str, Any]]:
+        return key, self.work(key)
+
+
+def _run_on_ray(address: str, todo: Sequence[str], init: Callable[[Any], Work], payload: Any,
+                finish: Callable[[str, dict[str, Any]], None]) -> None:
+    from scenes.distributed import cluster_cpus, connect
+
+    ray = connect(address)
+    from ray.util import ActorPool
+
+    actor = ray.remote(num_cpus=1)(_RayWorker)
+    n = min(cluster_cpus(ray), len(todo))
+    pool = ActorPool([actor.remote(init, payload) for _ in range(n)])
+    try:
+        for key, result in pool.map_unordered(lambda a, k: a.run.remote(k), list(todo)):
+            finish(key, result)
+    except ray.exceptions.RayError as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise RunError(f"a unit failed on Ray: {first}") from err
+
+
 def run_units(out: Path, keys: Sequence[str], init: Callable[[Any], Work], payload: Any,
-              workers: int = 1, progress: Progress | None = None) -> list[dict[str, Any]]:
+              workers: int = 1, progress: Progress | None = None,
+              ray: str | None = None) -> list[dict[str, Any]]:
     """Run every unit of ``keys`` not yet in ``out`` and return all results in ``keys``
     order. ``init(payload)`` (a module-level function, so a spawned worker can import it)
     returns the function that runs one unit by key; ``progress(done, total, text)``
-    hears of every finished unit."""
+    hears of every finished unit. ``ray``: a Ray address (:mod:`scenes.distributed`) to
+    run the units on, one actor per cluster CPU, instead of ``workers`` processes."""
     done = finished_units(out)
     todo = [k for k in keys if k not in done]
     total = len(keys)
     n_done = total - len(todo)
     if progress:
         progress(0, total, f"{n_done} already done" if n_done else "")
-    if todo and workers <= 1:
+    def finish(key: str, result: dict[str, Any]) -> None:
+        nonlocal n_done
+        done[key] = result
+        _append(out, key, result)
+        n_done += 1
+        if progress:
+            progress(n_done, total, key)
+
+    if todo and ray is not None:
+        _run_on_ray(ray, todo, init, payload, finish)
+    elif todo and workers <= 1:
         import torch
 
         threads = torch.get_num_threads()
@@ -119,11 +162,7 @@ def run_units(out: Path, keys: Sequence[str], init: Callable[[Any], Work], paylo
         try:
             work = init(payload)
             for key in todo:
-                done[key] = work(key)
-                _append(out, key, done[key])
-                n_done += 1
-                if progress:
-                    progress(n_done, total, key)
+                finish(key, work(key))
         finally:
             torch.set_num_threads(threads)
     elif todo:
@@ -140,14 +179,11 @@ def run_units(out: Path, keys: Sequence[str], init: Callable[[Any], Work], paylo
                 for fut in finished:
                     key = pending.pop(fut)
                     try:
-                        done[key] = fut.result()
+                        result = fut.result()
                     except Exception as err:
                         for f in pending:
                             f.cancel()
                         raise RunError(f"unit {key} failed: {type(err).__name__}: {err}; the "
                                        f"units finished so far are kept in {out}") from err
-                    _append(out, key, done[key])
-                    n_done += 1
-                    if progress:
-                        progress(n_done, total, key)
+                    finish(key, result)
     return [done[k] for k in keys]

@@ -162,11 +162,12 @@ def _static_worker(job: StaticJob) -> Callable[[str], dict[str, Any]]:
 def evaluate_static(root: Path, out: Path, choice: BackendChoice | None = None,
                     limit: int | None = None, workers: int = 1,
                     progress: Progress | None = None, record_calls: Path | None = None,
-                    replay: Path | None = None, name: str = "") -> StaticResults:
+                    replay: Path | None = None, name: str = "",
+                    ray: str | None = None) -> StaticResults:
     """Evaluate our dataset at ``root`` (it needs its ``scenes/`` folders for depth and
     camera) into the run folder ``out``; ``limit`` rows at most (spread over the
     categories). A run already in ``out`` with the same settings resumes; ``name`` labels
-    it in reports (default: the backends)."""
+    it in reports (default: the backends); ``ray`` runs the scenes on a Ray cluster."""
     ds = FreeGraspDataset(root)
     if not (Path(root) / "scenes").exists():
         raise DatasetError(f"{root}: no scenes/ folder; static evaluation needs our scene "
@@ -183,7 +184,7 @@ def evaluate_static(root: Path, out: Path, choice: BackendChoice | None = None,
     check_run(Path(out), spec)
     job = StaticJob(str(root), choice, by_scene, str(record_calls) if record_calls else None,
                     str(replay) if replay else None)
-    units = run_units(Path(out), list(by_scene), _static_worker, job, workers, progress)
+    units = run_units(Path(out), list(by_scene), _static_worker, job, workers, progress, ray)
     return StaticResults.from_units(units, spec, choice.labels, name or _label(choice))
 
 

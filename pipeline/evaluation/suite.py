@@ -54,8 +54,8 @@ def variant_choice(base: BackendChoice, name: str) -> BackendChoice:
 
 def evaluate_suite(root: Path, out: Path, base: BackendChoice | None = None,
                    variants: Sequence[str] | None = None, limit: int | None = None,
-                   workers: int = 1,
-                   progress: Progress | None = None) -> list[StaticResults]:
+                   workers: int = 1, progress: Progress | None = None,
+                   ray: str | None = None) -> list[StaticResults]:
     """One static run per variant (default: all of :data:`VARIANTS`) in ``out/<variant>/``."""
     base = base or BackendChoice()
     names = list(variants or VARIANTS)
@@ -67,5 +67,6 @@ def evaluate_suite(root: Path, out: Path, base: BackendChoice | None = None,
             if progress:
                 progress(done, total, f"{name} ({k + 1}/{len(names)}) {text}".strip())
         runs.append(evaluate_static(root, Path(out) / name, variant_choice(base, name), limit,
-                                    workers, tell, name=f"{name}: {VARIANTS[name][0]}"))
+                                    workers, tell, name=f"{name}: {VARIANTS[name][0]}",
+                                    ray=ray))
     return runs
