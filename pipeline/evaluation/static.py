@@ -7,6 +7,10 @@ judged against the row's acceptable first picks in the dataset's own masks
 (``npz_file/{S}.npz``, as the published FreeGraspData is judged). Before any row runs,
 every row's target and first picks are checked to be objects of its scene.
 
+On the published FreeGraspData (no ``scenes/`` folder: real RGB photographs, masks only
+for judging) the same rows run with the backends that need no depth, camera or truth
+(:data:`RGB_ONLY`: Molmo, GPT-4o or another VLM, GroundingDINO + SAM).
+
 The unit of work is a scene (its rows share one perception). Units run through
 :mod:`pipeline.evaluation.runner`: resumable in ``--out``, ``--workers N`` processes,
 results identical for any N. The stages run behind the truth firewall
@@ -32,6 +36,41 @@ from pipeline.stages import ReasonContext
 from scenes.errors import DatasetError
 from scenes.freegraspdata import FreeGraspDataset
 from scenes.views import Observation
+
+RGB_ONLY: dict[str, tuple[str, ...]] = {
+    "localizer": ("molmo", "molmo-api"), "recognizer": ("none",), "reasoner": ("openai",),
+    "segmenter": ("gdino-sam",)}
+"""The backends that need neither depth, a camera nor simulator truth: what runs on the
+published FreeGraspData (real RGB photographs, masks only for judging)."""
+
+
+def depth_free_problems(choice: BackendChoice) -> list[str]:
+    """The stages of ``choice`` whose backend needs depth or truth, each with the choices
+    that do not."""
+    return [f"--{stage} {getattr(choice, stage)} needs depth or simulator truth (use "
+            f"{' or '.join(names)})" for stage, names in RGB_ONLY.items()
+            if getattr(choice, stage) not in names]
+
+
+def published_observation(ds: FreeGraspDataset, scene_id: int,
+                          shape: tuple[int, int]) -> Observation:
+    """A published FreeGraspData scene as an observation: its RGB photograph, no depth
+    (NaN), no truth, and a nominal pinhole camera (the data set has none; only so the types
+    hold: no RGB-only backend reads it). ``shape`` (H, W) of its ``npz_file`` masks, which
+    the image must match."""
+    from scenes.camera import Camera, Intrinsics
+
+    row = next(r for r in ds if r.scene_id == scene_id)
+    rgb = row.image()
+    if rgb.shape[:2] != tuple(shape):
+        raise DatasetError(f"{ds.root}: scene {scene_id}'s image is {rgb.shape[1]} x "
+                           f"{rgb.shape[0]} px but its npz_file masks are {shape[1]} x "
+                           f"{shape[0]}; the files do not belong together")
+    H, W = rgb.shape[:2]
+    cam = Camera.looking_down(Intrinsics(W, H, float(W), float(W), W / 2, H / 2),
+                              np.zeros(3), 1.0)
+    return Observation(np.ascontiguousarray(rgb[..., :3]), np.full((H, W), np.nan, np.float32),
+                       cam)
 
 
 class _NoGrasps:
@@ -120,13 +159,16 @@ def _static_worker(job: StaticJob) -> Callable[[str], dict[str, Any]]:
         rows = job.rows_by_scene[key]
         scene_id = ds[rows[0]].scene_id
         folder = Path(job.root) / "scenes" / f"scene{scene_id}"
-        view = load_view(folder)
         instances = ds.masks(scene_id).instances
-        if instances.shape != view.instances.shape:
-            raise DatasetError(f"{job.root}/npz_file/{scene_id}.npz: instance map "
-                               f"{instances.shape} does not match {folder}'s view "
-                               f"{view.instances.shape}")
-        obs = Observation.from_view(view)
+        if folder.exists():
+            view = load_view(folder)
+            if instances.shape != view.instances.shape:
+                raise DatasetError(f"{job.root}/npz_file/{scene_id}.npz: instance map "
+                                   f"{instances.shape} does not match {folder}'s view "
+                                   f"{view.instances.shape}")
+            obs = Observation.from_view(view)
+        else:  # the published FreeGraspData: RGB only
+            obs = published_observation(ds, scene_id, instances.shape)
         seen = pipeline.perceive(obs)
         loc = localization_score([m.uv for m in seen.marks], instances)
         out_rows = []
@@ -164,15 +206,19 @@ def evaluate_static(root: Path, out: Path, choice: BackendChoice | None = None,
                     progress: Progress | None = None, record_calls: Path | None = None,
                     replay: Path | None = None, name: str = "",
                     ray: str | None = None) -> StaticResults:
-    """Evaluate our dataset at ``root`` (it needs its ``scenes/`` folders for depth and
-    camera) into the run folder ``out``; ``limit`` rows at most (spread over the
+    """Evaluate the dataset at ``root`` into the run folder ``out``: one of our builds (its
+    ``scenes/`` folders give depth, camera and truth), or the published FreeGraspData
+    (RGB only: :data:`RGB_ONLY` backends); ``limit`` rows at most (spread over the
     categories). A run already in ``out`` with the same settings resumes; ``name`` labels
     it in reports (default: the backends); ``ray`` runs the scenes on a Ray cluster."""
     ds = FreeGraspDataset(root)
-    if not (Path(root) / "scenes").exists():
-        raise DatasetError(f"{root}: no scenes/ folder; static evaluation needs our scene "
-                           "folders (depth, camera). The published FreeGraspData has no depth.")
     choice = choice or BackendChoice()
+    if not (Path(root) / "scenes").exists():
+        problems = depth_free_problems(choice)
+        if problems:
+            raise DatasetError(f"{root}: no scenes/ folder, so no depth, camera or truth (the "
+                               "published FreeGraspData has RGB photographs and masks only); "
+                               + "; ".join(problems))
     rows = chosen_rows(len(ds), limit)
     ds.check_rows(rows)
     by_scene: dict[str, list[int]] = {}
