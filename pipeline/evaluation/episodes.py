@@ -33,7 +33,7 @@ import numpy as np
 from pipeline.backends import BackendChoice
 from pipeline.evaluation.results import CATEGORY_NAMES, PAPER_COLUMNS
 from pipeline.evaluation.runner import Progress, check_run, run_units
-from pipeline.evaluation.static import _backends, chosen_rows, dataset_fingerprint
+from pipeline.evaluation.static import backends_record, chosen_rows, dataset_fingerprint
 from pipeline.metrics import EpisodeResult, episode_summary
 from scenes.errors import DatasetError
 from scenes.freegraspdata import FreeGraspDataset
@@ -304,7 +304,7 @@ def evaluate_episodes(root: Path, out: Path, choice: BackendChoice | None = None
     ds.check_rows(rows)
     spec = {"kind": "episodes", "dataset": str(Path(root).resolve()),
             "dataset_id": dataset_fingerprint(root),
-            "backends": {**_backends(choice), "grasper": choice.grasper},
+            "backends": {**backends_record(choice), "grasper": choice.grasper},
             "rows": len(rows), "limit": limit, "max_steps": max_steps}
     check_run(Path(out), spec)
     keys = {f"row{k}": k for k in rows}

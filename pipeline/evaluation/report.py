@@ -16,11 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.evaluation.episodes import EpisodeResults
-from pipeline.evaluation.results import (
-    RowResult,
-    StaticResults,
-    markdown_tables,
-)
+from pipeline.evaluation.results import StaticResults, markdown_tables
 from scenes.errors import DatasetError
 
 LIKE_FOR_LIKE = (
@@ -44,32 +40,9 @@ def _load(path: Path) -> dict[str, Any]:
     return doc
 
 
-class _RecordedStatic(StaticResults):
-    """A static run read back from ``results.json``: its localization summary and stage
-    seconds as recorded."""
-
-    recorded_localization: dict[str, float] = {}  # noqa: RUF012  (set per instance)
-    recorded_seconds: dict[str, float] = {}  # noqa: RUF012
-
-    @property
-    def localization(self) -> dict[str, float]:
-        return self.recorded_localization
-
-    def stage_seconds(self) -> dict[str, float]:
-        return self.recorded_seconds
-
-
 def read_static(doc: dict[str, Any]) -> list[StaticResults]:
     """The runs of a ``results.json``."""
-    out: list[StaticResults] = []
-    for r in doc.get("runs", []):
-        run = _RecordedStatic([RowResult(**x) for x in r.get("per_row", [])],
-                              [], [], r.get("spec", {}),
-                              r.get("labels", ""), r.get("name", ""))
-        run.recorded_localization = dict(r.get("localization", {"AP": 0, "AR": 0, "F1": 0}))
-        run.recorded_seconds = dict(r.get("stage_seconds", {}))
-        out.append(run)
-    return out
+    return [StaticResults.from_json(r) for r in doc.get("runs", [])]
 
 
 def _provenance(doc: dict[str, Any], spec: dict[str, Any]) -> list[str]:

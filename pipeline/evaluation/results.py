@@ -84,6 +84,9 @@ class StaticResults:
     spec: dict[str, Any] = field(default_factory=dict)
     labels: str = ""
     name: str = ""
+    recorded: dict[str, Any] | None = None
+    """A run read back from ``results.json``: its ``localization`` and ``stage_seconds``
+    as recorded (the per-scene figures they came from are not in that file)."""
 
     @classmethod
     def from_units(cls, units: Sequence[Mapping[str, Any]], spec: Mapping[str, Any],
@@ -98,7 +101,19 @@ class StaticResults:
 
     @property
     def localization(self) -> dict[str, float]:
+        if self.recorded is not None:
+            return dict(self.recorded["localization"])
         return localization_summary(self.localization_scores)
+
+    @classmethod
+    def from_json(cls, doc: Mapping[str, Any]) -> StaticResults:
+        """A run as :meth:`to_json` wrote it."""
+        return cls([RowResult(**r) for r in doc.get("per_row", [])], [], [],
+                   dict(doc.get("spec", {})), str(doc.get("labels", "")),
+                   str(doc.get("name", "")),
+                   {"localization": dict(doc.get("localization", {"AP": 0.0, "AR": 0.0,
+                                                                   "F1": 0.0})),
+                    "stage_seconds": dict(doc.get("stage_seconds", {}))})
 
     def table(self) -> dict[str, dict[str, Any]]:
         """category -> {"rows": n, "rsr": (mean, std), "ssr": (mean, std)} over splits, in
@@ -114,6 +129,8 @@ class StaticResults:
     def stage_seconds(self) -> dict[str, float]:
         """Median seconds per call of each stage: localize / mark / recognize once per
         scene, reason / segment once per row."""
+        if self.recorded is not None:
+            return dict(self.recorded["stage_seconds"])
         out: dict[str, float] = {}
         for stage in ("localize", "mark", "recognize"):
             vals = [s[stage] for s in self.perception_seconds if stage in s]

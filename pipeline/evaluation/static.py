@@ -225,7 +225,7 @@ def evaluate_static(root: Path, out: Path, choice: BackendChoice | None = None,
     for k in rows:
         by_scene.setdefault(f"scene{ds[k].scene_id}", []).append(k)
     spec = {"kind": "static", "dataset": str(Path(root).resolve()),
-            "dataset_id": dataset_fingerprint(root), "backends": _backends(choice),
+            "dataset_id": dataset_fingerprint(root), "backends": backends_record(choice),
             "rows": len(rows), "limit": limit}
     check_run(Path(out), spec)
     job = StaticJob(str(root), choice, by_scene, str(record_calls) if record_calls else None,
@@ -234,7 +234,7 @@ def evaluate_static(root: Path, out: Path, choice: BackendChoice | None = None,
     return StaticResults.from_units(units, spec, choice.labels, name or _label(choice))
 
 
-def _backends(choice: BackendChoice) -> dict[str, Any]:
+def backends_record(choice: BackendChoice) -> dict[str, Any]:
     """The backends and their options as a record may hold them (no secrets, no grasper)."""
     from pipeline.backend_config import public_options
 
