@@ -6,8 +6,11 @@
   first point on an instance is a true positive, further points on it and points on no
   instance are false positives. Precision and recall per image, averaged over images
   (AP, AR); F1 from AP and AR.
-- Episodes: SR = N_success / N; PE = mean over successes of l_i / p_i (oracle minimum
-  picks over picks taken); SPL = (1 / N) sum_i S_i l_i / p_i.
+- Episodes: SR = N_success / N; PE = mean over successes of l_i / max(p_i, l_i) (oracle
+  minimum picks over picks taken); SPL = (1 / N) sum_i S_i l_i / max(p_i, l_i). The max
+  (as in SPL's definition for navigation) keeps an episode that needed fewer picks than
+  the true graph's minimum (an obstacle lifted with the target, or pushed off it) at 1
+  instead of above it.
 - Instruction similarity: Rouge-L F-measure, mean over pairs.
 """
 
@@ -103,7 +106,8 @@ def episode_summary(results: Sequence[EpisodeResult]) -> dict[str, float]:
     n = len(results)
     if n == 0:
         return {"SR": 0.0, "PE": 0.0, "SPL": 0.0, "N": 0}
-    eff = [r.oracle_picks / r.picks if r.success and r.picks else 0.0 for r in results]
+    eff = [r.oracle_picks / max(r.picks, r.oracle_picks) if r.success and r.picks else 0.0
+           for r in results]
     succ = [e for r, e in zip(results, eff) if r.success]
     return {"SR": sum(r.success for r in results) / n,
             "PE": float(np.mean(succ)) if succ else 0.0,

@@ -62,6 +62,8 @@ def test_episode_metrics_by_hand() -> None:
     assert s["PE"] == pytest.approx((1 + 0.5 + 1) / 3)
     assert s["SPL"] == pytest.approx((1 + 0.5 + 0 + 1) / 4)
     assert episode_summary([])["N"] == 0
+    # one pick where the true graph said two (the obstacle came off with the target): 1, not 2
+    assert episode_summary([EpisodeResult(True, 1, 2)])["PE"] == 1.0
 
 
 def test_rouge_l_by_hand() -> None:
