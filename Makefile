@@ -36,7 +36,7 @@ run: $(STAMP)
 	$(BIN)/freegrasp console
 
 test: $(STAMP) browser
-	FREEGRASP_REQUIRE_BROWSER=1 $(BIN)/python -m pytest -q
+	FREEGRASP_REQUIRE_BROWSER=1 $(BIN)/python -m pytest -q --durations=15
 
 lint: $(STAMP)
 	$(BIN)/ruff check console pipeline scenes robots tests

@@ -52,7 +52,7 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     arg.add_call_flags(st)
     st.set_defaults(func=_cmd_static)
 
-    from pipeline.evaluation.suite import VARIANTS
+    from pipeline.evaluation.variants import VARIANTS
 
     bl = s.add_parser("baselines", help="baselines and ablations side by side on the same rows",
                       description="One static run per variant in --out/VARIANT/ (each resumable), "

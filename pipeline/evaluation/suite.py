@@ -27,20 +27,8 @@ from pipeline.backends import BackendChoice
 from pipeline.evaluation.results import StaticResults
 from pipeline.evaluation.runner import Progress
 from pipeline.evaluation.static import evaluate_static
+from pipeline.evaluation.variants import VARIANTS
 from scenes.errors import FreeGraspError
-
-VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
-    "ours": ("the base choice", {}),
-    "depth-marks": ("marks from depth (no truth)", {"localizer": "depth"}),
-    "thinkgrasp-style": ("always the target", {"reasoner": "thinkgrasp-style"}),
-    "random-free": ("a random free object", {"reasoner": "random-free"}),
-    "oracle-decision": ("the true decision", {"reasoner": "oracle"}),
-    "true-graph": ("true occlusion graph", {"reasoner": "oracle-graph"}),
-    "true-labels": ("true class labels", {"localizer": "oracle-labelled",
-                                          "recognizer": "none"}),
-    "oracle-masks": ("true masks", {"segmenter": "oracle"}),
-}
-"""name -> (what it changes, the stages it changes)."""
 
 
 def variant_choice(base: BackendChoice, name: str) -> BackendChoice:

@@ -12,17 +12,23 @@ colour, and points at each segment.
    merged when the surface is continuous across their border (median depths within
    ``merge_depth``) and their colours agree (mean CIELAB within ``merge_colour``), which
    undoes splits along texture (labels, facelets) and along steep but smooth sides.
-4. Each segment of at least ``min_area`` pixels gets a mark at its interior point.
-   Labels are empty: this localizer sees shapes, not classes.
+4. Parts of one object cut apart by a depth step inside it (a stapler's top and base)
+   are joined when the learned recognizer names both the same class and their union fits
+   that class's size (:mod:`pipeline.localize.merge_parts`; ``join_parts=False`` turns
+   it off).
+5. Each segment of at least ``min_area`` pixels gets a mark at its interior point.
+   Labels are empty: the marks carry no class (the recognizer names them later).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
 
+from pipeline.localize.merge_parts import MergeConfig, merge_parts
 from pipeline.localize.points import interior_point
 from pipeline.records import Mark
 from scenes.views import Observation
@@ -132,11 +138,24 @@ def _merge_continuous(labels: np.ndarray, n: int, obs: Observation, cfg: DepthLo
 
 @dataclass
 class DepthLocalizer:
+    """Marks at the depth segments' interior points; with ``join_parts`` (the default)
+    touching segments the learned recognizer names the same class are joined when they
+    fit one object of it (:mod:`pipeline.localize.merge_parts`)."""
+
     config: DepthLocalizerConfig = field(default_factory=DepthLocalizerConfig)
     name: str = "depth"
+    join_parts: bool = True
+    merge: MergeConfig = field(default_factory=MergeConfig)
+    _recognizer: Any = field(default=None, repr=False, compare=False)
 
     def locate(self, obs: Observation) -> list[Mark]:
         segs = segments(obs, self.config)
+        if self.join_parts and len(segs) > 1:
+            if self._recognizer is None:
+                from pipeline.recognize import LearnedRecognizer
+
+                self._recognizer = LearnedRecognizer()
+            segs = merge_parts(obs, segs, self._recognizer, self.merge)
         pts = [interior_point(m) for m in segs]
         # number left-to-right, top-to-bottom in rows, as a person reads
         order = sorted(range(len(pts)), key=lambda i: (round(pts[i][1] / 80), pts[i][0]))

@@ -209,7 +209,8 @@ def test_backend_panel_applies_and_reports_errors(make_app, monkeypatch) -> None
     app = make_app()
     assert "reasoner **names**" in app.backends.text.content
     # only usable backends are offered: "openai" needs a key, "molmo-api" a local server
-    assert app.backends.stages["reasoner"].options == ("geometric", "oracle")
+    assert app.backends.stages["reasoner"].options == (
+        "geometric", "oracle", "thinkgrasp-style", "random-free", "oracle-graph")
     assert "molmo-api" in app.backends.stages["localizer"].options
     app.backends.stages["reasoner"].value = "oracle"
     app.backends.stages["segmenter"].value = "oracle"

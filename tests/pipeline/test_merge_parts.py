@@ -1,0 +1,73 @@
+"""Joining the parts of one object cut apart by a depth step, on hand-made segments with a
+stand-in recognizer: same class and the union fits the class -> one segment; two dice side
+by side, two classes, segments that do not touch, or an unsure recognizer -> unchanged."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.localize.merge_parts import longest_extent, merge_parts
+from pipeline.records import Recognition
+from scenes.camera import Camera, Intrinsics
+from scenes.views import Observation
+
+W, H, F, Z = 640, 480, 600.0, 0.5  # 1 px = Z / F = 0.83 mm on the floor
+
+
+def observation() -> Observation:
+    cam = Camera.looking_down(Intrinsics(W, H, F, F, W / 2, H / 2), np.zeros(3), Z)
+    return Observation(np.zeros((H, W, 3), np.uint8), np.full((H, W), Z, np.float32), cam)
+
+
+def box(u0: int, v0: int, u1: int, v1: int) -> np.ndarray:
+    m = np.zeros((H, W), bool)
+    m[v0:v1, u0:u1] = True
+    return m
+
+
+class Names:
+    """Recognizes each segment as the class of the first box it overlaps."""
+
+    def __init__(self, named: list[tuple[np.ndarray, str]], confidence: float = 0.9):
+        self.named = named
+        self.confidence = confidence
+        self.calls = 0
+
+    def recognize(self, obs, marks, regions):
+        self.calls += 1
+        out = {}
+        for m in marks:
+            name = next(n for b, n in self.named if (b & regions[m.id]).any())
+            out[m.id] = Recognition(m.id, ((name, self.confidence),), (("red", 1.0),))
+        return out
+
+
+def test_longest_extent_is_measured_in_metres_on_the_floor() -> None:
+    # 120 px x 30 px at 0.83 mm / px -> 0.100 m x 0.025 m
+    assert abs(longest_extent(observation(), box(100, 100, 220, 130)) - 120 * Z / F) < 2e-3
+
+
+def test_two_halves_of_a_stapler_become_one() -> None:
+    top, base = box(100, 100, 180, 130), box(182, 100, 262, 130)  # 0.135 m together
+    rec = Names([(top, "stapler"), (base, "stapler")])
+    out = merge_parts(observation(), [top, base], rec)
+    assert len(out) == 1 and np.array_equal(out[0], top | base)
+
+
+def test_what_stays_apart() -> None:
+    obs = observation()
+    a, b = box(100, 100, 130, 130), box(132, 100, 162, 130)  # 25 mm squares, touching
+    assert len(merge_parts(obs, [a, b], Names([(a, "dice"), (b, "dice")]))) == 2  # 52 mm > 30
+    c, d = box(100, 200, 180, 230), box(182, 200, 262, 230)
+    assert len(merge_parts(obs, [c, d], Names([(c, "stapler"), (d, "hammer")]))) == 2
+    e, f = box(100, 300, 180, 330), box(200, 300, 280, 330)  # 20 px apart
+    assert len(merge_parts(obs, [e, f], Names([(e, "stapler"), (f, "stapler")]))) == 2
+    unsure = Names([(c, "stapler"), (d, "stapler")], confidence=0.4)
+    assert len(merge_parts(obs, [c, d], unsure)) == 2
+
+
+def test_a_joined_pair_is_recognised_again_before_joining_a_third() -> None:
+    parts = [box(100, 100, 150, 130), box(152, 100, 202, 130), box(204, 100, 254, 130)]
+    rec = Names([(p, "hammer") for p in parts])  # 3 x 42 mm = 0.128 m: fits a hammer
+    out = merge_parts(observation(), parts, rec)
+    assert len(out) == 1 and rec.calls == 3  # all three, then each union once
