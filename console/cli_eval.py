@@ -102,6 +102,10 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     rp.add_argument("folder", type=Path, help="folder holding the runs")
     rp.add_argument("--out", type=Path, default=None, help="report file (default "
                     "FOLDER/report.md)")
+    rp.add_argument("--readme", type=Path, default=None, metavar="FILE",
+                    help="also regenerate the section of FILE between the lines "
+                    "<!-- eval-report:begin --> and <!-- eval-report:end --> (the README's "
+                    "results)")
     rp.set_defaults(func=_cmd_report)
 
     al = s.add_parser("all", help="everything above on one dataset, then the report",
@@ -234,10 +238,12 @@ def _cmd_stats(a: argparse.Namespace) -> None:
 
 
 def _cmd_report(a: argparse.Namespace) -> None:
-    from pipeline.evaluation.report import write_report
+    from pipeline.evaluation.report import update_readme, write_report
 
     path = write_report(a.folder, a.out)
     print(f"wrote {path}")
+    if a.readme is not None:
+        print(f"updated {update_readme(a.readme, a.folder)}")
 
 
 def _cmd_all(a: argparse.Namespace) -> None:

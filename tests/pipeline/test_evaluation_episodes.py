@@ -152,3 +152,16 @@ def test_stats_and_report_commands(small_dataset, tmp_path: Path, capsys) -> Non
     capsys.readouterr()
     assert main(["eval", "report", str(tmp_path / "empty-not-there")]) == 2
     assert "not a folder" in capsys.readouterr().err
+    # the README's results section, regenerated between its markers
+    readme = tmp_path / "README.md"
+    readme.write_text("# X\n\nbefore\n<!-- eval-report:begin -->\nold numbers\n"
+                      "<!-- eval-report:end -->\nafter\n")
+    assert main(["eval", "report", str(runs), "--readme", str(readme)]) == 0
+    text = readme.read_text()
+    assert "old numbers" not in text and text.startswith("# X\n\nbefore\n")
+    assert text.endswith("<!-- eval-report:end -->\nafter\n")
+    assert "FreeGrasp (paper), GT localization" in text and "build seed 5" in text
+    assert "| Easy without ambiguity | 2 | 6 |" in text  # the statistics table
+    readme.write_text("no markers here\n")
+    assert main(["eval", "report", str(runs), "--readme", str(readme)]) == 2
+    assert "needs one <!-- eval-report:begin --> line" in capsys.readouterr().err
