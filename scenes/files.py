@@ -62,3 +62,17 @@ def atomic_write_text(path: Path | str, text: str) -> None:
 
 def atomic_write_json(path: Path | str, obj: Any) -> None:
     atomic_write_bytes(path, json.dumps(obj, indent=2).encode())
+
+
+def read_json_object(path: Path | str, remedy: str,
+                     error: type[Exception] = ValueError) -> dict[str, Any]:
+    """The JSON object stored in ``path``. A file that cannot be read, is not JSON or holds
+    something else than an object raises ``error`` naming the file and ``remedy`` (what
+    the user should do)."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise error(f"{path}: not readable JSON ({err}); {remedy}") from None
+    if not isinstance(data, dict):
+        raise error(f"{path}: expected a JSON object, found {type(data).__name__}; {remedy}")
+    return data

@@ -10,7 +10,6 @@ recomputed: the report says exactly what the files say.
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any
@@ -18,6 +17,7 @@ from typing import Any
 from pipeline.evaluation.episodes import EpisodeResults
 from pipeline.evaluation.results import StaticResults, markdown_tables
 from scenes.errors import DatasetError
+from scenes.files import read_json_object
 
 LIKE_FOR_LIKE = (
     "Like for like: our rows run on scenes and instructions our generator made (the paper's "
@@ -30,14 +30,7 @@ LIKE_FOR_LIKE = (
 
 
 def _load(path: Path) -> dict[str, Any]:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as err:
-        raise DatasetError(f"{path}: not readable JSON ({err}); rerun the command that "
-                           "wrote it") from None
-    if not isinstance(doc, dict):
-        raise DatasetError(f"{path}: not an evaluation file")
-    return doc
+    return read_json_object(path, "rerun the eval command that wrote it", DatasetError)
 
 
 def read_static(doc: dict[str, Any]) -> list[StaticResults]:

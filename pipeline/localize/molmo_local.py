@@ -20,7 +20,6 @@ CPU (half-precision matmuls there are slow or missing). ``obs.truth`` is never r
 
 from __future__ import annotations
 
-import json
 import threading
 import time
 from collections.abc import Sequence
@@ -37,6 +36,7 @@ from pipeline.vlm import ModelCall, ModelCallError, VlmSettings
 from pipeline.vlm.client import ResponseSchema, make_request
 from pipeline.vlm.record import Turn
 from pipeline.vlm.settings import NO_KEY
+from scenes.files import read_json_object
 
 MOLMO2_MODEL = "allenai/Molmo2-4B"
 """The default checkpoint (``allenai/Molmo2-8B`` is the larger one)."""
@@ -277,14 +277,7 @@ def _checkpoint_folder(source: str, allow_download: bool) -> str:
 
 
 def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as err:
-        raise BackendError(f"{path}: not readable JSON ({err}); download the checkpoint "
-                           "again") from err
-    if not isinstance(data, dict):
-        raise BackendError(f"{path}: expected a JSON object; download the checkpoint again")
-    return data
+    return read_json_object(path, "download the checkpoint again", BackendError)
 
 
 def _processor_settings(folder: str) -> dict[str, Any]:

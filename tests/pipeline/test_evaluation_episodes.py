@@ -165,3 +165,7 @@ def test_stats_and_report_commands(small_dataset, tmp_path: Path, capsys) -> Non
     readme.write_text("no markers here\n")
     assert main(["eval", "report", str(runs), "--readme", str(readme)]) == 2
     assert "needs one <!-- eval-report:begin --> line" in capsys.readouterr().err
+    (runs / "static" / "results.json").write_text("{ torn")
+    assert main(["eval", "report", str(runs)]) == 2
+    err = capsys.readouterr().err
+    assert "results.json: not readable JSON" in err and "rerun the eval command" in err
