@@ -266,8 +266,9 @@ def _cmd_all(a: argparse.Namespace) -> None:
     if a.baseline_rows != 0:
         bar = _progress("baselines")
         rows = a.baseline_rows if a.baseline_rows is not None else a.limit
+        # the base variant is the static run above when it covers the same rows
         runs = evaluate_suite(a.dataset, out / "baselines", choice, a.variants, rows,
-                              a.workers, bar, a.ray)
+                              a.workers, bar, a.ray, ours=static if rows == a.limit else None)
         bar.close()
         write_static(out / "baselines", runs, meta)
     if a.episodes:

@@ -177,12 +177,18 @@ class BackendChoice:
         """The backend of ``stage``, built with its options."""
         return make(stage, getattr(self, stage), **dict(self.options.get(stage, {})))
 
-    def build(self) -> Pipeline:
+    def build(self, grasper: Any | None = None) -> Pipeline:
+        """The pipeline of these backends; ``grasper`` replaces the chosen one (the static
+        evaluation estimates no grasps)."""
         from pipeline.step import Pipeline
 
         recognizer = self.make("recognizer")
-        return Pipeline(self.make("localizer"), self.make("reasoner"), self.make("segmenter"),
-                        self.make("grasper"), recognizer if self.recognizer != "none" else None)
+        localizer = self.make("localizer")
+        if hasattr(localizer, "share_recognizer"):  # depth marks name their parts with it
+            localizer.share_recognizer(recognizer)
+        return Pipeline(localizer, self.make("reasoner"), self.make("segmenter"),
+                        grasper if grasper is not None else self.make("grasper"),
+                        recognizer if self.recognizer != "none" else None)
 
     def __str__(self) -> str:
         return (f"localizer {self.localizer}, recognizer {self.recognizer}, reasoner "

@@ -101,16 +101,17 @@ class EpisodeResult:
     oracle_picks: int
 
 
-def episode_summary(results: Sequence[EpisodeResult]) -> dict[str, float]:
-    """SR, PE and SPL over episodes (the paper's definitions)."""
+def episode_summary(results: Sequence[EpisodeResult]) -> dict[str, float | None]:
+    """SR, PE and SPL over episodes (the paper's definitions). PE is a mean over successes,
+    so it is ``None`` (undefined, not 0) where no episode succeeded."""
     n = len(results)
     if n == 0:
-        return {"SR": 0.0, "PE": 0.0, "SPL": 0.0, "N": 0}
+        return {"SR": 0.0, "PE": None, "SPL": 0.0, "N": 0}
     eff = [r.oracle_picks / max(r.picks, r.oracle_picks) if r.success and r.picks else 0.0
            for r in results]
     succ = [e for r, e in zip(results, eff) if r.success]
     return {"SR": sum(r.success for r in results) / n,
-            "PE": float(np.mean(succ)) if succ else 0.0,
+            "PE": float(np.mean(succ)) if succ else None,
             "SPL": float(np.sum(eff)) / n, "N": n}
 
 

@@ -220,6 +220,15 @@ def _ascii(text: str) -> str:
     return "".join(c if 32 <= ord(c) < 127 else "?" for c in str(text))
 
 
+def _cell(summary: dict[str, Any] | None, metric: str) -> str:
+    """One table cell: the figure, with N after SR; "-" where there is no figure (no
+    episode in the category, or PE without a success)."""
+    value = summary.get(metric) if summary else None
+    if value is None:
+        return "-"
+    return f"{value:.2f}" + (f" ({summary['N']})" if metric == "SR" else "")
+
+
 @dataclass
 class EpisodeResults:
     """An episode run: one entry per episode (see :func:`_episode_worker`), the spec."""
@@ -271,9 +280,7 @@ class EpisodeResults:
         t = self.table()
         for setting in SETTINGS:
             for metric in ("SR", "PE", "SPL"):
-                cells = [f"{t[setting][c][metric]:.2f}" + (f" ({t[setting][c]['N']})"
-                                                          if metric == "SR" else "")
-                         if c in t[setting] else "-" for c in (*PAPER_COLUMNS, "all")]
+                cells = [_cell(t[setting].get(c), metric) for c in (*PAPER_COLUMNS, "all")]
                 lines.append(f"| ({','.join(SETTINGS[setting])}) | {metric} | "
                              + " | ".join(cells) + " |")
         for name, settings in PAPER_EPISODES.items():

@@ -3,9 +3,9 @@
 A run lives in its output folder:
 
 - ``run.json``: what the run is (the command's kind, the dataset and its fingerprint, the
-  backends and their public options, the settings that shape results). A run resumed in
-  the same folder must match it, else it is an error naming what differs: results of two
-  settings are never mixed.
+  backends and their public options, the settings that shape results, a fingerprint of
+  the code). A run resumed in the same folder must match it, else it is an error naming
+  what differs: results of two settings, or of two versions of the code, are never mixed.
 - ``units.jsonl``: one line per finished unit, ``{"key": ..., "result": ...}``, appended
   by the parent process as each unit finishes; a killed run loses at most the units in
   flight (a torn last line is ignored and that unit reruns).
@@ -39,18 +39,42 @@ class RunError(FreeGraspError):
     """An output folder that holds another run, or a unit that failed."""
 
 
+def code_fingerprint() -> str:
+    """A hash [16 hex digits] of the code and shipped weights that compute results: every
+    ``.py`` file of the ``pipeline``, ``scenes`` and ``robots`` packages and every file
+    under ``pipeline/recognize/weights``, by path and content. Works without git (an
+    installed copy) and changes with any edit, committed or not."""
+    import hashlib
+
+    root = Path(__file__).resolve().parents[2]
+    files = [f for pkg in ("pipeline", "scenes", "robots") for f in (root / pkg).rglob("*.py")]
+    files += [f for f in (root / "pipeline" / "recognize" / "weights").glob("*") if f.is_file()]
+    h = hashlib.sha256()
+    for f in sorted(files):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
 def check_run(out: Path, spec: Mapping[str, Any]) -> None:
-    """Create ``out`` with ``run.json`` = ``spec``, or check that the run already there has
-    the same spec."""
+    """Create ``out`` with ``run.json`` = ``spec`` plus the ``code`` that computes it
+    (:func:`code_fingerprint`), or check that the run already there has the same spec and
+    code: units computed by other code are never mixed into a resumed run."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / RUN_FILE
-    spec = json.loads(json.dumps(spec, sort_keys=True))
+    spec = json.loads(json.dumps({**spec, "code": code_fingerprint()}, sort_keys=True))
     if path.exists():
         try:
             old = json.loads(path.read_text(encoding="utf-8"))
         except ValueError as err:
             raise RunError(f"{path}: damaged ({err}); remove the folder or choose another "
                            "--out") from None
+        if old != spec and {k: v for k, v in old.items() if k != "code"} == {
+                k: v for k, v in spec.items() if k != "code"}:
+            raise RunError(f"{out} holds a run made by other code (code {old.get('code')!r} "
+                           f"-> {spec['code']!r}: pipeline, scenes, robots or the recognizer's "
+                           "weights changed since it started), so its finished units could "
+                           "differ from new ones; choose another --out, or remove it to start "
+                           "over")
         if old != spec:
             keys = sorted(k for k in set(old) | set(spec) if old.get(k) != spec.get(k))
             raise RunError(f"{out} holds a run with other settings ({', '.join(keys)} differ: "
@@ -80,6 +104,14 @@ def _append(out: Path, key: str, result: dict[str, Any]) -> None:
         f.write(json.dumps({"key": key, "result": result}, sort_keys=True) + "\n")
         f.flush()
         os.fsync(f.fileno())
+
+
+def _unit_failed(key: str, err: Exception, out: Path) -> RunError:
+    """The error for a unit that failed unexpectedly (not with a :class:`FreeGraspError`,
+    which says what is wrong itself and passes unchanged), the same for any number of
+    workers."""
+    return RunError(f"unit {key} failed: {type(err).__name__}: {err}; the units finished so "
+                    f"far are kept in {out}")
 
 
 # the worker processes' unit function, set by _worker_init
@@ -162,7 +194,13 @@ def run_units(out: Path, keys: Sequence[str], init: Callable[[Any], Work], paylo
         try:
             work = init(payload)
             for key in todo:
-                finish(key, work(key))
+                try:
+                    result = work(key)
+                except FreeGraspError:
+                    raise  # already says what is wrong and what to do
+                except Exception as err:
+                    raise _unit_failed(key, err, out) from err
+                finish(key, result)
         finally:
             torch.set_num_threads(threads)
     elif todo:
@@ -183,7 +221,8 @@ def run_units(out: Path, keys: Sequence[str], init: Callable[[Any], Work], paylo
                     except Exception as err:
                         for f in pending:
                             f.cancel()
-                        raise RunError(f"unit {key} failed: {type(err).__name__}: {err}; the "
-                                       f"units finished so far are kept in {out}") from err
+                        if isinstance(err, FreeGraspError):
+                            raise
+                        raise _unit_failed(key, err, out) from err
                     finish(key, result)
     return [done[k] for k in keys]

@@ -141,14 +141,10 @@ class StaticJob:
 
 def _static_worker(job: StaticJob) -> Callable[[str], dict[str, Any]]:
     """Build the pipeline once per process; return the function that runs one scene."""
-    from pipeline.step import Pipeline
     from pipeline.vlm.replay import use_call_store
     from scenes.scene_store import load_view
 
-    choice = job.choice
-    pipeline = Pipeline(choice.make("localizer"), choice.make("reasoner"),
-                        choice.make("segmenter"), _NoGrasps(),
-                        choice.make("recognizer") if choice.recognizer != "none" else None)
+    pipeline = job.choice.build(grasper=_NoGrasps())
     use_call_store(pipeline, Path(job.record_calls) if job.record_calls else None,
                    Path(job.replay) if job.replay else None)
     ds = FreeGraspDataset(Path(job.root))

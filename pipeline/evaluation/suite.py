@@ -26,9 +26,10 @@ from pathlib import Path
 from pipeline.backends import BackendChoice
 from pipeline.evaluation.results import StaticResults
 from pipeline.evaluation.runner import Progress
-from pipeline.evaluation.static import evaluate_static
+from pipeline.evaluation.static import backends_record, chosen_rows, evaluate_static
 from pipeline.evaluation.variants import VARIANTS
 from scenes.errors import FreeGraspError
+from scenes.freegraspdata import FreeGraspDataset
 
 
 def variant_choice(base: BackendChoice, name: str) -> BackendChoice:
@@ -43,14 +44,25 @@ def variant_choice(base: BackendChoice, name: str) -> BackendChoice:
 def evaluate_suite(root: Path, out: Path, base: BackendChoice | None = None,
                    variants: Sequence[str] | None = None, limit: int | None = None,
                    workers: int = 1, progress: Progress | None = None,
-                   ray: str | None = None) -> list[StaticResults]:
-    """One static run per variant (default: all of :data:`VARIANTS`) in ``out/<variant>/``."""
+                   ray: str | None = None,
+                   ours: StaticResults | None = None) -> list[StaticResults]:
+    """One static run per variant (default: all of :data:`VARIANTS`) in ``out/<variant>/``.
+    ``ours``: a finished static run of ``base`` on the same rows (``eval all``'s), taken as
+    the ``ours`` variant instead of running the same rows again; it must have the spec that
+    variant's run would have."""
     base = base or BackendChoice()
     names = list(variants or VARIANTS)
     for n in names:
         variant_choice(base, n)  # every name checked before the first run
     runs = []
     for k, name in enumerate(names):
+        if name == "ours" and ours is not None:
+            if ours.spec.get("rows") != len(chosen_rows(len(FreeGraspDataset(root)), limit)) \
+                    or ours.spec.get("backends") != backends_record(base):
+                raise FreeGraspError("the static run given as 'ours' has other rows or "
+                                     "backends than this suite's base; run it again")
+            runs.append(replace(ours, name=f"ours: {VARIANTS['ours'][0]}"))
+            continue
         def tell(done: int, total: int, text: str, k: int = k, name: str = name) -> None:
             if progress:
                 progress(done, total, f"{name} ({k + 1}/{len(names)}) {text}".strip())

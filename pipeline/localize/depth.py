@@ -146,16 +146,26 @@ class DepthLocalizer:
     name: str = "depth"
     join_parts: bool = True
     merge: MergeConfig = field(default_factory=MergeConfig)
-    _recognizer: Any = field(default=None, repr=False, compare=False)
+    recognizer: Any = field(default=None, repr=False, compare=False)
+    """What names the parts: the pipeline's learned recognizer (:meth:`share_recognizer`),
+    else one of the shipped weights, loaded on first use."""
+
+    def share_recognizer(self, recognizer: Any) -> None:
+        """Name parts with the pipeline's own learned recognizer (one model in memory, one
+        weights load) instead of loading another."""
+        from pipeline.recognize import LearnedRecognizer
+
+        if self.recognizer is None and isinstance(recognizer, LearnedRecognizer):
+            self.recognizer = recognizer
 
     def locate(self, obs: Observation) -> list[Mark]:
         segs = segments(obs, self.config)
         if self.join_parts and len(segs) > 1:
-            if self._recognizer is None:
+            if self.recognizer is None:
                 from pipeline.recognize import LearnedRecognizer
 
-                self._recognizer = LearnedRecognizer()
-            segs = merge_parts(obs, segs, self._recognizer, self.merge)
+                self.recognizer = LearnedRecognizer()
+            segs = merge_parts(obs, segs, self.recognizer, self.merge)
         pts = [interior_point(m) for m in segs]
         # number left-to-right, top-to-bottom in rows, as a person reads
         order = sorted(range(len(pts)), key=lambda i: (round(pts[i][1] / 80), pts[i][0]))

@@ -15,7 +15,14 @@ import pytest
 from pipeline.backends import BackendChoice
 from pipeline.evaluation import RowResult, RunError, StaticResults, evaluate_static
 from pipeline.evaluation.results import PAPER_COLUMNS, chart_png, markdown_tables
-from pipeline.evaluation.runner import UNITS_FILE, check_run, run_units
+from pipeline.evaluation.runner import (
+    UNITS_FILE,
+    check_run,
+    code_fingerprint,
+    finished_units,
+    run_units,
+)
+from scenes.errors import FreeGraspError
 
 EASY = "Easy without ambiguity"
 HARD_AMB = "Hard with ambiguity"
@@ -64,6 +71,8 @@ def _square(payload: int):
     def work(key: str) -> dict:
         if key == "boom":
             raise ValueError("a unit that fails")
+        if key == "bad-file":
+            raise FreeGraspError("scene7/scene.json: damaged; rebuild it")
         return {"value": int(key) ** 2 + payload}
     return work
 
@@ -79,10 +88,43 @@ def test_runner_resumes_and_keeps_finished_units(tmp_path: Path) -> None:
     all_ = run_units(tmp_path, keys, _square, 1, progress=lambda d, t, k: seen.append(k))
     assert all_[:3] == first and [u["value"] for u in all_] == [k * k + 1 for k in range(6)]
     assert seen[1:] == ["2", "3", "4", "5"]  # units 0 and 1 were not rerun
-    with pytest.raises(ValueError, match="a unit that fails"):
+    # a failing unit: the same error in the parent as from worker processes
+    with pytest.raises(RunError, match="unit boom failed: ValueError: a unit that fails; the "
+                       "units finished so far are kept in"):
         run_units(tmp_path, [*keys, "boom"], _square, 1)
+    assert len(finished_units(tmp_path)) == 6
+    # an error that already says what is wrong passes unchanged
+    with pytest.raises(FreeGraspError, match=r"scene7/scene\.json: damaged") as err:
+        run_units(tmp_path, [*keys, "bad-file"], _square, 1)
+    assert type(err.value) is FreeGraspError
     with pytest.raises(RunError, match="kind 'toy' -> 'other'"):
         check_run(tmp_path, {"kind": "other"})
+
+
+def test_a_run_made_by_other_code_is_not_resumed(tmp_path: Path, monkeypatch) -> None:
+    import pipeline.evaluation.runner as runner
+
+    check_run(tmp_path, {"kind": "toy"})
+    assert json.loads((tmp_path / "run.json").read_text())["code"] == code_fingerprint()
+    check_run(tmp_path, {"kind": "toy"})  # same code: resumes
+    monkeypatch.setattr(runner, "code_fingerprint", lambda: "0123456789abcdef")
+    with pytest.raises(RunError, match=r"made by other code .* -> '0123456789abcdef'"):
+        check_run(tmp_path, {"kind": "toy"})
+
+
+def test_code_fingerprint_follows_the_source(tmp_path: Path, monkeypatch) -> None:
+    """The fingerprint is a hash of the packages' files: an edit to one changes it."""
+    import pipeline.evaluation.runner as runner
+
+    for pkg in ("pipeline/evaluation", "scenes", "robots", "pipeline/recognize/weights"):
+        (tmp_path / pkg).mkdir(parents=True, exist_ok=True)
+    (tmp_path / "pipeline" / "evaluation" / "runner.py").write_text("x = 1\n")
+    (tmp_path / "scenes" / "a.py").write_text("y = 2\n")
+    monkeypatch.setattr(runner, "__file__", str(tmp_path / "pipeline" / "evaluation" / "runner.py"))
+    first = code_fingerprint()
+    assert first == code_fingerprint() and len(first) == 16
+    (tmp_path / "scenes" / "a.py").write_text("y = 3\n")
+    assert code_fingerprint() != first
 
 
 def test_static_results_identical_for_any_worker_count_and_after_interruption(
@@ -125,3 +167,18 @@ def test_eval_static_command_writes_the_tables_and_charts(small_dataset, tmp_pat
     last = json.loads(text.strip().splitlines()[-1])
     assert last["rows"] == 6 and set(last["stage_seconds"]) == {
         "localize", "mark", "recognize", "reason", "segment"}
+
+
+def test_a_suite_takes_the_finished_static_run_as_ours(small_dataset, tmp_path: Path) -> None:
+    """``eval all`` runs the base choice once: the suite's ``ours`` is the static run."""
+    from pipeline.evaluation.suite import evaluate_suite
+
+    data, _ = small_dataset
+    static = evaluate_static(data, tmp_path / "static", BackendChoice(), limit=3)
+    runs = evaluate_suite(data, tmp_path / "baselines", BackendChoice(), ["ours"], limit=3,
+                          ours=static)
+    assert runs[0].rows == static.rows and runs[0].name == "ours: the base choice"
+    assert not (tmp_path / "baselines" / "ours").exists()  # nothing ran again
+    with pytest.raises(FreeGraspError, match="other rows or backends"):
+        evaluate_suite(data, tmp_path / "baselines", BackendChoice(), ["ours"], limit=4,
+                       ours=static)

@@ -64,6 +64,9 @@ def test_episode_metrics_by_hand() -> None:
     assert episode_summary([])["N"] == 0
     # one pick where the true graph said two (the obstacle came off with the target): 1, not 2
     assert episode_summary([EpisodeResult(True, 1, 2)])["PE"] == 1.0
+    # PE is a mean over successes: undefined (None, printed "-"), not 0, without one
+    assert episode_summary([EpisodeResult(False, 3, 1)]) == {"SR": 0.0, "PE": None,
+                                                             "SPL": 0.0, "N": 1}
 
 
 def test_rouge_l_by_hand() -> None:

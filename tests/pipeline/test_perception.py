@@ -125,3 +125,14 @@ def test_marks_legible_at_d415_resolution() -> None:
     assert len(marks) >= 4
     boxes = place_labels(marks, 1280, 720)
     assert min(b.box[3] - b.box[1] for b in boxes) >= 24
+
+
+def test_depth_marks_name_parts_with_the_pipeline_s_recognizer() -> None:
+    """One learned recognizer per pipeline: the depth localizer joins parts with the
+    pipeline's (one weights load), and loads its own only when the pipeline has none."""
+    from pipeline.backends import BackendChoice
+
+    p = BackendChoice(localizer="depth").build()
+    assert p.recognizer is not None and p.localizer.recognizer is p.recognizer
+    alone = BackendChoice(localizer="depth", recognizer="none").build()
+    assert alone.recognizer is None and alone.localizer.recognizer is None
