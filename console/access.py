@@ -11,6 +11,13 @@ request) is not the console's own page, gets ``403 Forbidden`` and a log line, a
 reaches viser. Programs that send no ``Origin`` (a local script, a test client) are let
 through: they are not browsers, and could open the port directly anyway.
 
+With an access ``token`` (``--allow-remote`` makes one, or ``--token`` gives it; viser
+has no authentication of its own) every request must also carry it: the page is opened
+as ``http://HOST:PORT/?token=...`` (the address the console prints), whose response sets
+an HttpOnly, SameSite=Strict cookie that the page's own assets and its WebSocket then
+carry. A request with neither gets ``401 Unauthorized`` and a page that says how to get
+in, and never reaches viser: no scene, no controls.
+
 This module imports nothing heavy at import time, so ``freegrasp console --host ...``
 refuses a bad address at once.
 """
@@ -63,17 +70,38 @@ def _bare(name: str) -> str:
     return name.strip().strip("[]").lower()
 
 
+TOKEN_COOKIE = "freegrasp_token"
+TOKEN_PARAM = "token"
+
+
+def new_token() -> str:
+    """A fresh secret access token (128 random bits, URL-safe)."""
+    import secrets
+
+    return secrets.token_urlsafe(16)
+
+
 @dataclass(frozen=True)
 class AccessPolicy:
     """The host names (lowercase, IPv6 without brackets) a request's ``Host`` and
-    ``Origin`` may carry; the port must be the console's own."""
+    ``Origin`` may carry; the port must be the console's own. ``token``: the secret
+    every request must carry (query ``?token=`` or the cookie it sets), None for none."""
 
     names: frozenset[str]
+    token: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.token is not None and (len(self.token) < 8 or not all(
+                c.isalnum() or c in "-_" for c in self.token)):
+            raise AccessError("an access token needs at least 8 characters, letters, digits, "
+                              "'-' or '_' only (leave --token out to have one made)")
 
     @classmethod
-    def for_bind(cls, host: str, public_names: Iterable[str] = ()) -> AccessPolicy:
+    def for_bind(cls, host: str, public_names: Iterable[str] = (),
+                 token: str | None = None) -> AccessPolicy:
         """Loopback names always; the bind address itself; for a wildcard bind, this
-        machine's host name and addresses; and ``public_names`` (``--public-name``)."""
+        machine's host name and addresses; and ``public_names`` (``--public-name``).
+        ``token``: see the class."""
         names = {*LOOPBACK_HOSTS, *(_bare(n) for n in public_names)}
         if host not in WILDCARD_HOSTS:
             names.add(_bare(host))
@@ -83,7 +111,32 @@ class AccessPolicy:
             with contextlib.suppress(OSError):  # no resolver: the names above still hold
                 names |= {_bare(str(info[4][0])) for info in socket.getaddrinfo(hostname, None)}
         names.discard("")
-        return cls(frozenset(names))
+        return cls(frozenset(names), token)
+
+    def token_refusal(self, headers: Mapping[str, str], path: str) -> str | None:
+        """Why a request without the right token is refused; None when it carries it (or
+        no token is needed)."""
+        if self.token is None:
+            return None
+        import hmac
+
+        given = [self.token_in_query(path)]
+        for part in (headers.get("Cookie") or "").split(";"):
+            name, _, value = part.strip().partition("=")
+            if name == TOKEN_COOKIE:
+                given.append(value)
+        if any(g is not None and hmac.compare_digest(g.encode(), self.token.encode())
+               for g in given):
+            return None
+        return ("this console needs its access token: open the address it printed when it "
+                "started (http://HOST:PORT/?token=...), or ask its operator for it")
+
+    @staticmethod
+    def token_in_query(path: str) -> str | None:
+        from urllib.parse import parse_qs
+
+        values = parse_qs(urlsplit(path).query).get(TOKEN_PARAM)
+        return values[0] if values else None
 
     def refusal(self, headers: Mapping[str, str], port: int) -> str | None:
         """Why a request with these headers, arriving on local ``port``, is refused; None
@@ -120,21 +173,46 @@ class AccessPolicy:
         return f"http://127.0.0.1:{port}"
 
 
+def page_url(host: str, port: int, policy: AccessPolicy) -> str:
+    """The address a browser opens the console at (with its token, if it has one)."""
+    name = f"[{host}]" if ":" in host else host
+    return f"http://{name}:{port}" + (f"/?{TOKEN_PARAM}={policy.token}" if policy.token else "")
+
+
 def _chain(policy: AccessPolicy, inner: Any) -> Any:
     """A websockets ``process_request`` that applies ``policy`` and then ``inner``."""
 
     def process_request(connection: Any, request: Any) -> Any:
         port = int(connection.local_address[1])
         why = policy.refusal(request.headers, port)
+        status = http.HTTPStatus.FORBIDDEN
+        if why is None:
+            why = policy.token_refusal(request.headers, request.path)
+            status = http.HTTPStatus.UNAUTHORIZED
         if why is not None:
             kind = "WebSocket connection" if request.headers.get("Upgrade", "").lower() == \
-                "websocket" else f"page request {request.path!r}"
+                "websocket" else f"page request {urlsplit(request.path).path!r}"
             log.warning("refused a %s from %s: %s", kind, _peer(connection), why)
-            return connection.respond(http.HTTPStatus.FORBIDDEN,
-                                      f"FreeGrasp console: request refused: {why}\n")
+            return connection.respond(status, f"FreeGrasp console: request refused: {why}\n")
         return inner(connection, request) if inner is not None else None
 
     return process_request
+
+
+def _set_token_cookie(policy: AccessPolicy, inner: Any) -> Any:
+    """A websockets ``process_response`` that runs ``inner`` and then hands a page opened
+    with the right ``?token=`` the cookie its assets and WebSocket then carry."""
+
+    def process_response(connection: Any, request: Any, response: Any) -> Any:
+        replaced = inner(connection, request, response) if inner is not None else None
+        final = replaced if replaced is not None else response
+        given = policy.token_in_query(request.path)
+        if policy.token is not None and given == policy.token and final.status_code < 400:
+            final.headers["Set-Cookie"] = (f"{TOKEN_COOKIE}={policy.token}; HttpOnly; "
+                                           "SameSite=Strict; Path=/")
+        return replaced
+
+    return process_response
 
 
 def _peer(connection: Any) -> str:
@@ -166,6 +244,7 @@ def guarded_viser_server(host: str, port: int, policy: AccessPolicy) -> viser.Vi
     def serve(*args: Any, **kwargs: Any) -> Any:
         installed.append(True)
         kwargs["process_request"] = _chain(policy, kwargs.get("process_request"))
+        kwargs["process_response"] = _set_token_cookie(policy, kwargs.get("process_response"))
         return original(*args, **kwargs)
 
     with _SERVE_LOCK:

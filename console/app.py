@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from console.access import AccessPolicy, guarded_viser_server
+from console.access import AccessPolicy, guarded_viser_server, page_url
 from console.controller import Controller
 from console.panels import (
     AnnotatePanel,
@@ -41,7 +41,7 @@ from console.panels import (
     StatusPanel,
     guarded,
 )
-from console.scene_draw import FIRST_PICK_RGB, TARGET_RGB, SceneDrawer
+from console.scene_draw import FIRST_PICK_RGB, TARGET_RGB, SceneDrawer, graph_arrows
 from console.state import ConsoleState
 
 log = logging.getLogger("freegrasp.console")
@@ -99,7 +99,8 @@ class ConsoleApp:
 
     @property
     def url(self) -> str:
-        return f"http://{self.host}:{self.port}"
+        """The page's address, with the access token when the console needs one."""
+        return page_url(self.host, self.port, self.policy)
 
     # ------------------------------------------------------------------ ConsoleView
 
@@ -168,6 +169,22 @@ class ConsoleApp:
         self.draw.draw_grasps(p.grasps, state.grasp_index,
                               guarded(self.ctl, self.ctl.select_grasp))
         self.draw.highlight(p.mask.mask if p.mask is not None else None, self._overlay(state))
+        self._draw_graph(state)
+
+    def _draw_graph(self, state: ConsoleState) -> None:
+        """The occlusion graph the reasoner estimated, as arrows between the marks (the
+        chain to the target highlighted); with "Show ground truth", beside the true one."""
+        from console.recording import beliefs, true_mark_edges
+        from console.session import truth_json
+
+        p = state.proposal
+        if p is None or state.executed or state.image_only is not None:
+            self.draw.draw_graph(None, (), ())
+            return
+        b = beliefs({"decision": {"raw": p.decision.raw}})
+        truth = true_mark_edges(truth_json(p)) if self.scene.truth.value else None
+        self.draw.draw_graph(p.obs, p.marks, graph_arrows(
+            set(b.edges) if b else set(), b.chain_edges if b else set(), truth))
 
     def _clicked_mark(self, mark_id: int) -> None:
         p = self.ctl.proposal
@@ -267,12 +284,13 @@ class ConsoleApp:
         p = state.proposal
         mask = p.mask.mask if p is not None and p.mask is not None and not state.executed else None
         self.draw.highlight(mask, self._overlay(state))
+        self._draw_graph(state)
 
     # ------------------------------------------------------------------ lifecycle
 
     def start(self, seed: int = 0, n_objects: int | None = None, dataset: Any = None,
-              row: int | None = None) -> bool:
-        return self.ctl.start(seed, n_objects, dataset, row)
+              row: int | None = None, difficulty: str | None = None) -> bool:
+        return self.ctl.start(seed, n_objects, dataset, row, difficulty)
 
     def serve_forever(self) -> None:
         try:

@@ -22,6 +22,10 @@ FREEZE_WORDS = {"idle": "until something comes near or moves under them",
 FREEZE_MODES = tuple(FREEZE_WORDS)  # robots.pick_config.FREEZE_MODES, without importing robots
 
 
+DEMO_OBJECTS = 12
+"""Objects in the console's first generated scene: enough clutter to bury a target."""
+
+
 def _add_scenes(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("scenes", help="generate, build and inspect bin scenes and datasets")
     s = p.add_subparsers(dest="scenes_cmd", required=True)
@@ -179,8 +183,13 @@ def _add_console(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=arg.port, default=8080, help="port (default 8080)")
     p.add_argument("--seed", type=arg.seed, default=0, help="seed of the first scene (default 0)")
-    p.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=None,
-                   help="objects in generated scenes (default: random 4-20)")
+    p.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=DEMO_OBJECTS,
+                   help=f"objects in the first generated scene (default {DEMO_OBJECTS}: a "
+                   "cluttered bin; the Scene panel offers 4-20 or random)")
+    p.add_argument("--difficulty", choices=("any", "Easy", "Medium", "Hard"), default="Medium",
+                   help="the first generated scene has a target this deep in the pile, and the "
+                   "instruction box a suggested instruction for it (default Medium: one object "
+                   "must come off first; any: no wish)")
     p.add_argument("--dataset", type=Path, default=None,
                    help="a dataset folder to open (our build or the real FreeGraspData)")
     p.add_argument("--row", type=arg.non_negative_int, default=None,
@@ -189,7 +198,12 @@ def _add_console(sub: argparse._SubParsersAction) -> None:
                    help="a folder the Dataset panel may open datasets from (repeatable; "
                    "default: the working directory)")
     p.add_argument("--session", type=Path, default=None,
-                   help="session folder (default out/sessions/YYYYmmdd-HHMMSS)")
+                   help="session folder to record into (default out/sessions/YYYYmmdd-HHMMSS); "
+                   "a folder that already holds a session (steps.jsonl) opens read-only for "
+                   "review instead")
+    p.add_argument("--episode", type=Path, default=None, metavar="FILE",
+                   help="review an evaluation episode read-only (OUT/episodes/rowK/episode.json "
+                   "of `freegrasp eval episodes`, or its folder)")
     p.add_argument("--stop", choices=sorted(STOP_KEYS), default="PM",
                    help="failure kinds that end an episode: SPM, PM or P (default PM)")
     p.add_argument("--speed", type=arg.non_negative_float, default=1.0,
@@ -201,6 +215,10 @@ def _add_console(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--public-name", action="append", default=[], metavar="NAME",
                    help="with --allow-remote: a host name or address browsers use to reach "
                    "the console (repeatable; pages served under other names are refused)")
+    p.add_argument("--token", default=None,
+                   help="the secret access token browsers must bring (open "
+                   "http://HOST:PORT/?token=TOKEN); with --allow-remote one is made and "
+                   "printed when this is left out; on loopback none is needed unless given")
     p.set_defaults(func=_cmd_console)
 
 
@@ -479,18 +497,54 @@ def _stop_on_interrupt_and_terminate() -> None:
         signal.signal(sig, signal.default_int_handler)
 
 
+def _review(a: argparse.Namespace, path: Path, t0: float) -> None:
+    """``console --episode FILE`` / ``--session DIR`` of a recorded session: the read-only
+    review page (:mod:`console.review`)."""
+    import time
+
+    from console.recording import open_recording
+
+    recording = open_recording(path)  # a bad path fails before the server starts
+    from console.review import ReviewApp
+
+    app = ReviewApp(recording, a.host, a.port, a.policy)
+    print(f"FreeGrasp review (read-only): {app.url}  (Ctrl+C to stop); "
+          f"{len(recording.steps)} steps of {recording.title}; verdicts go to "
+          f"{recording.folder / 'review.jsonl'}", flush=True)
+    print(f"review ready in {time.perf_counter() - t0:.1f} s: {app.url}", flush=True)
+    try:
+        app.serve_forever()
+    except KeyboardInterrupt:
+        _exit_now(130)
+
+
 def _cmd_console(a: argparse.Namespace) -> None:
     import time
 
-    from console.access import AccessPolicy, DataRoots, check_bind
+    from console.access import DataRoots, check_bind
 
     t0 = time.perf_counter()
     _stop_on_interrupt_and_terminate()
     check_bind(a.host, a.allow_remote)  # before the heavy imports: a refusal is instant
-    if a.row is not None and a.dataset is None:
-        raise FreeGraspError("--row needs --dataset DIR")
     if a.public_name and not a.allow_remote:
         raise FreeGraspError("--public-name needs --allow-remote")
+    from console.access import AccessPolicy, new_token
+
+    a.policy = AccessPolicy.for_bind(a.host, a.public_name, a.token or (
+        new_token() if a.allow_remote else None))
+    review = a.episode
+    if a.session is not None and (a.session / "steps.jsonl").exists():
+        if review is not None:
+            raise FreeGraspError("give one recording to review: --episode or --session")
+        review = a.session
+    if review is not None:
+        if a.dataset is not None or a.row is not None:
+            raise FreeGraspError("--dataset / --row start a live console; a review opens "
+                                 "only its recording (leave them out)")
+        _review(a, review, t0)
+        return
+    if a.row is not None and a.dataset is None:
+        raise FreeGraspError("--row needs --dataset DIR")
     roots = DataRoots.of(a.data_root or [Path.cwd()])
     for folder in roots.roots:
         if not folder.is_dir():
@@ -517,11 +571,12 @@ def _cmd_console(a: argparse.Namespace) -> None:
     ctl = Controller(choice, recorder, speed=a.speed, data_roots=roots,
                      stop_on=STOP_SETTINGS[a.stop])
     app = ConsoleApp(ctl, a.host, a.port, seed=a.seed, dataset=str(a.dataset or ""),
-                     policy=AccessPolicy.for_bind(a.host, a.public_name))
+                     policy=a.policy)
     print(f"FreeGrasp console: {app.url}  (Ctrl+C to stop); session folder {recorder.folder}",
           flush=True)
     try:
-        app.start(a.seed, a.objects, a.dataset, a.row)
+        app.start(a.seed, a.objects, a.dataset, a.row,
+                  None if a.difficulty == "any" else a.difficulty)
         ctl.wait()
         ok = ctl.obs is not None or ctl.image_only is not None
         print(f"console {'ready' if ok else 'started with errors'} in "
@@ -584,9 +639,23 @@ def _cmd_bench_console(a: argparse.Namespace) -> None:
     print(json.dumps(r))
 
 
+def _moved_command(argv: Sequence[str]) -> str | None:
+    """The new spelling of a command line written for an earlier release, if it is one."""
+    if len(argv) >= 2 and argv[0] == "eval" and argv[1].startswith("--") \
+            and argv[1] not in ("--help", "-h"):
+        return ("`freegrasp eval --dataset D` is now `freegrasp eval static --dataset D --out "
+                "RUN_FOLDER` (the eval commands: static, baselines, episodes, stats, report, "
+                "all)")
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    given = list(sys.argv[1:] if argv is None else argv)
+    if (moved := _moved_command(given)) is not None:
+        print(f"freegrasp: error: {moved}", file=sys.stderr)
+        return 2
     args = build_parser().parse_args(argv)
-    args.argv = list(sys.argv[1:] if argv is None else argv)  # for the records of the run
+    args.argv = given  # for the records of the run
     try:
         args.func(args)
     except FreeGraspError as err:

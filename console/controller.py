@@ -62,6 +62,8 @@ __all__ = ["FAILURE_KINDS", "MAX_STEPS", "Annotation", "ConsoleError", "ConsoleS
 log = logging.getLogger("freegrasp.console")
 
 CLOSE_WARM_UP_WAIT = 2.0
+DEMO_TRIES = 5
+"""Seeds a difficulty wish tries, from the one asked for, before it gives up."""
 """How long :meth:`Controller.close` waits for a backend warm-up still running [s]."""
 
 
@@ -276,17 +278,18 @@ class Controller:
     # ------------------------------------------------------------------ start and scenes
 
     def start(self, seed: int = 0, n_objects: int | None = None, dataset: Path | None = None,
-              row: int | None = None) -> bool:
-        """Load the first scene (generated, or ``row`` of ``dataset``) while the backends are
-        built and warmed up in another thread. The action ends when the scene is shown; a
-        step asked for before the backends are warm waits for them (:meth:`wait_backends`)."""
+              row: int | None = None, difficulty: str | None = None) -> bool:
+        """Load the first scene (generated, with a target of ``difficulty`` when wished, see
+        :meth:`new_scene`; or ``row`` of ``dataset``) while the backends are built and
+        warmed up in another thread. The action ends when the scene is shown; a step asked
+        for before the backends are warm waits for them (:meth:`wait_backends`)."""
         self._warm_thread = threading.Thread(target=self._warm, daemon=True,
                                              name="console-warm-up")
         self._warm_thread.start()
-        return self._submit("Start", self._do_start, seed, n_objects, dataset, row)
+        return self._submit("Start", self._do_start, seed, n_objects, dataset, row, difficulty)
 
     def _do_start(self, seed: int, n_objects: int | None, dataset: Path | None,
-                  row: int | None) -> None:
+                  row: int | None, difficulty: str | None = None) -> None:
         self.progress("Loading the scene…")
         self._imports_done.wait(120.0)
         try:
@@ -295,20 +298,53 @@ class Controller:
             if dataset is not None and row is not None:
                 self._do_load_scenario(row)
             else:
-                self._do_new_scene(seed, n_objects)
+                self._do_new_scene(seed, n_objects, difficulty)
         finally:
             self._obs_ready.set()
         self.mark("scene_ready")
         self.notify("info", "Console ready", f"{self.source.label if self.source else ''}. "
                     "Type an instruction and press Run step.")
 
-    def new_scene(self, seed: int, n_objects: int | None = None) -> bool:
-        return self._submit("New scene", self._do_new_scene, int(seed), n_objects)
+    def new_scene(self, seed: int, n_objects: int | None = None,
+                  difficulty: str | None = None) -> bool:
+        """Generate scene ``seed``; with a ``difficulty`` wish (Easy, Medium, Hard), the
+        first of seeds ``seed .. seed + DEMO_TRIES - 1`` that has a target of it, which
+        becomes the scenario with a suggested instruction (:mod:`console.suggest`)."""
+        return self._submit("New scene", self._do_new_scene, int(seed), n_objects, difficulty)
 
-    def _do_new_scene(self, seed: int, n_objects: int | None) -> None:
-        self.progress(f"Generating scene {seed} (physics settling)…")
-        world, source = self.sources.generated(seed, n_objects)
-        self._replace_world(world, source, target=None, hint=None)
+    def _do_new_scene(self, seed: int, n_objects: int | None,
+                      difficulty: str | None = None) -> None:
+        if difficulty is None:
+            self.progress(f"Generating scene {seed} (physics settling)…")
+            world, source = self.sources.generated(seed, n_objects)
+            self._replace_world(world, source, target=None, hint=None)
+            return
+        from console.suggest import suggest
+
+        first: tuple[Any, SceneSource] | None = None
+        for s in range(seed, seed + DEMO_TRIES):
+            self.progress(f"Generating scene {s} (physics settling), looking for a "
+                          f"{difficulty} target…")
+            world, source = self.sources.generated(s, n_objects)
+            truth = world.observe().truth
+            found = suggest(truth, difficulty, s) if truth is not None else None
+            if found is not None:
+                if first is not None:
+                    _safe(first[0].close)
+                self._replace_world(world, source, target=found.target,
+                                    hint=found.instructions[0])
+                self.notify("info", f"A {found.difficulty} target",
+                            f"Scene {s}: try \"{found.instructions[0]}\" (or "
+                            + " / ".join(f'"{t}"' for t in found.instructions[1:]) + ")")
+                return
+            if first is None:
+                first = (world, source)
+            else:
+                _safe(world.close)
+        assert first is not None
+        self._replace_world(first[0], first[1], target=None, hint=None)
+        self.notify("warning", f"No {difficulty} target",
+                    f"scenes {seed}..{seed + DEMO_TRIES - 1} have none; showing scene {seed}")
 
     def reset_scene(self) -> bool:
         """Back to the loaded scene: objects where they were, arm parked."""

@@ -19,6 +19,7 @@ import viser
 
 from console.controller import Controller
 from console.state import FAILURE_KINDS, Annotation, ConsoleState
+from console.suggest import DIFFICULTIES
 from pipeline.vlm.record import ModelCall
 
 log = logging.getLogger("freegrasp.console")
@@ -329,6 +330,9 @@ class ScenePanel:
             self.seed = gui.add_number("Seed", initial_value=int(seed), step=1, min=0)
             self.objects = gui.add_number("Objects (0 = random 4-20)", initial_value=0,
                                           step=1, min=0, max=20)
+            self.difficulty = gui.add_dropdown(
+                "Target difficulty", ("any", *DIFFICULTIES), initial_value="any",
+                hint="a scene with a target this deep in the pile, and an instruction to try")
             self.new = gui.add_button("New scene", icon=viser.Icon.DICE)
             self.reset = gui.add_button("Reset scene", icon=viser.Icon.REFRESH)
             self.truth = gui.add_checkbox("Show ground truth", False,
@@ -341,7 +345,9 @@ class ScenePanel:
 
     def on_new(self) -> None:
         n = int(self.objects.value)
-        self.ctl.new_scene(int(self.seed.value), n if n > 0 else None)
+        wish = str(self.difficulty.value)
+        self.ctl.new_scene(int(self.seed.value), n if n > 0 else None,
+                           None if wish == "any" else wish)
 
     def refresh(self, state: ConsoleState, changed: frozenset[str]) -> None:
         busy = state.busy is not None
@@ -355,12 +361,31 @@ class DatasetPanel:
         with gui.add_folder("Dataset", order=6, expand_by_default=False):
             self.folder = gui.add_text("Folder", root, hint="our build, or the real FreeGraspData")
             self.open = gui.add_button("Open", icon=viser.Icon.FOLDER_OPEN)
+            self.category = gui.add_dropdown("Category", ("all",),
+                                             hint="the rows of one of the paper's categories")
+            self.scenario = gui.add_dropdown("Scenario", (NONE,),
+                                             hint="a row and its instruction; sets Row")
             self.row = gui.add_number("Row", initial_value=0, step=1, min=0)
             self.preview = gui.add_markdown("*No dataset open.*")
             self.load = gui.add_button("Load scenario", icon=viser.Icon.DOWNLOAD)
         self.open.on_click(guarded(ctl, lambda _e: self.on_open()))
         self.load.on_click(guarded(ctl, lambda _e: ctl.load_scenario(int(self.row.value))))
         self.row.on_update(guarded(ctl, lambda _e: self._preview()))
+        self.category.on_update(guarded(ctl, lambda _e: self._fill_scenarios()))
+        self.scenario.on_update(guarded(ctl, lambda _e: self._pick_scenario()))
+
+    def _fill_scenarios(self) -> None:
+        """The Scenario list: the open dataset's rows of the chosen category."""
+        ds = self.ctl.dataset
+        cat = str(self.category.value)
+        rows = [] if ds is None else [scenario_option(k, r) for k, r in enumerate(ds)
+                                      if cat == "all" or r.category == cat]
+        _set_options(self.scenario, rows)
+
+    def _pick_scenario(self) -> None:
+        text = str(self.scenario.value)
+        if text != NONE and int(text.split(":", 1)[0]) != int(self.row.value):
+            self.row.value = int(text.split(":", 1)[0])
 
     def on_open(self) -> None:
         self.ctl.open_dataset(str(self.folder.value).strip())
@@ -393,7 +418,26 @@ class DatasetPanel:
                 if str(self.folder.value).strip() != str(state.dataset_root):
                     self.folder.value = str(state.dataset_root)
                 self.row.max = max(0, state.dataset_rows - 1)
+            ds = self.ctl.dataset
+            present = {r.category for r in ds} if ds is not None else set()
+            _set_options(self.category, ["all", *(c for c in CATEGORY_ORDER if c in present),
+                                         *sorted(present - set(CATEGORY_ORDER))], "all")
+            self._fill_scenarios()
             self._preview()
+
+
+CATEGORY_ORDER = tuple(f"{d} {w} ambiguity" for d in ("Easy", "Medium", "Hard")
+                       for w in ("without", "with"))
+"""The paper's categories, in its tables' order."""
+
+
+def scenario_option(k: int, row: Any, width: int = 60) -> str:
+    """``"12: Medium with ambiguity · the mug under the book"`` (the instruction cut to
+    ``width`` characters): one Scenario entry, its row number first."""
+    text = " ".join(str(row.annotation).split())
+    if len(text) > width:
+        text = text[:width - 1] + "…"
+    return f"{k}: {row.category} · {text}"
 
 
 class BackendPanel:

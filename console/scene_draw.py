@@ -6,9 +6,10 @@ world frame [m]; :class:`SceneDrawer` puts it into a viser scene under fixed nod
 ``/workcell/*`` table and bins · ``/cloud`` the observation's coloured points (the chosen
 object's mask recoloured) · ``/camera`` the camera frustum with its image · ``/marks/{id}``
 a clickable sphere per mark with its number as a label · ``/grasps/{k}`` a gripper outline
-per candidate (chosen bright, others dimmed) with a clickable knob · ``/truth/*`` ground
-truth labels · ``/sim_objects/{i}`` objects out of the red bin (held, or in the blue bin),
-drawn from the simulation since the camera does not see them.
+per candidate (chosen bright, others dimmed) with a clickable knob · ``/graph`` occlusion
+arrows between marks (a -> b: a lies on b) · ``/truth/*`` ground truth labels ·
+``/sim_objects/{i}`` objects out of the red bin (held, or in the blue bin), drawn from the
+simulation since the camera does not see them.
 """
 
 from __future__ import annotations
@@ -33,6 +34,11 @@ CHOSEN_RGB = (40, 230, 60)
 GRASP_RGB = (120, 140, 210)
 GRASP_SELECTED_RGB = (40, 230, 60)
 GRASP_BEST_RGB = (255, 150, 40)
+BELIEVED_RGB = (255, 140, 0)  # an estimated occlusion edge
+CHAIN_RGB = (220, 20, 60)  # an edge of the chain from the pick to the target
+AGREED_RGB = (30, 170, 60)  # with the simulator's graph shown: estimated and true
+MISSED_RGB = (230, 30, 30)  # true, not estimated
+SPURIOUS_RGB = (150, 150, 150)  # estimated, not true
 FINGER_BACK = 0.04  # finger length behind the grasp point [m]
 STEM = 0.06  # approach stem drawn behind the palm [m]
 
@@ -79,6 +85,33 @@ def mark_points(obs: Observation, marks: Sequence[Mark], window: int = 4) -> np.
     return obs.camera.deproject(np.asarray(uv, float), np.asarray(z))
 
 
+def graph_arrows(believed: set[tuple[int, int]], chain: set[tuple[int, int]],
+                 truth: set[tuple[int, int]] | None) -> list[tuple[int, int, tuple[int, int, int]]]:
+    """Occlusion arrows (a, b, colour) between marks: the ``believed`` edges, those of the
+    ``chain`` to the target highlighted; with the simulator's edges (``truth``), agreed,
+    missed and not-there edges instead."""
+    if truth is None:
+        return [(a, b, CHAIN_RGB if (a, b) in chain else BELIEVED_RGB) for a, b in sorted(believed)]
+    return ([(a, b, AGREED_RGB) for a, b in sorted(believed & truth)]
+            + [(a, b, MISSED_RGB) for a, b in sorted(truth - believed)]
+            + [(a, b, SPURIOUS_RGB) for a, b in sorted(believed - truth)])
+
+
+def arrow_segments(p: np.ndarray, q: np.ndarray, lift: float = 0.02,
+                   head: float = 0.012) -> np.ndarray:
+    """(3, 2, 3) line segments [m] of an arrow from above ``p`` to above ``q`` (both lifted
+    by ``lift`` along world z): the shaft and a two-stroke head at ``q``, in the
+    horizontal plane."""
+    a, b = np.asarray(p, float) + [0, 0, lift], np.asarray(q, float) + [0, 0, lift]
+    d = b - a
+    n = float(np.linalg.norm(d[:2]))
+    u = d / max(float(np.linalg.norm(d)), 1e-9)
+    side = np.array([-d[1], d[0], 0.0]) / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
+    tip = b - u * 0.008  # stop short of the mark's sphere
+    return np.array([[a, tip], [tip, tip - head * u + 0.5 * head * side],
+                     [tip, tip - head * u - 0.5 * head * side]])
+
+
 def gripper_outline(g: GraspCandidate) -> tuple[np.ndarray, np.ndarray]:
     """Line segments (5, 2, 3) of a parallel-jaw outline in the world frame and the knob
     position (3,) at the end of its approach stem.
@@ -116,6 +149,7 @@ class SceneDrawer:
         self._marks: list[Any] = []
         self._grasps: list[tuple[viser.LineSegmentsHandle, Any]] = []
         self._truth: list[Any] = []
+        self._graph: Any = None
         self._objects: dict[int, Any] = {}
         self._workcell: list[Any] = []
         self._mask: np.ndarray | None = None
@@ -238,8 +272,31 @@ class SceneDrawer:
         with self._lock:
             self.draw_marks(None, (), None)
             self.draw_grasps((), 0)
+            self.draw_graph(None, (), ())
             self._mask = None
             self._apply_colours()
+
+    # ------------------------------------------------------------------ occlusion graph
+
+    def draw_graph(self, obs: Observation | None, marks: Sequence[Mark],
+                   edges: Sequence[tuple[int, int, tuple[int, int, int]]],
+                   lift: float = 0.02) -> None:
+        """Arrows a -> b (a lies on b) between the marks' points, each in its colour;
+        empty ``edges`` (or no observation): remove them."""
+        with self._lock:
+            if self._graph is not None:
+                self._graph.remove()
+                self._graph = None
+            at = {m.id: p for m, p in zip(marks, mark_points(obs, marks))} if obs else {}
+            segs, cols = [], []
+            for a, b, rgb in edges:
+                if a in at and b in at:
+                    segs.append(arrow_segments(at[a], at[b], lift))
+                    cols.append(np.broadcast_to(np.asarray(rgb, np.uint8), (3, 2, 3)))
+            if segs:
+                self._graph = self.server.scene.add_line_segments(
+                    "/graph", np.concatenate(segs).astype(np.float32),
+                    np.concatenate(cols), thickness=0.003)
 
     # ------------------------------------------------------------------ truth
 

@@ -6,13 +6,15 @@ Layout of a session folder::
     session.json              started, console version, backends at start
     steps.jsonl               one line per proposal shown (see :meth:`SessionRecorder.add_step`)
     step{id:04d}_rgb.png      what the camera saw
+    step{id:04d}_depth.png    its depth (16-bit, 0.1 mm units: pipeline.storage.DEPTH_UNIT)
     step{id:04d}_marked.png   the marked image the reasoner saw
     step{id:04d}_mask.png     the chosen object's mask (white on black), if any
     step{id:04d}_instances.png  simulator truth: instance ids (16-bit), when known
 
 A line holds ``id``, ``time``, ``status`` ("proposed", "approved", "executed",
-"superseded"), ``episode`` / ``episode_step``, ``scene`` (kind, seed or dataset row and
-scene id), ``scenario`` (a dataset row's target, first picks, difficulty...), ``record``
+"superseded"), ``episode`` / ``episode_step``, ``files`` (role -> image file),
+``camera`` (intrinsics, T_world_cam), ``scene`` (kind, seed or dataset row and scene
+id), ``scenario`` (a dataset row's target, first picks, difficulty...), ``record``
 (the :class:`pipeline.records.StepRecord`, mask replaced by ``mask``: file, area, mark id),
 ``truth`` (per mark the simulator instance under it, class names, the occlusion graph's ids
 and edges) and ``annotation`` (the operator's failure kinds, note and correct answer, with
@@ -25,17 +27,17 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import threading
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
-from pipeline.records import StepRecord, to_jsonable
+from pipeline.records import StepRecord
 from pipeline.step import Proposal
+from pipeline.storage import encode_gray_png, step_json, write_step_files
 from scenes.errors import DatasetError
-from scenes.metagraspnet import atomic_write_bytes, atomic_write_json, encode_png
+from scenes.metagraspnet import atomic_write_bytes, atomic_write_json
 
 STEPS_FILE = "steps.jsonl"
 SESSION_FILE = "session.json"
@@ -61,14 +63,6 @@ def new_session_folder(root: Path | str = "out/sessions",
 
 def _now() -> str:
     return _dt.datetime.now().isoformat(timespec="seconds")
-
-
-def record_json(rec: StepRecord, mask_file: str | None) -> dict[str, Any]:
-    """A StepRecord as JSON, the (H, W) mask replaced by its file name and area."""
-    d = to_jsonable(replace(rec, mask=None))
-    d["mask"] = None if rec.mask is None else {"file": mask_file, "mark_id": rec.mask.mark_id,
-                                               "score": rec.mask.score, "area": rec.mask.area}
-    return d
 
 
 def truth_json(p: Proposal) -> dict[str, Any] | None:
@@ -111,19 +105,14 @@ class SessionRecorder:
         with self._lock:
             sid = 1 + max((int(ln["id"]) for ln in self.lines), default=-1)
             stem = f"step{sid:04d}"
-            files = {"rgb": f"{stem}_rgb.png", "marked": f"{stem}_marked.png"}
-            atomic_write_bytes(self.folder / files["rgb"], encode_png(p.obs.rgb))
-            atomic_write_bytes(self.folder / files["marked"], encode_png(p.marked))
-            mask_file = None
-            if rec.mask is not None:
-                mask_file = files["mask"] = f"{stem}_mask.png"
-                atomic_write_bytes(self.folder / mask_file, _png_gray(rec.mask.mask))
+            files = write_step_files(self.folder, stem, p, rec)
             if p.obs.truth is not None:
                 files["instances"] = f"{stem}_instances.png"
                 atomic_write_bytes(self.folder / files["instances"],
-                                   _png_gray(p.obs.truth.instances.astype(np.uint16)))
+                                   encode_gray_png(p.obs.truth.instances.astype(np.uint16)))
             line = {"id": sid, "time": _now(), "status": "proposed", **meta,
-                    "files": files, "record": record_json(rec, mask_file),
+                    "files": files, "camera": p.obs.camera.to_json(),
+                    "record": step_json(rec, files.get("mask")),
                     "truth": truth_json(p), "annotation": None}
             self.lines.append(line)
             self._flush()
@@ -135,7 +124,7 @@ class SessionRecorder:
             line = self._line(step_id)
             if record is not None:
                 mask = line["record"].get("mask") or {}
-                line["record"] = record_json(record, mask.get("file"))
+                line["record"] = step_json(record, mask.get("file"))
             if status is not None:
                 line["status"] = status
             line.update(extra or {})
@@ -194,14 +183,6 @@ class SessionRecorder:
     def line(self, step_id: int) -> dict[str, Any]:
         with self._lock:
             return json.loads(json.dumps(self._line(step_id)))
-
-
-def _png_gray(a: np.ndarray) -> bytes:
-    img = a.astype(np.uint8) * 255 if a.dtype == bool else a
-    ok, buf = cv2.imencode(".png", img)
-    if not ok:
-        raise DatasetError("PNG encoding failed")
-    return buf.tobytes()
 
 
 def read_steps(folder: Path | str) -> list[dict[str, Any]]:

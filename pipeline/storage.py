@@ -2,10 +2,16 @@
 
 Layout of an episode folder::
 
-    episode.json             the EpisodeRecord; masks replaced by their file names
+    episode.json             the EpisodeRecord; masks replaced by their file names; per
+                             step its ``files`` and ``camera`` (intrinsics, T_world_cam)
     step{k}_rgb.png          what the camera saw
+    step{k}_depth.png        its depth, 16-bit in units of DEPTH_UNIT (0.1 mm), 0 = none
     step{k}_marked.png       the marked image the reasoner saw
     step{k}_mask.png         the chosen object's mask (white on black)
+
+The images of a step (:func:`write_step_files`) and its JSON (:func:`step_json`) are the
+same for a console session (``console.session``); a step's RGB-D and camera are enough to
+show its point cloud, marks and grasps again (``console.recording``).
 
 Every file is written atomically; ``episode.json`` is rewritten after each step, so a
 crash loses nothing already shown.
@@ -14,6 +20,7 @@ crash loses nothing already shown.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -25,12 +32,54 @@ from pipeline.step import Proposal
 from scenes.errors import DatasetError
 from scenes.metagraspnet import atomic_write_bytes, atomic_write_json, decode_png, encode_png
 
+DEPTH_UNIT = 1e-4
+"""[m] per count of a step's 16-bit depth PNG (0.1 mm; up to 6.55 m)."""
 
-def _step_json(rec: StepRecord, mask_file: str | None) -> dict[str, Any]:
-    d = to_jsonable(rec)
+
+def step_json(rec: StepRecord, mask_file: str | None) -> dict[str, Any]:
+    """A StepRecord as JSON, the (H, W) mask replaced by its file name and area."""
+    d = to_jsonable(replace(rec, mask=None))
     d["mask"] = None if rec.mask is None else {"file": mask_file, "mark_id": rec.mask.mark_id,
                                                "score": rec.mask.score, "area": rec.mask.area}
     return d
+
+
+def encode_depth_png(depth: np.ndarray) -> bytes:
+    """(H, W) depth [m], NaN = none, as a 16-bit PNG in units of :data:`DEPTH_UNIT`."""
+    d = np.where(np.isfinite(depth) & (depth > 0), depth / DEPTH_UNIT, 0.0)
+    return encode_gray_png(np.clip(np.round(d), 0, 65535).astype(np.uint16))
+
+
+def decode_depth_png(data: bytes, source: str) -> np.ndarray:
+    """The (H, W) float32 depth [m] (NaN = none) of :func:`encode_depth_png`'s PNG."""
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None or img.ndim != 2 or img.dtype != np.uint16:
+        raise DatasetError(f"{source}: not a 16-bit depth PNG")
+    return np.where(img > 0, img.astype(np.float32) * np.float32(DEPTH_UNIT), np.nan)
+
+
+def encode_gray_png(img: np.ndarray) -> bytes:
+    """A one-channel image (bool masks as white on black; uint8 or uint16 as they are)."""
+    a = img.astype(np.uint8) * 255 if img.dtype == bool else img
+    ok, buf = cv2.imencode(".png", a)
+    if not ok:
+        raise DatasetError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def write_step_files(folder: Path, stem: str, proposal: Proposal,
+                     rec: StepRecord) -> dict[str, str]:
+    """A step's images in ``folder`` as ``{stem}_rgb.png``, ``_depth.png``, ``_marked.png``
+    and (with a mask) ``_mask.png``; returns role -> file name."""
+    files = {"rgb": f"{stem}_rgb.png", "depth": f"{stem}_depth.png",
+             "marked": f"{stem}_marked.png"}
+    atomic_write_bytes(folder / files["rgb"], encode_png(proposal.obs.rgb))
+    atomic_write_bytes(folder / files["depth"], encode_depth_png(proposal.obs.depth))
+    atomic_write_bytes(folder / files["marked"], encode_png(proposal.marked))
+    if rec.mask is not None:
+        files["mask"] = f"{stem}_mask.png"
+        atomic_write_bytes(folder / files["mask"], encode_gray_png(rec.mask.mask))
+    return files
 
 
 class EpisodeWriter:
@@ -43,16 +92,9 @@ class EpisodeWriter:
         self.steps: list[dict[str, Any]] = []
 
     def write_step(self, rec: StepRecord, proposal: Proposal) -> None:
-        k = rec.index
-        atomic_write_bytes(self.folder / f"step{k}_rgb.png", encode_png(proposal.obs.rgb))
-        atomic_write_bytes(self.folder / f"step{k}_marked.png", encode_png(proposal.marked))
-        mask_file = None
-        if rec.mask is not None:
-            mask_file = f"step{k}_mask.png"
-            ok, buf = cv2.imencode(".png", rec.mask.mask.astype(np.uint8) * 255)
-            assert ok
-            atomic_write_bytes(self.folder / mask_file, buf.tobytes())
-        self.steps.append(_step_json(rec, mask_file))
+        files = write_step_files(self.folder, f"step{rec.index}", proposal, rec)
+        self.steps.append({**step_json(rec, files.get("mask")), "files": files,
+                           "camera": proposal.obs.camera.to_json()})
         self._flush(None)
 
     def finish(self, episode: EpisodeRecord) -> Path:

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from scene_builders import box_scene
 
+from console.state import Annotation
 from pipeline.localize import OracleLocalizer
 from pipeline.records import Decision, GraspCandidate, Mask
 from pipeline.segment import OracleSegmenter
@@ -223,3 +224,23 @@ def click(handle: Any, client_id: int | None = 1) -> None:
 
     for cb in list(handle._impl.update_cb):
         cb(GuiEvent(client=None, client_id=client_id, target=handle))
+
+
+def record_session(make_controller: Any) -> Any:
+    """Three steps: an approved success (mug), an annotated correction, a superseded one."""
+    ctl, _ = make_controller()
+    ctl.run_step("the mug")
+    ctl.wait(30)
+    ctl.approve()
+    ctl.wait(30)
+    ctl.execute()
+    ctl.wait(30)
+    ctl.run_step("the sponge")  # the operator says: take the cube on top of it first
+    ctl.wait(30)
+    ctl.annotate(ctl.step_id, Annotation(("S",), "the cube is on it", correct_mark=3,
+                                         target_mark=2))
+    ctl.run_step("the thing")  # not found; superseded without an answer
+    ctl.wait(30)
+    ctl.rerun("the rubik's cube")
+    ctl.wait(30)
+    return ctl

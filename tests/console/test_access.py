@@ -146,3 +146,81 @@ def test_console_needs_existing_data_roots(tmp_path: Path, capsys: pytest.Captur
     assert "not a folder" in capsys.readouterr().err
     assert main(["console", "--public-name", "robot.lab"]) == 2
     assert "--allow-remote" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- the token
+
+
+def test_token_policy_accepts_the_query_or_the_cookie_only() -> None:
+    p = AccessPolicy.for_bind("127.0.0.1", token="s3cret-token")
+    assert p.token_refusal({}, "/") is not None
+    assert p.token_refusal({}, "/?token=s3cret-token") is None
+    assert p.token_refusal({}, "/?token=s3cret-tokeX") is not None
+    assert p.token_refusal({"Cookie": "a=1; freegrasp_token=s3cret-token"}, "/assets/x.js") is None
+    assert p.token_refusal({"Cookie": "freegrasp_token=nope"}, "/") is not None
+    assert AccessPolicy.for_bind("127.0.0.1").token_refusal({}, "/") is None  # none needed
+    for bad in ("short", "has space in it", "semi;colon=1"):
+        with pytest.raises(AccessError, match="access token needs"):
+            AccessPolicy.for_bind("127.0.0.1", token=bad)
+
+
+def test_a_console_with_a_token_refuses_requests_without_it(tmp_path: Path) -> None:
+    """No page, no asset and no WebSocket without the token; the page opened with it
+    hands the browser a cookie that opens the rest."""
+    from console.app import ConsoleApp
+    from console.controller import Controller
+    from console.session import SessionRecorder
+
+    policy = AccessPolicy.for_bind("127.0.0.1", token="tok-1234567")
+    app = ConsoleApp(Controller(recorder=SessionRecorder(tmp_path / "s")), port=0,
+                     robot=False, policy=policy)
+    try:
+        assert app.url == f"http://127.0.0.1:{app.port}/?token=tok-1234567"
+
+        def get(path: str, headers: dict[str, str] | None = None):
+            c = http.client.HTTPConnection("127.0.0.1", app.port, timeout=10)
+            c.request("GET", path, headers=headers or {})
+            r = c.getresponse()
+            return r.status, r.getheader("Set-Cookie"), r.read()
+
+        status, cookie, body = get("/")
+        assert status == 401 and cookie is None and b"needs its access token" in body
+        status, cookie, body = get("/?token=tok-1234567")
+        assert status == 200 and b"<html" in body.lower()
+        assert cookie == "freegrasp_token=tok-1234567; HttpOnly; SameSite=Strict; Path=/"
+        assert get("/", {"Cookie": "freegrasp_token=tok-1234567"})[0] == 200
+        with pytest.raises(InvalidStatus) as err:
+            _ws(app, f"http://127.0.0.1:{app.port}")
+        assert err.value.response.status_code == 401 and not app.server.get_clients()
+        with connect(f"ws://127.0.0.1:{app.port}/", subprotocols=[SUBPROTOCOL], open_timeout=10,
+                     additional_headers={"Cookie": "freegrasp_token=tok-1234567"}):
+            pass
+    finally:
+        app.close()
+
+
+def test_remote_mode_makes_and_prints_a_token(tmp_path: Path) -> None:
+    """``--allow-remote`` without ``--token``: a fresh token in the printed address."""
+    from console.app import free_port
+
+    exe = str(Path(sys.executable).with_name("freegrasp"))
+    session = tmp_path / "rec"
+    (session).mkdir()
+    (session / "steps.jsonl").write_text("")  # an (empty) recorded session: the review
+    proc = subprocess.Popen([exe, "console", "--session", str(session), "--host", "0.0.0.0",
+                             "--allow-remote", "--port", str(free_port())],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None
+        lines = []
+        for line in proc.stdout:
+            lines.append(line)
+            if "review ready" in line:
+                break
+        text = "".join(lines)
+        assert "/?token=" in text, text
+        token = text.split("/?token=")[1].split()[0]
+        assert len(token) >= 20 and AccessPolicy.for_bind("0.0.0.0", token=token).token == token
+    finally:
+        proc.terminate()
+        proc.wait(30)

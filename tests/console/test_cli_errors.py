@@ -220,3 +220,10 @@ def test_two_consoles_in_the_same_second_get_two_session_folders(tmp_path: Path)
     assert len(set(folders)) == 4
     assert sorted(Path(f).name for f in folders) == ["20261216-102030", "20261216-102030-2",
                                                      "20261216-102030-3", "20261216-102030-4"]
+
+
+def test_the_old_eval_command_line_names_its_new_spelling(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["eval", "--dataset", "data/eval", "--limit", "5"]) == 2
+    assert "`freegrasp eval --dataset D` is now `freegrasp eval static --dataset D --out " \
+        "RUN_FOLDER`" in capsys.readouterr().err

@@ -7,7 +7,7 @@ import threading
 import time
 
 import pytest
-from console_fakes import FakeWorlds, Recorder, fake_pipeline
+from console_fakes import FakeWorlds, Recorder, fake_pipeline, fake_scene
 
 from console.controller import CLOSE_WARM_UP_WAIT, Controller
 from console.session import SessionRecorder, read_steps
@@ -198,3 +198,39 @@ def test_close_does_not_wait_for_a_slow_backend_warm_up(tmp_path) -> None:
     release.set()  # the warm-up ends after the close: it leaves the closed console alone
     assert ctl.wait_backends(30)
     assert ctl.pipeline is None and "Backends ready" not in rec.titles()
+
+
+def test_a_difficulty_wish_makes_a_scenario_with_an_instruction_to_try(make_controller) -> None:
+    """The fake scene has one stack (a cube on the sponge): a Medium wish finds the sponge
+    and suggests an instruction; a Hard wish tries DEMO_TRIES seeds, warns, and leaves no
+    scenario."""
+    from console.controller import DEMO_TRIES
+
+    ctl, rec = make_controller()
+    assert ctl.new_scene(3, None, "Medium") and ctl.wait(60)
+    truth = ctl.obs.truth
+    sponge = next(o.instance for o in truth.scene.objects if o.class_name == "sponge")
+    assert ctl.target == sponge and truth.graph.difficulty(sponge).value == "Medium"
+    assert ctl.instruction_hint and ctl.state.instruction_hint == ctl.instruction_hint
+    assert "A Medium target" in rec.titles("info")
+    made = len(ctl.worlds.made)
+    assert ctl.new_scene(3, None, "Hard") and ctl.wait(60)
+    assert len(ctl.worlds.made) - made == DEMO_TRIES
+    assert [s for _, s in ctl.worlds.made[-DEMO_TRIES:]] == list(range(3, 3 + DEMO_TRIES))
+    assert ctl.target is None and ctl.instruction_hint is None
+    assert "No Hard target" in rec.titles("warning")
+    assert ctl.source.seed == 3  # the first of the seeds tried is shown
+
+
+def test_suggestions_follow_the_wish() -> None:
+    from console.suggest import suggest
+    from scenes.views import observe
+
+    view = observe(fake_scene(0))
+    sponge = next(o.instance for o in view.scene.objects if o.class_name == "sponge")
+    medium = suggest(view, "Medium", 0)
+    assert medium is not None and medium.target == sponge and len(medium.instructions) == 3
+    assert suggest(view, None, 0).difficulty == "Medium"  # no wish: the deepest there is
+    assert suggest(view, "Hard", 0) is None
+    with pytest.raises(ValueError, match="unknown difficulty"):
+        suggest(view, "Very hard", 0)

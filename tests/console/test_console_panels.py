@@ -178,6 +178,13 @@ def test_dataset_panel_loads_a_simulated_scenario(make_app, tmp_path: Path) -> N
     app.ctl.wait(30)
     assert "**Row 0** of 2" in app.dataset.preview.content
     assert "*also:* the yellow sponge" in app.dataset.preview.content
+    # the scenario picker: the categories present, their rows with the instructions
+    assert app.dataset.category.options == ("all", "Medium with ambiguity")
+    assert app.dataset.scenario.options == ("0: Medium with ambiguity · the sponge under the cube",
+                                            "1: Medium with ambiguity · the yellow sponge")
+    app.dataset.scenario.value = app.dataset.scenario.options[1]
+    assert app.dataset.row.value == 1 and "**Row 1** of 2" in app.dataset.preview.content
+    app.dataset.scenario.value = app.dataset.scenario.options[0]
     click(app.dataset.load)
     app.ctl.wait(30)
     assert app.ctl.source.kind == "dataset" and app.ctl.target == 2
@@ -280,3 +287,33 @@ def test_the_decision_panel_shows_each_model_call() -> None:
     assert "**Model call 1**: gpt-4o at https://api.openai.com/v1 · 812 + 41 tokens · 2.35 s" in md
     assert '{"mark_id": 3}' in md and "**failed**: rate-limited after 2 retries" in md
     assert "Grasp the mug " * 3 in md and len(md) < 4 * MAX_SHOWN_CHARS  # prompts are cut
+
+
+def test_the_3d_view_shows_what_the_reasoner_believed(make_app) -> None:
+    """The estimated occlusion graph as arrows between marks (the chain highlighted); with
+    ground truth shown, agreed and not-there edges against the simulator's graph (the
+    fake scene's second cube, mark 3, lies on the sponge, mark 2)."""
+    import json
+    from dataclasses import replace
+
+    from console.scene_draw import AGREED_RGB, BELIEVED_RGB, CHAIN_RGB, SPURIOUS_RGB
+
+    app = make_app()
+    _run(app, "the sponge")
+    state = app.ctl.state
+    p = state.proposal
+    raw = json.dumps({"occlusion": [[3, 2, 30.0, 0.02], [4, 1, 5.0, 0.006]],
+                      "plan": {"target": 2, "pick": 3, "chain": [3, 2]}})
+    believed = replace(state, proposal=replace(p, decision=replace(p.decision, raw=raw)))
+
+    def colours() -> list[tuple[int, ...]]:
+        g = app.draw._graph
+        return [] if g is None else sorted({tuple(int(c) for c in seg[0]) for seg in g.colors})
+
+    assert colours() == []  # the fake reasoner's answer holds no graph
+    app._draw_graph(believed)
+    assert len(app.draw._graph.points) == 2 * 3  # two arrows of three strokes
+    assert colours() == sorted([CHAIN_RGB, BELIEVED_RGB])
+    app.scene.truth.value = True
+    app._draw_graph(believed)
+    assert colours() == sorted([AGREED_RGB, SPURIOUS_RGB])

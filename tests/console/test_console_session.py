@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from console_fakes import record_session
 
 from console.annotations import export_annotations, session_rows
 from console.cli import main
@@ -12,26 +13,6 @@ from console.session import SessionRecorder, read_steps
 from console.state import Annotation
 from scenes.errors import DatasetError
 from scenes.freegraspdata import COLUMNS, FreeGraspDataset, read_parquet
-
-
-def _session(make_controller):
-    """Three steps: an approved success (mug), an annotated correction, a superseded one."""
-    ctl, _ = make_controller()
-    ctl.run_step("the mug")
-    ctl.wait(30)
-    ctl.approve()
-    ctl.wait(30)
-    ctl.execute()
-    ctl.wait(30)
-    ctl.run_step("the sponge")  # the operator says: take the cube on top of it first
-    ctl.wait(30)
-    ctl.annotate(ctl.step_id, Annotation(("S",), "the cube is on it", correct_mark=3,
-                                         target_mark=2))
-    ctl.run_step("the thing")  # not found; superseded without an answer
-    ctl.wait(30)
-    ctl.rerun("the rubik's cube")
-    ctl.wait(30)
-    return ctl
 
 
 def test_every_step_is_on_disk_at_once(make_controller) -> None:
@@ -74,7 +55,7 @@ def test_recorder_continues_a_folder_and_checks_annotations(make_controller) -> 
 
 
 def test_rows_from_answers(make_controller) -> None:
-    ctl = _session(make_controller)
+    ctl = record_session(make_controller)
     r = session_rows(ctl.recorder.folder)
     assert len(r.rows) == 2, r.skipped
     mug, cube = r.rows
@@ -89,7 +70,7 @@ def test_rows_from_answers(make_controller) -> None:
 
 def test_export_writes_a_freegraspdata_parquet(make_controller, tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
-    ctl = _session(make_controller)
+    ctl = record_session(make_controller)
     out = tmp_path / "grown" / "fg.parquet"
     assert main(["annotations", "export", str(ctl.recorder.folder), "--out", str(out)]) == 0
     text = capsys.readouterr().out

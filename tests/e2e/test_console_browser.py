@@ -4,7 +4,8 @@
 One console (real simulation, embedded backends, four hand-placed objects) serves two tabs: type an instruction, run a step, approve, execute (with a double click), and check
 that the cup is in the blue bin, that both tabs show the decision and the outcome, and that
 the session file holds the step; annotate it in the page; then an emergency stop halts a
-second execution. Screenshots go to the test's folder and to ``out/e2e/``.
+second execution; last, the session opens read-only for review. Screenshots go to the
+test's folder and to ``out/e2e/``.
 """
 
 from __future__ import annotations
@@ -211,3 +212,65 @@ def test_emergency_stop_from_the_page(console: Any, tabs: Any, tmp_path: Path) -
     _wait_text(page, "The arm holds where it stopped", 20)
     _shot(page, tmp_path, "console_stopped.png")
     _wait_text(other, "emergency stop", 90)
+
+
+def test_a_recorded_session_opens_read_only_for_review(console: Any, browser: Any, tabs: Any,
+                                                       tmp_path: Path) -> None:
+    """``freegrasp console --session DIR`` of this session: the recorded steps, no control
+    that acts, a verdict saved beside the recording."""
+    from console.recording import REVIEW_FILE, open_recording
+    from console.review import ReviewApp
+
+    for tab in tabs:  # the console's tabs are done; software WebGL renders every open tab
+        tab.close()
+
+    folder = console.ctl.recorder.folder
+    app = ReviewApp(open_recording(folder), port=0)
+    page = browser.new_page(viewport={"width": 1000, "height": 700})
+    try:
+        page.goto(app.url, timeout=90_000)
+        _wait_text(page, "Review (read-only)", 90)
+        _wait_text(page, "target placed in the blue bin", 60)  # the cup step, as recorded
+        _wait_text(page, "grasp looked off-centre")  # with the operator's annotation
+        for name in ("Run step", "Approve", "Execute", "Emergency stop", "Reset scene"):
+            assert page.get_by_role("button", name=name, exact=True).count() == 0, name
+        note = _row_input(page, "Note")
+        note.fill("reviewed: the grasp was fine")
+        note.press("Tab")
+        _wait(lambda: app.note.value == "reviewed: the grasp was fine")
+        _click(page, "Save verdict")
+        _wait(lambda: (folder / REVIEW_FILE).exists())
+        verdict = json.loads((folder / REVIEW_FILE).read_text().splitlines()[-1])
+        assert verdict["step"] == "step0000" and verdict["failures"] == ["other"]
+        assert verdict["note"] == "reviewed: the grasp was fine"
+        assert verdict["by"].startswith("tab ")
+        _wait_text(page, "Saved to")
+        _shot(page, tmp_path, "review_session.png")
+    finally:
+        page.close()
+        app.close()
+
+
+def test_a_console_with_a_token_shows_a_stranger_nothing(console: Any, browser: Any) -> None:
+    """Remote mode's token: a browser without it gets the refusal and no scene or control;
+    with the printed address (``/?token=``) the page and its WebSocket work."""
+    from console.access import AccessPolicy
+    from console.recording import open_recording
+    from console.review import ReviewApp
+
+    policy = AccessPolicy.for_bind("127.0.0.1", token="e2e-token-123")
+    app = ReviewApp(open_recording(console.ctl.recorder.folder), port=0, policy=policy)
+    stranger = browser.new_page(viewport={"width": 640, "height": 400})
+    page = browser.new_page(viewport={"width": 640, "height": 400})
+    try:
+        r = stranger.goto(f"http://127.0.0.1:{app.port}/", timeout=60_000)
+        assert r is not None and r.status == 401
+        _wait_text(stranger, "needs its access token", 10)
+        assert stranger.locator("canvas").count() == 0 and not app.server.get_clients()
+        page.goto(app.url, timeout=90_000)
+        _wait_text(page, "Review (read-only)", 90)  # came over the WebSocket
+        assert len(app.server.get_clients()) == 1
+    finally:
+        stranger.close()
+        page.close()
+        app.close()

@@ -73,6 +73,10 @@ def test_sr_pe_spl_per_category_on_toy_episodes() -> None:
     assert r.failures()["SPM"] == {"P/grasp": 1}
     md = r.markdown()
     assert "| (S,P,M) | SR | 0.67 (3) |" in md and "FreeGrasp (paper, real robot) (P)" in md
+    # a category with episodes but no success: SR 0, PE undefined ("-"), SPL 0
+    failed = EpisodeResults([_episode(easy, False, 2, 1)], {}, "toy").markdown()
+    assert "| (S,P,M) | SR | 0.00 (1) | - |" in failed
+    assert "| (S,P,M) | PE | - | - | - | - | - | - | - |" in failed
 
 
 def test_simulated_episodes_write_records_and_resume(small_dataset, tmp_path: Path) -> None:
@@ -89,6 +93,15 @@ def test_simulated_episodes_write_records_and_resume(small_dataset, tmp_path: Pa
         assert (folder / "contact_sheet.png").exists() == (not strict["success"])
         # the settings are nested: what succeeds under (S,P,M) succeeds under (P)
         assert not strict["success"] or e["settled"]["P"]["success"]
+        # what `freegrasp console --episode FILE` reviews: every step, with its RGB-D view
+        from console.recording import open_recording
+
+        rec = open_recording(folder / "episode.json")
+        assert rec.kind == "episode" and len(rec.steps) == e["steps"]
+        assert f"row {e['row']}" in rec.title and rec.meta["stop_reason"] == e["stop_reason"]
+        obs = rec.steps[0].observation()
+        assert obs is not None and obs.rgb.shape[:2] == obs.depth.shape
+        assert [m.id for m in rec.steps[0].marks()] == [m["id"] for m in doc["steps"][0]["marks"]]
     told: list[int] = []
     again = evaluate_episodes(data, out, choice, limit=2, max_steps=3,
                               progress=lambda d, t, k: told.append(d))
