@@ -73,6 +73,7 @@ class ReviewApp:
         self.draw = SceneDrawer(self.server, stride=REVIEW_STRIDE)
         self._lock = threading.RLock()
         self.shown: RecordedStep | None = None
+        self._obs: Any = None  # the shown step's observation (decoded once per step)
         gui = self.server.gui
         meta = recording.meta
         ending = meta.get("stop_reason")
@@ -149,6 +150,8 @@ class ReviewApp:
     def show(self, step: RecordedStep | None) -> None:
         """Show ``step`` (None: nothing) in the panels and in 3D."""
         with self._lock:
+            if step is not None and step is self.shown:
+                return  # already on the page (a dropdown set from here calls back)
             self.shown = step
             if step is None:
                 self.image.image = np.zeros((48, 64, 3), np.uint8)
@@ -166,7 +169,7 @@ class ReviewApp:
                 box.value = k in (verdict["failures"] if verdict else step.failures)
             self.note.value = verdict["note"] if verdict else ""
             self.saved.content = ""
-            obs = step.observation()
+            obs = self._obs = step.observation()
             self.draw.draw_observation(obs)
             self.draw.draw_marks(obs, step.marks(), step.record["decision"]["mark_id"])
             chosen = step.record.get("chosen_grasp")
@@ -174,7 +177,7 @@ class ReviewApp:
                                   chosen if chosen is not None else -1)
             self.draw.highlight(mask)
             self.truth.disabled = true_mark_edges(step.truth) is None
-            self._draw_graph(obs)
+            self._draw_graph()
 
     def graph_edges(self, step: RecordedStep) -> list[tuple[int, int, tuple[int, int, int]]]:
         """The arrows to draw for ``step``: its believed graph (the chain highlighted), or,
@@ -183,14 +186,14 @@ class ReviewApp:
         return graph_arrows(set(b.edges) if b else set(), b.chain_edges if b else set(),
                             true_mark_edges(step.truth) if self.truth.value else None)
 
-    def _draw_graph(self, obs: Any = None) -> None:
+    def _draw_graph(self) -> None:
+        """The shown step's occlusion arrows, on its observation as decoded by :meth:`show`."""
         with self._lock:
             step = self.shown
             if step is None:
                 self.draw.draw_graph(None, (), ())
                 return
-            obs = obs if obs is not None else step.observation()
-            self.draw.draw_graph(obs, step.marks(), self.graph_edges(step))
+            self.draw.draw_graph(self._obs, step.marks(), self.graph_edges(step))
 
     # ------------------------------------------------------------------ verdicts
 
