@@ -41,6 +41,8 @@ from console.panels import (
     StatusPanel,
     guarded,
 )
+from console.plan_panel import PlanPanel
+from console.plan_view import PlanView
 from console.scene_draw import FIRST_PICK_RGB, TARGET_RGB, SceneDrawer, graph_arrows
 from console.state import ConsoleState
 
@@ -91,8 +93,10 @@ class ConsoleApp:
         self.dataset = DatasetPanel(gui, controller, dataset)
         self.backends = BackendPanel(gui, controller)
         self.annotate = AnnotatePanel(gui, controller)
+        self.plan_view = PlanView(self.server, ghost=robot)
+        self.plan = PlanPanel(gui, controller, self.plan_view)
         self.panels = [self.status, self.instruction, self.decision, self.grasps, self.execute,
-                       self.scene, self.dataset, self.backends, self.annotate]
+                       self.plan, self.scene, self.dataset, self.backends, self.annotate]
         self.scene.truth.on_update(guarded(controller, lambda _e: self._refresh_truth(force=True)))
         controller.add_view(self)
         self.update(controller.state, frozenset({"busy", "backends"}))
@@ -299,6 +303,7 @@ class ConsoleApp:
             self.close()
 
     def close(self) -> None:
+        self.plan_view.stop()
         self.ctl.close()
         self.server.stop()
 

@@ -238,7 +238,7 @@ class Controller:
                 image_only=s.image_only,
                 session=self.recorder.folder if self.recorder is not None else None,
                 session_steps=steps, speed=self.speed,
-                objects_out=dict(self.playback.objects_out or s.objects_out))
+                objects_out=dict(self.playback.objects_out or s.objects_out), plan=f.plan)
 
     def changed(self, *what: str) -> None:
         """Tell every view what changed (they read :attr:`state`)."""
@@ -507,13 +507,15 @@ class Controller:
             return False
         try:
             with self.state_lock:
-                self.steps.select_grasp(int(index))
+                replan = self.steps.select_grasp(int(index))
         except ConsoleError as err:
             self.notify("warning", "Grasp not changed", str(err))
             return False
         finally:
             self.jobs.release()
         self.changed("grasp")
+        if replan:  # approved: the new grasp's motion is previewed before Execute
+            self._submit("Plan", self.steps.replan)
         return True
 
     def approve(self) -> bool:

@@ -30,14 +30,17 @@ def cfg_from_joint_state(actuated: tuple[str, ...], q: np.ndarray, gripper: floa
 class RobotView:
     """The robot model in ``server``'s scene; :meth:`show` moves it."""
 
-    def __init__(self, server: viser.ViserServer, root: str = "/robot") -> None:
+    def __init__(self, server: viser.ViserServer, root: str = "/robot",
+                 colour: tuple[float, float, float, float] | None = None) -> None:
+        """``colour``: one RGBA (0..1) for every mesh instead of the URDF's (a ghost)."""
         import yourdfpy
         from viser.extras import ViserUrdf
 
         urdf = yourdfpy.URDF.load(str(combined_urdf_path()), load_meshes=True,
                                   build_scene_graph=True, load_collision_meshes=False,
                                   build_collision_scene_graph=False)
-        self.urdf = ViserUrdf(server, urdf_or_path=urdf, root_node_name=root)
+        self.urdf = ViserUrdf(server, urdf_or_path=urdf, root_node_name=root,
+                              mesh_color_override=colour)
         self.actuated = tuple(self.urdf.get_actuated_joint_names())
         self._lock = threading.Lock()
         self.updates = 0

@@ -84,6 +84,25 @@ class Annotation:
 
 
 @dataclass(frozen=True)
+class PlanShown:
+    """The motion previewed for an approved step: ``preview`` (a
+    :class:`robots.pick_preview.PickPreview`), its timed ``samples``
+    (:class:`robots.pick_preview.PreviewSamples`) and the 0-based ``grasp_index`` it is of."""
+
+    preview: Any
+    samples: Any
+    grasp_index: int
+
+    @property
+    def ok(self) -> bool:
+        return bool(self.preview.ok)
+
+    @property
+    def summary(self) -> str:
+        return f"Grasp {self.grasp_index + 1}: {self.preview.summary(self.samples)}."
+
+
+@dataclass(frozen=True)
 class ConsoleState:
     """A snapshot of everything a view shows."""
 
@@ -113,6 +132,7 @@ class ConsoleState:
     session_steps: tuple[tuple[int, str], ...]
     speed: float
     objects_out: dict[int, np.ndarray] = field(default_factory=dict)
+    plan: PlanShown | None = None
 
     @property
     def can_run(self) -> bool:

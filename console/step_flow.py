@@ -15,7 +15,7 @@ from dataclasses import replace
 from typing import Any, Protocol
 
 from console.playback import Playback
-from console.state import ConsoleError
+from console.state import ConsoleError, PlanShown
 from pipeline.episode import EpisodeConfig, EpisodeError, EpisodeStepper, step_record
 from pipeline.records import Outcome, StepRecord
 from pipeline.step import Pipeline, Proposal
@@ -71,6 +71,7 @@ class StepFlow:
         self.last_outcome: Outcome | None = None
         self.last_record: StepRecord | None = None
         self.last_pick: Any = None
+        self.plan: PlanShown | None = None
 
     # ------------------------------------------------------------------ state
 
@@ -99,6 +100,7 @@ class StepFlow:
         self.proposal, self.step_id = None, None
         self.approved = self.executed = self.auto = False
         self.last_outcome = self.last_record = None
+        self.plan = None
 
     def _new_episode(self, instruction: str) -> None:
         ctl = self.ctl
@@ -167,6 +169,7 @@ class StepFlow:
                           ep.operator, ctl.target, None)
         with ctl.state_lock:
             self.proposal, self.approved, self.executed = p, False, False
+            self.plan = None
             self.last_record = rec
             if ctl.recorder is not None:
                 self.step_id = ctl.recorder.add_step(p, rec, ctl.step_meta())
@@ -190,13 +193,51 @@ class StepFlow:
         if not self.stepper.pending or not self.stepper.pending.grasps:
             self.ctl.notify("warning", "No grasp candidate", f"no grasp on mark {mark_id}")
 
-    def select_grasp(self, index: int) -> None:
+    def select_grasp(self, index: int) -> bool:
+        """Choose grasp ``index``; True when an approved step must be planned again
+        (:meth:`replan`)."""
         self.require_pending()
         assert self.stepper is not None
         try:
             self.stepper.select_grasp(index)
         except EpisodeError as err:
             raise ConsoleError(str(err)) from None
+        return self.approved and (self.plan is None or self.plan.grasp_index != index)
+
+    def replan(self) -> None:
+        """Preview the approved step's motion again (its grasp changed)."""
+        self.require_pending()
+        if not self.approved:
+            raise ConsoleError("approve the proposal first: Approve plans its motion")
+        self._plan()
+        self.ctl.changed("proposal")
+
+    def _plan(self) -> None:
+        """Preview the motion of the selected grasp, without moving (a world that cannot
+        plan ahead, e.g. a real cell's driver, plans at Execute)."""
+        ctl, p, ep = self.ctl, self.proposal, self.stepper
+        assert p is not None and ep is not None
+        with ctl.state_lock:
+            self.plan = None
+        w = ctl.require_world()
+        planner = getattr(w, "plan_pick", None)
+        if planner is None or not p.grasps:
+            return
+        from pipeline.episode import expected_instance
+
+        index = min(ep.grasp_index, len(p.grasps) - 1)
+        g = p.grasps[index]
+        ctl.progress(f"Step {ep.k + 1}: planning the motion of grasp {index + 1}…")
+        ctl.mark("plan")
+        preview = planner(g.T_world_tcp, g.width, expected_instance(p))
+        shown = PlanShown(preview, preview.samples(w.kin, w.config), index)
+        with ctl.state_lock:
+            self.plan = shown
+        ctl.changed("plan")
+        if not preview.ok:
+            ctl.notify("warning", f"Grasp {index + 1} cannot be executed as planned",
+                       f"{shown.summary} Choose another grasp or mark; Execute would record "
+                       "this refusal (failure P) without moving.")
 
     def approve(self) -> None:
         p = self.require_pending()
@@ -211,6 +252,7 @@ class StepFlow:
         with ctl.state_lock:
             self.stepper.approve()
             self.approved = True
+        self._plan()
         if ctl.recorder is not None and self.step_id is not None and self.last_record:
             ctl.recorder.update_step(self.step_id, status="approved",
                                      record=replace(self.last_record,
@@ -233,20 +275,29 @@ class StepFlow:
             ctl.progress(f"Step {ep.k + 1}: executing grasp {ep.grasp_index + 1} (planning)…")
         ctl.playback.begin(w.joint_state().q)
         ctl.mark("execute")
-        rec = ep.execute(on_joint_state=ctl.playback.on_joint_state, stop=ctl.stop_event)
+        shown = self.plan
+        plan = shown.preview if shown is not None and shown.grasp_index == ep.grasp_index \
+            else None
+        rec = ep.execute(on_joint_state=ctl.playback.on_joint_state, stop=ctl.stop_event,
+                         plan=plan)
         self.last_pick = ep.last_pick
         with ctl.state_lock:
             self.executed, self.last_outcome, self.last_record = True, rec.outcome, rec
             self.proposal = replace(p, times=rec.times)
+            self.plan = None
         if ctl.recorder is not None and self.step_id is not None:
             from pipeline.episode import expected_instance
 
-            ctl.recorder.update_step(self.step_id, record=rec, status="executed",
-                                     extra={"expected_instance": expected_instance(p)})
+            extra: dict[str, Any] = {"expected_instance": expected_instance(p)}
+            if shown is not None:
+                extra["plan"] = {"grasp": shown.grasp_index, "ok": shown.ok,
+                                 "summary": shown.summary,
+                                 "executed": getattr(ep.last_pick, "plan_note", "")}
+            ctl.recorder.update_step(self.step_id, record=rec, status="executed", extra=extra)
         if rec.outcome.executed or rec.outcome.stopped:
             ctl.playback.stream(w.joint_state(), force=True)
             ctl.observe()
-        ctl.changed("scene", "proposal", "outcome", "episode")
+        ctl.changed("scene", "proposal", "outcome", "episode", "plan")
         self._report(rec)
 
     def _report(self, rec: StepRecord) -> None:

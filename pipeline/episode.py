@@ -206,10 +206,11 @@ class EpisodeStepper:
         return rec
 
     def execute(self, on_joint_state: Callable[[object], None] | None = None,
-                stop: object | None = None) -> StepRecord:
+                stop: object | None = None, plan: object | None = None) -> StepRecord:
         """Execute the pending proposal with its selected grasp, judge it, remember the
         target, and decide whether the episode goes on. A decision without an object (not
-        found, ambiguous...) ends the episode without motion."""
+        found, ambiguous...) ends the episode without motion. ``plan``: the world's preview
+        of the selected grasp (``SimWorld.plan_pick``), run as previewed."""
         p = self._require_pending()
         operator = "auto" if self.operator == "pending" else self.operator
         if not p.decision.ok:
@@ -224,8 +225,10 @@ class EpisodeStepper:
         if index is None:
             outcome = Outcome(False, failure="P", reason="no grasp candidate on the chosen object")
         else:
-            kw = {} if on_joint_state is None and stop is None else \
+            kw: dict[str, object] = {} if on_joint_state is None and stop is None else \
                 {"on_joint_state": on_joint_state, "stop": stop}
+            if plan is not None:
+                kw["plan"] = plan
             tries = max(1, self.config.grasp_tries) if operator == "auto" else 1
             refusals = []
             while True:

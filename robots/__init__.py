@@ -41,6 +41,8 @@ _LAZY = {
     "PARK_Q": "robots.pick_plan",
     "PickConfig": "robots.pick_plan",
     "PickOutcome": "robots.pick",
+    "PickPreview": "robots.pick_preview",
+    "preview_pick": "robots.pick_preview",
     "JointState": "robots.executor",
     "Executor": "robots.executor",
     "Stopped": "robots.executor",

@@ -57,7 +57,8 @@ from robots.pick_plan import (
     plan_pick,
     validate_grasp,
 )
-from robots.planning import PlanningError, cartesian_path, plan_joint_path
+from robots.pick_preview import PickPreview
+from robots.planning import CHECK_STEP, PlanningError, cartesian_path, plan_joint_path
 from robots.trajectory import retime_dense, retime_waypoints
 from scenes.errors import FreeGraspError
 from scenes.transforms import pybullet_pose_to_matrix
@@ -92,6 +93,8 @@ class PickOutcome:
     sim_seconds: float = 0.0
     wall_seconds: float = 0.0
     phases: tuple[tuple[str, float], ...] = ()
+    plan_note: str = ""
+    """With a preview: "as previewed", or why (some of) the motion was planned again."""
 
     @property
     def success(self) -> bool:
@@ -104,16 +107,23 @@ class PickOutcome:
 
 def pick_and_place(world: PickCell, T_world_tcp: ArrayLike, width: float | None = None,
                    expected: int | None = None, on_joint_state: JointStateCallback | None = None,
-                   stop: threading.Event | None = None) -> PickOutcome:
+                   stop: threading.Event | None = None,
+                   plan: PickPreview | None = None) -> PickOutcome:
     """Pick the object at grasp ``T_world_tcp`` and drop it in the blue bin (see module doc).
 
     Never raises for bad input or an unsafe grasp: the outcome says why it was refused.
     ``on_joint_state`` receives joint states at ``config.stream_hz`` of simulated time;
     setting ``stop`` halts the robot at the next control tick (``stopped=True``).
+
+    ``plan``: a preview of this grasp (:func:`robots.pick_preview.preview_pick`). While the
+    world is as it was planned in, the approach and descent run exactly as previewed and
+    the previewed transfer is kept if it is still free with the object held; a refused
+    preview is refused again without planning. Anything planned again is named in
+    ``plan_note``.
     """
     run = _Run(world, on_joint_state, stop)
     try:
-        return run.pick(T_world_tcp, width, expected)
+        return run.pick(T_world_tcp, width, expected, plan)
     finally:
         run.close()
 
@@ -149,6 +159,8 @@ class _Run:
         self.wall0 = time.perf_counter()
         self.freezer: Freezer | None = None
         self.phases: list[tuple[str, float]] = []
+        self.previewed = False  # running a preview's plan
+        self.notes: list[str] = []
 
     def close(self) -> None:
         self.ex.on_joint_state = None
@@ -162,7 +174,8 @@ class _Run:
     def outcome(self, **kw: object) -> PickOutcome:
         return PickOutcome(sim_seconds=self.w.sim_time - self.t0,
                            wall_seconds=time.perf_counter() - self.wall0,
-                           phases=tuple(self.phases), **kw)  # type: ignore[arg-type]
+                           phases=tuple(self.phases), plan_note="; ".join(self.notes),
+                           **kw)  # type: ignore[arg-type]
 
     def _timed(self, name: str, fn, *args, **kw):  # type: ignore[no-untyped-def]
         t = self.w.sim_time
@@ -220,8 +233,21 @@ class _Run:
 
     # -------------------------------------------------------------- the cycle
 
-    def pick(self, T_in: ArrayLike, width: float | None, expected: int | None) -> PickOutcome:
+    def pick(self, T_in: ArrayLike, width: float | None, expected: int | None,
+             preview: PickPreview | None = None) -> PickOutcome:
         w = self.w
+        if preview is not None:
+            if not preview.matches(T_in, width, expected):
+                preview = None
+                self.notes.append("replanned: the preview was of another grasp")
+            elif preview.revision != getattr(w, "revision", None):
+                preview = None
+                self.notes.append("replanned: the scene changed since the preview")
+            elif not preview.ok:
+                self.notes.append("as previewed")
+                return self.outcome(held=None, placed=False, kept=False, failure="P",
+                                    reason=f"refused: {preview.reason}", refused=True,
+                                    expected=expected)
         try:
             T, reason = validate_grasp(w, T_in, width, expected)
         except InvalidPose as err:
@@ -237,7 +263,11 @@ class _Run:
         try:
             if float(np.max(np.abs(self.ex.q() - PARK_Q))) > 1e-2:
                 self.home()
-            plan = plan_pick(w, T, width, expected)
+            if preview is not None and preview.plan is not None:
+                plan, self.previewed = preview.plan, True
+                self.notes.append("as previewed")
+            else:
+                plan = plan_pick(w, T, width, expected)
         except Stopped as err:
             return self._stopped(err, None, expected)
         except (Refusal, PlanningError) as err:
@@ -332,11 +362,13 @@ class _Run:
         self._freeze(keep={held})
         q = ex.q()
         T_tcp_body = np.linalg.inv(self._tcp()) @ self._body_pose(body)
-        q_place = place_q(w, q, hang_below_tcp(w, self._tcp(), body))
         w.checker.attach(body, T_tcp_body, f"object {held}")
+        path = self._previewed_transfer(plan, q, f"object {held}") if not wrong else None
         try:
-            path = plan_joint_path(w.checker, w.kin, q, q_place, margin=cfg.plan_margin,
-                                   time_limit=cfg.plan_time, what="transfer")
+            if path is None:
+                q_place = place_q(w, q, hang_below_tcp(w, self._tcp(), body))
+                path = plan_joint_path(w.checker, w.kin, q, q_place, margin=cfg.plan_margin,
+                                       time_limit=cfg.plan_time, what="transfer")
         except PlanningError as first:
             # fall back to the arm alone (the path checked before the grasp, from here)
             w.checker.detach()
@@ -381,6 +413,22 @@ class _Run:
         return self.outcome(held=held, placed=placed, kept=kept, failure=failure,
                             reason=reason + note, final_position=final,
                             **common)  # type: ignore[arg-type]
+
+    def _previewed_transfer(self, plan: PickPlan, q: Array, held: str) -> Array | None:
+        """The preview's transfer from ``q`` (where the lift ended), if it is still free with
+        the object held (the checker has it attached); None to plan it again."""
+        if not self.previewed or plan.transfer is None:
+            return None
+        path = np.array(plan.transfer, dtype=float)
+        path[0] = q
+        w = self.w
+        with w.checker.probing():
+            bad = w.checker.check_path(path, CHECK_STEP, self.cfg.plan_margin)
+        if bad is None:
+            return path
+        self.notes.append(f"transfer replanned after the grasp: the previewed path is not free "
+                          f"with the {held} held ({bad[1]})")
+        return None
 
     def _freeze(self, keep: set[int] = frozenset()) -> None:  # type: ignore[assignment]
         if self.freezer is not None:

@@ -35,11 +35,28 @@ __all__ = ["PARK_Q", "InvalidPose", "PickConfig", "PickPlan", "Refusal", "hang_b
 
 
 class Refusal(RobotError):
-    """A pick refused before any motion (the message is the reason)."""
+    """A pick refused before any motion (the message is the reason). ``phase`` names the
+    part of the motion that failed ("grasp", "pre-grasp", "approach", "descend", "lift",
+    "transfer"), ``where`` the world point [m] where it failed (None: nowhere in
+    particular), ``partial`` the (phase, joint path (N, 6) [rad]) planned before it."""
+
+    def __init__(self, message: str, phase: str = "", where: ArrayLike | None = None,
+                 partial: tuple[tuple[str, Array], ...] = ()) -> None:
+        super().__init__(message)
+        self.phase = phase
+        self.where = None if where is None else np.asarray(where, dtype=float).reshape(3)
+        self.partial = partial
 
 
 @dataclass
 class PickPlan:
+    """A checked pick, before motion: the grasp ``T_grasp`` (after the pi flip and the
+    ``depth_raise`` [m]), the pre-shape opening [m], and the joint paths (N, 6) [rad] of
+    each phase: ``approach`` (park -> pre-grasp ``q_pre``, joint space), ``descent`` and
+    ``lift`` (Cartesian lines), ``transfer`` (lift end -> ``q_place`` above the blue bin,
+    checked with the object left out: the executor checks it again with the object held).
+    ``target``: the instance the grasp is for."""
+
     T_grasp: Array
     depth_raise: float
     preshape: float
@@ -49,6 +66,15 @@ class PickPlan:
     lift: Array
     q_place: Array
     target: int | None
+    transfer: Array | None = None
+
+    @property
+    def phases(self) -> tuple[tuple[str, Array], ...]:
+        """(name, joint path) in the order they run."""
+        out = [("approach", self.approach), ("descend", self.descent), ("lift", self.lift)]
+        if self.transfer is not None:
+            out.append(("transfer", self.transfer))
+        return tuple(out)
 
 
 def validate_grasp(w: PickCell, T_in: ArrayLike, width: float | None,
@@ -109,44 +135,59 @@ def plan_pick(w: PickCell, T: Array, width: float | None, expected: int | None) 
         if res.ok and res.q is not None:
             candidates.append((float(np.abs(res.q - HOME_Q).sum()), flip, Tg, res.q))
     if not candidates:
+        T_pre = T.copy()
+        T_pre[:3, 3] -= cfg.pregrasp_distance * T[:3, 2]
         raise Refusal(f"the pre-grasp pose {cfg.pregrasp_distance * 100:.0f} cm back along the "
-                      f"approach of grasp {describe_pose(T)} is unreachable")
+                      f"approach of grasp {describe_pose(T)} is unreachable", "pre-grasp",
+                      T_pre[:3, 3])
     candidates.sort(key=lambda c: c[0])
     body = w.bodies.get(target) if target is not None else None
     saved = w.gripper.angle()
-    errors = []
+    failures: list[Refusal] = []
     try:
         set_gripper(w, w.gripper.angle_for_width(preshape))
         for _, _, Tg, q_pre in candidates:
+            partial: list[tuple[str, Array]] = []
+            phase = "pre-grasp"
             try:
                 chk.ignored, chk.finger_ignored = set(), set()
                 with chk.probing():
                     hit = chk.check(q_pre, cfg.plan_margin)
                 if hit is not None:
-                    raise PlanningError(f"the pre-grasp configuration collides: {hit}", hit)
+                    raise PlanningError(f"the pre-grasp configuration collides: {hit}", hit,
+                                        kin.fk(q_pre)[:3, 3])
+                phase = "descend"
                 chk.finger_ignored = {body} if body is not None else set()
                 descent = cartesian_path(chk, kin, q_pre, Tg, margin=cfg.approach_margin,
                                          what="approach")
+                partial.append(("descend", descent))
+                phase = "lift"
                 T_lift = Tg.copy()
                 T_lift[2, 3] = max(Tg[2, 3] + cfg.min_lift, cfg.lift_height)
                 lift = cartesian_path(chk, kin, descent[-1], T_lift, margin=0.0, what="lift")
+                partial.append(("lift", lift))
+                phase = "transfer"
                 chk.finger_ignored = set()
                 if body is not None:
                     chk.ignored = {body}
                 q_place = place_q(w, lift[-1], hang_below_tcp(w, Tg, body))
-                plan_joint_path(chk, kin, lift[-1], q_place, margin=cfg.plan_margin,
-                                time_limit=cfg.plan_time, what="transfer")
+                transfer = plan_joint_path(chk, kin, lift[-1], q_place, margin=cfg.plan_margin,
+                                           time_limit=cfg.plan_time, what="transfer")
+                partial.append(("transfer", transfer))
+                phase = "approach"
                 chk.ignored = set()
                 approach = plan_joint_path(chk, kin, PARK_Q, q_pre, margin=cfg.plan_margin,
                                            time_limit=cfg.plan_time, what="move to pre-grasp")
                 return PickPlan(Tg, raise_by, preshape, q_pre, approach, descent, lift, q_place,
-                             target)
+                                target, transfer)
             except PlanningError as err:
-                errors.append(str(err))
+                last = partial[-1][1][-1] if partial else q_pre  # where planning stopped
+                where = err.where if err.where is not None else kin.fk(last)[:3, 3]
+                failures.append(Refusal(str(err), phase, where, tuple(partial)))
     finally:
         set_gripper(w, saved)
         chk.ignored, chk.finger_ignored = set(), set()
-    raise Refusal(errors[0])
+    raise failures[0]
 
 
 def set_gripper(w: PickCell, angle: float) -> None:

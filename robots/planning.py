@@ -46,11 +46,15 @@ CHECK_STEP = 0.01
 
 
 class PlanningError(RobotError):
-    """No safe path. ``collision`` is set when a collision was the reason."""
+    """No safe path. ``collision`` is set when a collision was the reason; ``where`` is the
+    world point [m] of the tcp at the configuration or pose that failed (None: the search
+    as a whole failed, no one place)."""
 
-    def __init__(self, message: str, collision: Collision | None = None) -> None:
+    def __init__(self, message: str, collision: Collision | None = None,
+                 where: ArrayLike | None = None) -> None:
         super().__init__(message)
         self.collision = collision
+        self.where = None if where is None else np.asarray(where, dtype=float).reshape(3)
 
 
 def plan_joint_path(checker: CollisionChecker, kin: ArmKinematics, q_start: ArrayLike,
@@ -78,7 +82,8 @@ def _plan_joint_path(checker: CollisionChecker, kin: ArmKinematics, q_start: Arr
         for name, q in (("start", qs), ("goal", qg)):
             hit = checker.check(q, margin)
             if hit is not None:
-                raise PlanningError(f"{what}: the {name} configuration collides: {hit}", hit)
+                raise PlanningError(f"{what}: the {name} configuration collides: {hit}", hit,
+                                    kin.fk(q)[:3, 3])
         if checker.check_segment(qs, qg, CHECK_STEP, margin) is None:
             return np.array([qs, qg])
         lo = np.maximum(kin.lower, np.minimum(qs, qg) - math.pi / 2)
@@ -169,18 +174,19 @@ def _cartesian_path(checker: CollisionChecker | None, kin: ArmKinematics, q_star
         res = kin.ik(T, qs[-1], max_restarts=0)
         if not res.ok or res.q is None:
             raise PlanningError(f"{what}: tcp pose {describe_pose(T)} is unreachable "
-                                f"along the line ({res.message})")
+                                f"along the line ({res.message})", where=T[:3, 3])
         jump = float(np.max(np.abs(res.q - qs[-1])))
         if jump > max_joint_step:
             raise PlanningError(f"{what}: joint jump of {jump:.2f} rad at tcp pose "
-                                f"{describe_pose(T)} (singularity or branch switch)")
+                                f"{describe_pose(T)} (singularity or branch switch)",
+                                where=T[:3, 3])
         qs.append(res.q)
     path = np.array(qs)
     if checker is not None:
         with checker.probing():
             bad = checker.check_path(path, CHECK_STEP, margin)
         if bad is not None:
-            raise PlanningError(f"{what}: {bad[1]}", bad[1])
+            raise PlanningError(f"{what}: {bad[1]}", bad[1], kin.fk(bad[0])[:3, 3])
     return path
 
 

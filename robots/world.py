@@ -36,6 +36,7 @@ from robots.gripper import Gripper2F85
 from robots.kinematics import ArmKinematics
 from robots.pick import PickOutcome, go_home, pick_and_place
 from robots.pick_plan import PARK_Q, PickConfig
+from robots.pick_preview import PickPreview, preview_pick
 from robots.timing import CycleClock
 from scenes.bullet import pybullet
 from scenes.camera import Camera
@@ -105,6 +106,7 @@ class SimWorld:
         self.executor.clock = self.checker.clock = self.clock
         self._models: dict[int, ObjectModel] = {}
         self._lock = threading.RLock()
+        self._loads = 0  # reloads and removals, for :attr:`revision`
         self._load_objects()
 
     # ------------------------------------------------------------------ construction
@@ -174,9 +176,17 @@ class SimWorld:
         """Simulated time [s] since loading or the last :meth:`reset`."""
         return self.executor.time
 
+    @property
+    def revision(self) -> tuple[int, float]:
+        """Changes whenever the world may have: a reload or removal of objects, or any
+        simulated time (the only way anything moves). A plan made at one revision holds
+        while it is unchanged (:meth:`plan_pick`)."""
+        return (self._loads, round(self.sim_time, 9))
+
     def reset(self) -> None:
         """Back to the loaded scene: objects at their loaded poses, arm parked, gripper open."""
         with self._lock:
+            self._loads += 1
             for i in list(self.sim.bodies):
                 self.sim.remove_object(i)
             self._models.clear()
@@ -231,6 +241,7 @@ class SimWorld:
         """Take an object out of the world (it is not in later observations)."""
         with self._lock:
             self._require(instance)
+            self._loads += 1
             self.sim.remove_object(instance)
             self._models.pop(instance)
             self._sync_checker()
@@ -276,17 +287,27 @@ class SimWorld:
 
     # ------------------------------------------------------------------ motion
 
+    def plan_pick(self, T_world_tcp: ArrayLike, width: float | None = None,
+                  expected: int | None = None) -> PickPreview:
+        """Check and plan the pick of :meth:`pick_and_place` without moving anything (the
+        preview of :mod:`robots.pick_preview`); pass it back as ``plan`` to run it."""
+        with self._lock:
+            return preview_pick(self, T_world_tcp, width, expected, self.revision)
+
     def pick_and_place(self, T_world_tcp: ArrayLike, width: float | None = None,
                        expected: int | None = None,
                        on_joint_state: JointStateCallback | None = None,
-                       stop: threading.Event | None = None) -> PickOutcome:
+                       stop: threading.Event | None = None,
+                       plan: PickPreview | None = None) -> PickOutcome:
         """Pick with the grasp ``T_world_tcp`` and drop the object in the blue bin.
 
         See :func:`robots.pick.pick_and_place` for the grasp convention (tcp z = approach,
-        x = closing direction, origin between the pads), the motion and the outcome.
+        x = closing direction, origin between the pads), the motion, the outcome, and how
+        a ``plan`` from :meth:`plan_pick` is run.
         """
         with self._lock:
-            return pick_and_place(self, T_world_tcp, width, expected, on_joint_state, stop)
+            return pick_and_place(self, T_world_tcp, width, expected, on_joint_state, stop,
+                                  plan)
 
     def go_home(self, on_joint_state: JointStateCallback | None = None,
                 stop: threading.Event | None = None) -> bool:

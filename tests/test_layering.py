@@ -48,7 +48,7 @@ def _module_imports(path: Path) -> set[str]:
 
 def test_the_pick_knows_its_cell_not_the_world() -> None:
     """robots.pick and robots.pick_plan see a world only through robots.cell.PickCell."""
-    for name in ("pick", "pick_plan", "cell", "freeze"):
+    for name in ("pick", "pick_plan", "pick_preview", "cell", "freeze"):
         assert "robots.world" not in _module_imports(ROOT / "robots" / f"{name}.py"), name
 
 

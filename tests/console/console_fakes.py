@@ -4,6 +4,7 @@ Rendering is real (at 320x240), so marks, masks and truth are consistent."""
 
 from __future__ import annotations
 
+import functools
 import threading
 import time
 from dataclasses import replace
@@ -20,7 +21,11 @@ from pipeline.segment import OracleSegmenter
 from pipeline.step import Pipeline
 from robots.assets import ARM_JOINT_NAMES
 from robots.executor import JointState
+from robots.kinematics import ArmKinematics
 from robots.pick import PickOutcome
+from robots.pick_config import PickConfig
+from robots.pick_plan import PickPlan
+from robots.pick_preview import PickPreview
 from scenes.camera import Intrinsics
 from scenes.generate import Scene
 from scenes.transforms import pose_to_matrix
@@ -57,6 +62,13 @@ class FakeWorld:
         self.t = 0.0
         self.closed = False
         self.refuse = False
+        self.config = PickConfig()
+        self.planned: list[PickPreview] = []  # plan_pick's answers
+        self.ran: list[PickPreview | None] = []  # the plan each pick_and_place was given
+
+    @functools.cached_property
+    def kin(self) -> ArmKinematics:
+        return ArmKinematics()
 
     # observation
     def observe(self) -> Observation:
@@ -85,9 +97,31 @@ class FakeWorld:
         return self.loaded.spec(i).model()
 
     # motion
+    def plan_pick(self, T_world_tcp: np.ndarray, width: float | None = None,
+                  expected: int | None = None) -> PickPreview:
+        """Straight joint moves park -> pre-grasp -> grasp -> lift -> place; refused (at
+        the grasp point) when ``refuse`` is set."""
+        T = np.asarray(T_world_tcp, dtype=float)
+        if self.refuse:
+            pv = PickPreview(T, width, expected, self.t, reason="unreachable grasp pose",
+                             phase="pre-grasp", where=T[:3, 3])
+        else:
+            pre, low = self.PARK + 0.2, self.PARK + 0.3
+            place = self.PARK - 0.4
+            plan = PickPlan(T, 0.0, 0.08, pre, np.array([self.PARK, pre]), np.array([pre, low]),
+                            np.array([low, pre]), place, expected, np.array([pre, place]))
+            pv = PickPreview(T, width, expected, self.t, plan=plan)
+        self.planned.append(pv)
+        return pv
+
     def pick_and_place(self, T_world_tcp: np.ndarray, width: float | None = None,
                        expected: int | None = None, on_joint_state: Any = None,
-                       stop: threading.Event | None = None) -> PickOutcome:
+                       stop: threading.Event | None = None,
+                       plan: PickPreview | None = None) -> PickOutcome:
+        self.ran.append(plan)
+        if plan is not None and not plan.ok:
+            return PickOutcome(None, False, False, "P", f"refused: {plan.reason}", refused=True,
+                               plan_note="as previewed")
         if self.refuse:
             return PickOutcome(None, False, False, "P", "refused: unreachable grasp pose",
                                refused=True)

@@ -1,7 +1,8 @@
 """The operator console in a real browser: headless Debian Chromium driven by Playwright
 (``executable_path`` points at the system browser; nothing is downloaded).
 
-One console (real simulation, embedded backends, four hand-placed objects) serves two tabs: type an instruction, run a step, approve, execute (with a double click), and check
+One console (real simulation, embedded backends, four hand-placed objects) serves two tabs: type an instruction, run a step, approve (which shows the planned motion; the test scrubs
+the ghost arm along it and checks nothing moved), execute (with a double click), and check
 that the cup is in the blue bin, that both tabs show the decision and the outcome, and that
 the session file holds the step; annotate it in the page; then an emergency stop halts a
 second execution; last, the session opens read-only for review. Screenshots go to the
@@ -161,7 +162,25 @@ def test_instruct_approve_execute_annotate(console: Any, tabs: Any, tmp_path: Pa
     time.sleep(1.0)  # let the labels and grasp outlines render
     _shot(page, tmp_path, "console_decision.png")
 
+    # Approve plans the motion and shows it; nothing moves until Execute
+    q0, t0 = ctl.world.joint_state().q.copy(), ctl.world.sim_time
     _click(page, "Approve")
+    _wait_text(page, "Planned.", 120)
+    assert ctl.state.plan is not None and ctl.state.plan.ok
+    assert (ctl.world.joint_state().q == q0).all() and ctl.world.sim_time == t0
+    # scrub the ghost arm with the keyboard on the plan's slider
+    ghost = console.plan_view.ghost
+    n = ghost.updates
+    thumb = page.get_by_role("slider").first
+    thumb.focus()
+    thumb.press("Home")
+    _wait(lambda: console.plan.slider.value == 0.0 and ghost.updates > n)
+    thumb.press("End")
+    _wait(lambda: console.plan.slider.value == 100.0)
+    assert console.plan_view.fraction == 1.0
+    assert ctl.world.sim_time == t0
+    time.sleep(1.0)
+    _shot(page, tmp_path, "console_plan.png")
     _button(page, "Execute").dblclick(timeout=120_000)  # a double click executes once
     _wait_text(page, "placed in the blue bin", 180)
     _wait(lambda: not ctl.is_busy)
@@ -169,6 +188,7 @@ def test_instruct_approve_execute_annotate(console: Any, tabs: Any, tmp_path: Pa
     assert held is not None and ctl.world.in_blue_bin(held)  # the simulation changed
     assert ctl.world.model(held).class_name == "cup"
     assert [n for n, _ in ctl.timeline].count("execute") == 1
+    assert ctl.last_pick.plan_note.startswith("as previewed"), ctl.last_pick.plan_note
     time.sleep(1.0)
     shot = _shot(page, tmp_path, "console_placed.png")
     assert shot.stat().st_size > 20_000
