@@ -41,6 +41,7 @@ from console.panels import (
     StatusPanel,
     guarded,
 )
+from console.observers import ALL_CHANGES, ObserverPanel, tab_name
 from console.plan_panel import PlanPanel
 from console.plan_view import PlanView
 from console.scene_draw import FIRST_PICK_RGB, TARGET_RGB, SceneDrawer, graph_arrows
@@ -60,7 +61,7 @@ class ConsoleApp:
 
     def __init__(self, controller: Controller, host: str = "127.0.0.1", port: int = 8080,
                  seed: int = 0, dataset: str = "", robot: bool = True,
-                 policy: AccessPolicy | None = None) -> None:
+                 policy: AccessPolicy | None = None, observers: bool = False) -> None:
         self.ctl = controller
         if port == 0:
             port = free_port(host)
@@ -83,23 +84,94 @@ class ConsoleApp:
         self._lock = threading.RLock()
         self._world_id: int | None = None
         self._truth_key: Any = None
-        gui = self.server.gui
-        self.status = StatusPanel(gui, controller)
-        self.instruction = InstructionPanel(gui, controller)
-        self.decision = DecisionPanel(gui, controller, self.instruction)
-        self.grasps = GraspPanel(gui, controller)
-        self.execute = ExecutePanel(gui, controller)
-        self.scene = ScenePanel(gui, controller, seed)
-        self.dataset = DatasetPanel(gui, controller, dataset)
-        self.backends = BackendPanel(gui, controller)
-        self.annotate = AnnotatePanel(gui, controller)
         self.plan_view = PlanView(self.server, ghost=robot)
-        self.plan = PlanPanel(gui, controller, self.plan_view)
-        self.panels = [self.status, self.instruction, self.decision, self.grasps, self.execute,
-                       self.plan, self.scene, self.dataset, self.backends, self.annotate]
-        self.scene.truth.on_update(guarded(controller, lambda _e: self._refresh_truth(force=True)))
+        self._seed, self._dataset = seed, dataset
+        self.observers = observers
+        self.operator: int | None = None  # the tab holding control (observer mode)
+        self.watchers: dict[int, ObserverPanel] = {}
+        self.panels: list[Any] = []
+        self.status = self.instruction = self.decision = self.grasps = None  # type: ignore[assignment]
+        self.execute = self.plan = self.scene = self.dataset = None  # type: ignore[assignment]
+        self.backends = self.annotate = None  # type: ignore[assignment]
+        self.draw.may_click = self._may_act
+        self.draw.acting = lambda event: controller.acting(getattr(event, "client_id", None))
+        if observers:  # the controls go to one tab at a time (viser's per-client GUI)
+            self.server.on_client_connect(self._connected)
+            self.server.on_client_disconnect(self._left)
+        else:  # one shared set of controls: every tab drives the same robot
+            self._install(self.server.gui)
         controller.add_view(self)
         self.update(controller.state, frozenset({"busy", "backends"}))
+
+    def _install(self, gui: Any) -> None:
+        """Build the control panels on ``gui`` (the server's, or the operator tab's)."""
+        ctl = self.ctl
+        self.status = StatusPanel(gui, ctl)
+        self.instruction = InstructionPanel(gui, ctl)
+        self.decision = DecisionPanel(gui, ctl, self.instruction)
+        self.grasps = GraspPanel(gui, ctl)
+        self.execute = ExecutePanel(gui, ctl)
+        self.plan = PlanPanel(gui, ctl, self.plan_view)
+        self.scene = ScenePanel(gui, ctl, self._seed)
+        self.dataset = DatasetPanel(gui, ctl, self._dataset)
+        self.backends = BackendPanel(gui, ctl)
+        self.annotate = AnnotatePanel(gui, ctl)
+        self.panels = [self.status, self.instruction, self.decision, self.grasps, self.execute,
+                       self.plan, self.scene, self.dataset, self.backends, self.annotate]
+        self.scene.truth.on_update(guarded(ctl, lambda _e: self._refresh_truth(force=True)))
+
+    # ------------------------------------------------------------------ observer mode
+
+    def _connected(self, client: Any) -> None:
+        with self._lock:
+            if self.operator is None:
+                self._give_control(client)
+            else:
+                self.watchers[client.client_id] = ObserverPanel(client.gui, client.client_id)
+                self.watchers[client.client_id].refresh(self.ctl.state, self.operator)
+        self.ctl.log_action("tab connected", tab_name(client.client_id),
+                            detail={"role": "operator" if self.operator == client.client_id
+                                    else "observer"})
+
+    def _give_control(self, client: Any) -> None:
+        self.operator = client.client_id
+        self._install(client.gui)
+        self.update(self.ctl.state, ALL_CHANGES)
+        client.add_notification("You have control", "Other tabs watch this console without "
+                                "controls.", color="green", auto_close_seconds=8.0)
+
+    def _left(self, client: Any) -> None:
+        with self._lock:
+            self.watchers.pop(client.client_id, None)
+            if client.client_id != self.operator:
+                return
+            self.operator = None
+            self.panels = []
+            self.status = self.instruction = self.decision = self.grasps = None  # type: ignore[assignment]
+            self.execute = self.plan = self.scene = self.dataset = None  # type: ignore[assignment]
+            self.backends = self.annotate = None  # type: ignore[assignment]
+            clients = self.server.get_clients()
+            for cid in sorted(self.watchers):  # the longest-watching tab takes over
+                if cid in clients:
+                    self.watchers.pop(cid).remove()
+                    self._give_control(clients[cid])
+                    break
+            for w in self.watchers.values():
+                w.refresh(self.ctl.state, self.operator)
+        self.ctl.log_action("control passed", tab_name(self.operator)
+                            if self.operator is not None else "nobody",
+                            detail={"from": tab_name(client.client_id)})
+
+    def _may_act(self, event: Any) -> bool:
+        """Whether the tab behind a 3D click may act (in observer mode, the operator's only)."""
+        cid = getattr(event, "client_id", None)
+        if not self.observers or cid == self.operator:
+            return True
+        client = getattr(event, "client", None)
+        if client is not None:
+            client.add_notification("This tab only watches", f"{tab_name(self.operator)} "
+                                    "holds control.", color="yellow", auto_close_seconds=5.0)
+        return False
 
     @property
     def url(self) -> str:
@@ -116,11 +188,18 @@ class ConsoleApp:
                 self._draw_proposal(state)
             elif "grasp" in changed:
                 self.draw.select_grasp(state.grasp_index)
+            if state.plan is not self.plan_view.shown:
+                self.plan_view.show(state.plan)
             for panel in self.panels:
                 try:
                     panel.refresh(state, changed)
                 except Exception:
                     log.exception("refreshing %s failed", type(panel).__name__)
+            for watcher in list(self.watchers.values()):
+                try:
+                    watcher.refresh(state, self.operator)
+                except Exception:  # a tab closing mid-call
+                    log.debug("refreshing an observer failed", exc_info=True)
             if changed & {"scene", "scenario", "proposal"}:
                 self._refresh_truth(state)
             now = time.perf_counter()
@@ -142,7 +221,8 @@ class ConsoleApp:
                 log.debug("notification to client %s failed", client.client_id, exc_info=True)
 
     def progress(self, text: str | None) -> None:
-        self.status.progress(text)
+        if self.status is not None:
+            self.status.progress(text)
 
     # ------------------------------------------------------------------ drawing
 
@@ -186,7 +266,7 @@ class ConsoleApp:
             self.draw.draw_graph(None, (), ())
             return
         b = beliefs({"decision": {"raw": p.decision.raw}})
-        truth = true_mark_edges(truth_json(p)) if self.scene.truth.value else None
+        truth = true_mark_edges(truth_json(p)) if self._truth_shown() else None
         self.draw.draw_graph(p.obs, p.marks, graph_arrows(
             set(b.edges) if b else set(), b.chain_edges if b else set(), truth))
 
@@ -221,8 +301,12 @@ class ConsoleApp:
         names = {o.instance: o.class_name for o in t.scene.objects}
         return t.graph, t.instances, names, target
 
+    def _truth_shown(self) -> bool:
+        """The operator's "Show ground truth" (off while no tab holds the controls)."""
+        return self.scene is not None and bool(self.scene.truth.value)
+
     def _overlay(self, state: ConsoleState) -> list[tuple[np.ndarray, tuple[int, int, int]]]:
-        if not self.scene.truth.value:
+        if not self._truth_shown():
             return []
         tr = self._truth(state)
         if tr is None or state.image_only is not None:
@@ -235,8 +319,10 @@ class ConsoleApp:
 
     def _refresh_truth(self, state: ConsoleState | None = None, force: bool = False) -> None:
         state = state or self.ctl.state
-        show = bool(self.scene.truth.value)
         panel = self.scene
+        if panel is None:
+            return
+        show = bool(panel.truth.value)
         panel.truth_text.visible = panel.truth_image.visible = show
         if not show:
             self.draw.draw_truth(())

@@ -219,6 +219,9 @@ def _add_console(sub: argparse._SubParsersAction) -> None:
                    help="the secret access token browsers must bring (open "
                    "http://HOST:PORT/?token=TOKEN); with --allow-remote one is made and "
                    "printed when this is left out; on loopback none is needed unless given")
+    p.add_argument("--observers", action="store_true",
+                   help="one tab holds the controls (the first to connect; when it closes, "
+                   "the tab that has watched longest), the others watch without controls")
     p.set_defaults(func=_cmd_console)
 
 
@@ -571,7 +574,7 @@ def _cmd_console(a: argparse.Namespace) -> None:
     ctl = Controller(choice, recorder, speed=a.speed, data_roots=roots,
                      stop_on=STOP_SETTINGS[a.stop])
     app = ConsoleApp(ctl, a.host, a.port, seed=a.seed, dataset=str(a.dataset or ""),
-                     policy=a.policy)
+                     policy=a.policy, observers=a.observers)
     print(f"FreeGrasp console: {app.url}  (Ctrl+C to stop); session folder {recorder.folder}",
           flush=True)
     try:

@@ -27,16 +27,18 @@ setting, an emergency stop or the step limit).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 from console.access import DataRoots
 from console.jobs import JobRunner
+from console.observers import tab_name
 from console.playback import Playback
 from console.sources import Sources
 from console.state import (
@@ -110,6 +112,8 @@ class Controller:
         self._obs_ready = threading.Event()
         self._imports_done = threading.Event()
         self._closed = threading.Event()
+        self._actor = threading.local()  # the tab acting in a GUI callback's thread
+        self.job_actor = tab_name(None)  # who started the action now running
 
     # ------------------------------------------------------------------ read-only views
 
@@ -268,8 +272,39 @@ class Controller:
 
     # ------------------------------------------------------------------ jobs
 
+    @contextlib.contextmanager
+    def acting(self, client_id: int | None) -> Iterator[None]:
+        """Actions started in this block are the tab ``client_id``'s (None: whoever acts
+        already, else the console itself, e.g. its start)."""
+        prev = getattr(self._actor, "name", None)
+        if client_id is not None:
+            self._actor.name = tab_name(client_id)
+        try:
+            yield
+        finally:
+            self._actor.name = prev
+
+    @property
+    def actor(self) -> str:
+        """Who is acting in this thread: ``tab N``, or "the console"."""
+        return getattr(self._actor, "name", None) or tab_name(None)
+
+    def log_action(self, action: str, by: str | None = None, accepted: bool = True,
+                   detail: dict[str, Any] | None = None) -> None:
+        """One line of the session's action log (``actions.jsonl``): what, by which tab."""
+        if self.recorder is not None and hasattr(self.recorder, "log_action"):
+            self.recorder.log_action(action, by or self.actor, accepted, detail)
+
     def _submit(self, label: str, fn: Callable[..., None], *args: Any) -> bool:
-        return self.jobs.submit(label, fn, *args)
+        actor = self.actor
+
+        def job(*a: Any) -> None:
+            self.job_actor = actor
+            fn(*a)
+
+        ok = self.jobs.submit(label, job, *args)
+        self.log_action(label, actor, ok)
+        return ok
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until the running action ends (True) or ``timeout`` [s] passes (False)."""
@@ -513,6 +548,7 @@ class Controller:
             return False
         finally:
             self.jobs.release()
+        self.log_action("Select grasp", detail={"grasp": int(index)})
         self.changed("grasp")
         if replan:  # approved: the new grasp's motion is previewed before Execute
             self._submit("Plan", self.steps.replan)
@@ -529,7 +565,8 @@ class Controller:
     def step_meta(self) -> dict[str, Any]:
         """What a session line says about where the step happened."""
         src = self.source
-        meta: dict[str, Any] = {"episode": self.steps.number, "episode_step": self.steps.k,
+        meta: dict[str, Any] = {"by": self.job_actor,
+                                "episode": self.steps.number, "episode_step": self.steps.k,
                                 "backends": self.pipeline.backends if self.pipeline else {},
                                 "labels": self.choice.labels, "target_instance": self.target}
         if src is not None:
@@ -552,6 +589,7 @@ class Controller:
         with self.state_lock:
             self.steps.auto = False
         self.mark("stop")
+        self.log_action("Emergency stop")
         self.notify("warning", "Emergency stop pressed",
                     "Motion halts now." if self.busy else "Nothing was moving.")
 
@@ -582,6 +620,7 @@ class Controller:
         if self.recorder is None:
             raise ConsoleError("this console has no session folder")
         self.recorder.annotate(step_id, annotation)
+        self.log_action("Annotate", detail={"step": int(step_id)})
         self.changed("annotation")
 
     # ------------------------------------------------------------------ checks

@@ -28,12 +28,14 @@ SPEEDS = {"real time": 1.0, "2x": 2.0, "4x": 4.0, "as fast as possible": 0.0}
 
 
 def guarded(ctl: Controller, fn: Callable[..., Any]) -> Callable[..., None]:
-    """``fn`` with exceptions turned into an error notification and a log line."""
+    """``fn`` with exceptions turned into an error notification and a log line, run as the
+    tab whose event called it (:meth:`Controller.acting`)."""
 
     @functools.wraps(fn)
     def run(*args: Any) -> None:
         try:
-            fn(*args)
+            with ctl.acting(getattr(args[0], "client_id", None) if args else None):
+                fn(*args)
         except Exception as err:
             log.exception("GUI handler %s failed", getattr(fn, "__name__", fn))
             ctl.notify("error", "Console error", f"{type(err).__name__}: {err}")

@@ -40,6 +40,7 @@ class PlanPanel:
         self.show.on_update(guarded(ctl, lambda _e: self._visible()))
         self.play.on_click(guarded(ctl, lambda _e: self.on_play()))
         self._frames = 0
+        self._seen = None  # the plan the slider was last set for
 
     def on_play(self) -> None:
         self._frames = 0
@@ -55,8 +56,8 @@ class PlanPanel:
         self.view.root.visible = bool(self.show.value) and self.view.shown is not None
 
     def refresh(self, state: ConsoleState, changed: frozenset[str]) -> None:
-        if state.plan is not self.view.shown:
-            self.view.show(state.plan)
+        if state.plan is not self._seen:  # the app has drawn it (ConsoleApp.update)
+            self._seen = state.plan
             self._visible()
             self.slider.value = round(self.view.fraction * 100.0, 1)
         md = plan_markdown(state)

@@ -14,6 +14,7 @@ simulation since the camera does not see them.
 
 from __future__ import annotations
 
+import contextlib
 import threading
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -155,6 +156,17 @@ class SceneDrawer:
         self._mask: np.ndarray | None = None
         self._overlay: list[tuple[np.ndarray, tuple[int, int, int]]] = []
         self.updates = 0
+        self.may_click: Callable[[Any], bool] = lambda _event: True
+        """Whether the tab behind a click on a mark or grasp knob may act on it."""
+        self.acting: Callable[[Any], Any] = lambda _event: contextlib.nullcontext()
+        """A context naming the clicking tab while its click is handled."""
+
+    def _clicked(self, on_click: Callable[[int], None], value: int) -> Callable[[Any], None]:
+        def handle(event: Any) -> None:
+            if self.may_click(event):
+                with self.acting(event):
+                    on_click(value)
+        return handle
 
     # ------------------------------------------------------------------ static
 
@@ -235,7 +247,7 @@ class SceneDrawer:
                                                   anchor="bottom-center",
                                                   font_screen_scale=1.3 if is_chosen else 1.0)
                 if on_click is not None:
-                    s.on_click(lambda _e, mid=m.id: on_click(mid))
+                    s.on_click(self._clicked(on_click, m.id))
                 self._marks += [lab, s]
 
     def draw_grasps(self, grasps: Sequence[GraspCandidate], selected: int,
@@ -253,7 +265,7 @@ class SceneDrawer:
                     f"/grasps/{k}_knob", radius=0.005, color=GRASP_RGB, subdivisions=1,
                     position=tuple(knob_p))
                 if on_click is not None:
-                    knob.on_click(lambda _e, kk=k: on_click(kk))
+                    knob.on_click(self._clicked(on_click, k))
                 self._grasps.append((seg, knob))
             self.select_grasp(selected)
 

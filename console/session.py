@@ -5,6 +5,8 @@ Layout of a session folder::
 
     session.json              started, console version, backends at start
     steps.jsonl               one line per proposal shown (see :meth:`SessionRecorder.add_step`)
+    actions.jsonl             one line per operator action: time, action, ``by`` (the tab),
+                              accepted (see :meth:`SessionRecorder.log_action`)
     step{id:04d}_rgb.png      what the camera saw
     step{id:04d}_depth.png    its depth (16-bit, 0.1 mm units: pipeline.storage.DEPTH_UNIT)
     step{id:04d}_marked.png   the marked image the reasoner saw
@@ -12,7 +14,8 @@ Layout of a session folder::
     step{id:04d}_instances.png  simulator truth: instance ids (16-bit), when known
 
 A line holds ``id``, ``time``, ``status`` ("proposed", "approved", "executed",
-"superseded"), ``episode`` / ``episode_step``, ``files`` (role -> image file),
+"superseded"), ``by`` (the tab whose action proposed it) and ``approved_by`` /
+``executed_by``, ``episode`` / ``episode_step``, ``files`` (role -> image file),
 ``camera`` (intrinsics, T_world_cam), ``scene`` (kind, seed or dataset row and scene
 id), ``scenario`` (a dataset row's target, first picks, difficulty...), ``record``
 (the :class:`pipeline.records.StepRecord`, mask replaced by ``mask``: file, area, mark id),
@@ -41,6 +44,7 @@ from scenes.metagraspnet import atomic_write_bytes, atomic_write_json
 
 STEPS_FILE = "steps.jsonl"
 SESSION_FILE = "session.json"
+ACTIONS_FILE = "actions.jsonl"
 
 
 def new_session_folder(root: Path | str = "out/sessions",
@@ -152,6 +156,15 @@ class SessionRecorder:
             line["annotation"] = d
             self._flush()
             return d
+
+    def log_action(self, action: str, by: str, accepted: bool = True,
+                   detail: dict[str, Any] | None = None) -> None:
+        """Append one line to ``actions.jsonl``: time, action, the tab that did it, whether
+        it was accepted (a second action while one runs is not), details."""
+        line = {"time": _now(), "action": action, "by": by, "accepted": bool(accepted),
+                **({"detail": detail} if detail else {})}
+        with self._lock, open(self.folder / ACTIONS_FILE, "a", encoding="utf-8") as f:
+            f.write(json.dumps(line, separators=(",", ":")) + "\n")
 
     def _line(self, step_id: int) -> dict[str, Any]:
         for ln in self.lines:

@@ -256,7 +256,8 @@ class StepFlow:
         if ctl.recorder is not None and self.step_id is not None and self.last_record:
             ctl.recorder.update_step(self.step_id, status="approved",
                                      record=replace(self.last_record,
-                                                    operator=self.stepper.operator))
+                                                    operator=self.stepper.operator),
+                                     extra={"approved_by": getattr(ctl, "job_actor", None)})
         ctl.changed("proposal")
         if self.auto:
             self.execute()
@@ -288,7 +289,8 @@ class StepFlow:
         if ctl.recorder is not None and self.step_id is not None:
             from pipeline.episode import expected_instance
 
-            extra: dict[str, Any] = {"expected_instance": expected_instance(p)}
+            extra: dict[str, Any] = {"expected_instance": expected_instance(p),
+                                     "executed_by": getattr(ctl, "job_actor", None)}
             if shown is not None:
                 extra["plan"] = {"grasp": shown.grasp_index, "ok": shown.ok,
                                  "summary": shown.summary,

@@ -294,3 +294,43 @@ def test_a_console_with_a_token_shows_a_stranger_nothing(console: Any, browser: 
         stranger.close()
         page.close()
         app.close()
+
+
+def test_observer_tabs_watch_without_controls(console: Any, browser: Any) -> None:
+    """``--observers``: the first tab holds the controls, a second one watches with no
+    button to press; when the operator's tab closes, the watcher takes over. (A second
+    app on the same controller: a controller serves any number of views.)"""
+    from console.app import ConsoleApp
+
+    ctl = console.ctl
+    app = ConsoleApp(ctl, port=0, robot=False, observers=True)
+    operator = observer = None
+    try:
+        operator = browser.new_page(viewport={"width": 640, "height": 420})
+        operator.goto(app.url, timeout=90_000)
+        _button(operator, "Run step", 90)
+        _wait(lambda: app.operator is not None)
+        observer = browser.new_page(viewport={"width": 640, "height": 420})
+        observer.goto(app.url, timeout=90_000)
+        _wait_text(observer, "Observing", 90)
+        _wait_text(observer, f"tab {app.operator} holds control")
+        for name in ("Run step", "Approve", "Execute", "Emergency stop", "Reset scene"):
+            assert observer.get_by_role("button", name=name, exact=True).count() == 0, name
+        assert operator.get_by_role("button", name="Execute", exact=True).count() == 1
+        first = app.operator
+        operator.close()
+        operator = None
+        _button(observer, "Run step", 90)  # promoted: the controls came to this tab
+        assert app.operator != first and not app.watchers
+        actions = [json.loads(line) for line in
+                   (ctl.recorder.folder / "actions.jsonl").read_text().splitlines()]
+        assert {"action": "control passed", "by": f"tab {app.operator}"}.items() <= \
+            actions[-1].items()
+        assert actions[-1]["detail"] == {"from": f"tab {first}"}
+    finally:
+        for page in (operator, observer):
+            if page is not None:
+                page.close()
+        ctl.views.remove(app)
+        app.plan_view.stop()
+        app.server.stop()
