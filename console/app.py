@@ -29,6 +29,7 @@ import numpy as np
 
 from console.access import AccessPolicy, guarded_viser_server, page_url
 from console.controller import Controller
+from console.observers import ALL_CHANGES, ObserverPanel, tab_name
 from console.panels import (
     AnnotatePanel,
     BackendPanel,
@@ -41,7 +42,6 @@ from console.panels import (
     StatusPanel,
     guarded,
 )
-from console.observers import ALL_CHANGES, ObserverPanel, tab_name
 from console.plan_panel import PlanPanel
 from console.plan_view import PlanView
 from console.scene_draw import FIRST_PICK_RGB, TARGET_RGB, SceneDrawer, graph_arrows
