@@ -29,6 +29,7 @@ import numpy as np
 
 from console.access import AccessPolicy, guarded_viser_server, page_url
 from console.controller import Controller
+from console.history import HistoryPanel
 from console.observers import ALL_CHANGES, ObserverPanel, tab_name
 from console.panels import (
     AnnotatePanel,
@@ -92,7 +93,8 @@ class ConsoleApp:
         self.panels: list[Any] = []
         self.status = self.instruction = self.decision = self.grasps = None  # type: ignore[assignment]
         self.execute = self.plan = self.scene = self.dataset = None  # type: ignore[assignment]
-        self.backends = self.annotate = None  # type: ignore[assignment]
+        self.backends = self.annotate = self.history = None  # type: ignore[assignment]
+        self._history_step: Any = None  # a recorded step shown in 3D instead of the live scene
         self.draw.may_click = self._may_act
         self.draw.acting = lambda event: controller.acting(getattr(event, "client_id", None))
         if observers:  # the controls go to one tab at a time (viser's per-client GUI)
@@ -116,8 +118,10 @@ class ConsoleApp:
         self.dataset = DatasetPanel(gui, ctl, self._dataset)
         self.backends = BackendPanel(gui, ctl)
         self.annotate = AnnotatePanel(gui, ctl)
+        self.history = HistoryPanel(gui, ctl, self._show_history)
         self.panels = [self.status, self.instruction, self.decision, self.grasps, self.execute,
-                       self.plan, self.scene, self.dataset, self.backends, self.annotate]
+                       self.plan, self.scene, self.dataset, self.backends, self.annotate,
+                       self.history]
         self.scene.truth.on_update(guarded(ctl, lambda _e: self._refresh_truth(force=True)))
 
     # ------------------------------------------------------------------ observer mode
@@ -149,7 +153,7 @@ class ConsoleApp:
             self.panels = []
             self.status = self.instruction = self.decision = self.grasps = None  # type: ignore[assignment]
             self.execute = self.plan = self.scene = self.dataset = None  # type: ignore[assignment]
-            self.backends = self.annotate = None  # type: ignore[assignment]
+            self.backends = self.annotate = self.history = None  # type: ignore[assignment]
             clients = self.server.get_clients()
             for cid in sorted(self.watchers):  # the longest-watching tab takes over
                 if cid in clients:
@@ -182,6 +186,11 @@ class ConsoleApp:
 
     def update(self, state: ConsoleState, changed: frozenset[str]) -> None:
         with self._lock:
+            if self._history_step is not None and changed & {"scene", "scenario", "proposal"}:
+                self._history_step = None  # the live scene moved on: show it
+                if self.history is not None:
+                    self.history.leave_3d()
+                changed = changed | {"scene", "proposal"}
             if changed & {"scene", "scenario"}:
                 self._draw_scene(state)
             if changed & {"proposal", "scene", "scenario"}:
@@ -269,6 +278,26 @@ class ConsoleApp:
         truth = true_mark_edges(truth_json(p)) if self._truth_shown() else None
         self.draw.draw_graph(p.obs, p.marks, graph_arrows(
             set(b.edges) if b else set(), b.chain_edges if b else set(), truth))
+
+    def _show_history(self, step: Any) -> None:
+        """Draw a recorded step (a :class:`console.recording.RecordedStep`) in 3D in place of
+        the live scene, with the occlusion graph it believed; None: the live scene again."""
+        from console.history import draw_recorded_step
+        from console.recording import beliefs
+
+        with self._lock:
+            if step is None:
+                if self._history_step is not None:
+                    self._history_step = None
+                    state = self.ctl.state
+                    self._draw_scene(state)
+                    self._draw_proposal(state)
+                return
+            self._history_step = step
+            obs = draw_recorded_step(self.draw, step)
+            b = beliefs(step.record)
+            self.draw.draw_graph(obs, step.marks(), graph_arrows(
+                set(b.edges) if b else set(), b.chain_edges if b else set(), None))
 
     def _clicked_mark(self, mark_id: int) -> None:
         p = self.ctl.proposal

@@ -219,6 +219,9 @@ def _add_console(sub: argparse._SubParsersAction) -> None:
                    help="the secret access token browsers must bring (open "
                    "http://HOST:PORT/?token=TOKEN); with --allow-remote one is made and "
                    "printed when this is left out; on loopback none is needed unless given")
+    p.add_argument("--export-viser", type=Path, default=None, metavar="FILE",
+                   help="with --session DIR (a recorded session) or --episode FILE: write the "
+                   "recording's steps as a .viser file for viser's offline player, and exit")
     p.add_argument("--observers", action="store_true",
                    help="one tab holds the controls (the first to connect; when it closes, "
                    "the tab that has watched longest), the others watch without controls")
@@ -508,6 +511,14 @@ def _review(a: argparse.Namespace, path: Path, t0: float) -> None:
     from console.recording import open_recording
 
     recording = open_recording(path)  # a bad path fails before the server starts
+    if a.export_viser is not None:
+        from console.viser_export import export_viser
+
+        arg.output_file(a.export_viser)
+        size = export_viser(recording, a.export_viser)
+        print(f"wrote {a.export_viser}: {len(recording.steps)} steps of {recording.title}, "
+              f"{size / 1e3:.0f} kB", flush=True)
+        return
     from console.review import ReviewApp
 
     app = ReviewApp(recording, a.host, a.port, a.policy)
@@ -540,6 +551,9 @@ def _cmd_console(a: argparse.Namespace) -> None:
         if review is not None:
             raise FreeGraspError("give one recording to review: --episode or --session")
         review = a.session
+    if a.export_viser is not None and review is None:
+        raise FreeGraspError("--export-viser FILE needs a recording: --session DIR of a "
+                             "recorded session, or --episode FILE")
     if review is not None:
         if a.dataset is not None or a.row is not None:
             raise FreeGraspError("--dataset / --row start a live console; a review opens "

@@ -59,6 +59,9 @@ class RecordedStep:
     truth: dict[str, Any] | None = None
     label: str = ""
     """What makes the title unique in its recording (a session step's ``#id``)."""
+    tabs: dict[str, str] = field(default_factory=dict)
+    """Which tab proposed, approved and executed a session step (``by``, ``approved_by``,
+    ``executed_by``; console sessions since the action log)."""
 
     @property
     def index(self) -> int:
@@ -258,7 +261,8 @@ def _session(folder: Path) -> Recording:
                 _checked(ln["record"], str(folder / "steps.jsonl")),
                 {role: folder / name for role, name in (ln.get("files") or {}).items()},
                 ln.get("camera"), str(ln.get("status", "proposed")), ln.get("annotation"),
-                ln.get("truth"), f"#{int(ln['id'])}"))
+                ln.get("truth"), f"#{int(ln['id'])}",
+                {k: str(ln[k]) for k in ("by", "approved_by", "executed_by") if ln.get(k)}))
         except (KeyError, TypeError, ValueError) as err:
             raise DatasetError(f"{folder / 'steps.jsonl'}: step {ln.get('id')!r} lacks "
                                f"{err} ; the file is damaged") from None

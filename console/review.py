@@ -24,6 +24,7 @@ import numpy as np
 
 from console.access import AccessPolicy, guarded_viser_server, page_url
 from console.app import CAMERA_LOOK_AT, CAMERA_POSITION, free_port
+from console.history import draw_recorded_step, with_mask
 from console.recording import (
     FILTERS,
     RecordedStep,
@@ -42,16 +43,6 @@ NO_STEP = "(no step)"
 REVIEW_STRIDE = 3
 """Every how many pixels a recorded step's cloud takes a point (a third of the console's
 points: a review shows many steps, often in a browser without a GPU)."""
-MASK_TINT = np.array([40, 200, 255], np.float32)
-
-
-def with_mask(image: np.ndarray, mask: np.ndarray | None, alpha: float = 0.45) -> np.ndarray:
-    """``image`` with ``mask`` (same H, W) tinted, for the chosen object."""
-    if mask is None or mask.shape != image.shape[:2]:
-        return image
-    out = image.astype(np.float32)
-    out[mask] = (1 - alpha) * out[mask] + alpha * MASK_TINT
-    return out.astype(np.uint8)
 
 
 class ReviewApp:
@@ -169,13 +160,7 @@ class ReviewApp:
                 box.value = k in (verdict["failures"] if verdict else step.failures)
             self.note.value = verdict["note"] if verdict else ""
             self.saved.content = ""
-            obs = self._obs = step.observation()
-            self.draw.draw_observation(obs)
-            self.draw.draw_marks(obs, step.marks(), step.record["decision"]["mark_id"])
-            chosen = step.record.get("chosen_grasp")
-            self.draw.draw_grasps(step.grasps() if obs is not None else [],
-                                  chosen if chosen is not None else -1)
-            self.draw.highlight(mask)
+            self._obs = draw_recorded_step(self.draw, step)
             self.truth.disabled = true_mark_edges(step.truth) is None
             self._draw_graph()
 

@@ -116,3 +116,26 @@ def test_path_segments_are_coloured_by_phase() -> None:
     s = PreviewSamples(np.array([0.0, 1.0, 3.0, 4.0]), np.zeros((4, 6)), tcp,
                        np.array([0, 1, 1, 2]), ("approach", "descend", "lift"))
     assert grasp_fraction(s) == 0.75
+
+
+def test_the_history_shows_earlier_steps_and_one_in_3d(make_app) -> None:
+    app = make_app()
+    ctl = app.ctl
+    with ctl.acting(5):
+        _approved(ctl)
+        assert ctl.execute() and ctl.wait(30)
+    h = app.history
+    assert h.step.options[0].startswith("#0 ep1 step 1: mark 4 (mug, target), placed")
+    assert "Operator: **approved** (proposed by tab 5, approved by tab 5, executed by tab 5)" \
+        in h.text.content
+    assert h.image.image.shape[:2] == ctl.state.obs.rgb.shape[:2]
+    h.in_3d.value = True
+    h._toggle_3d()
+    step = app._history_step
+    assert step is not None and step.key == "step0000"
+    assert app.draw._obs is not ctl.state.obs  # the recorded cloud, not the live one
+    assert len(app.draw._marks) == 2 * len(step.marks())  # a sphere and a label each
+    assert ctl.run_step("the sponge") and ctl.wait(30)  # the live scene moves on
+    assert app._history_step is None and not h.in_3d.value
+    assert app.draw._obs is ctl.state.obs
+    assert len(h.step.options) == 2 and h.step.options[0].startswith("#1 ")

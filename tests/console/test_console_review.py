@@ -226,3 +226,40 @@ def test_an_arrow_points_from_the_upper_object_to_the_lower() -> None:
     # the head's strokes leave the tip backwards, mirror images across the shaft
     back = segs[1:, 1] - segs[0, 1]
     assert np.all(back @ u < 0) and np.isclose(back[0, 1], -back[1, 1])
+
+
+def _viser_file(path: Path) -> dict:
+    """The metadata of a .viser file (viser's format: 8-byte size, zstd of an 8-byte
+    msgpack length, the msgpack, then binary buffers)."""
+    import msgspec
+    import zstandard
+
+    raw = path.read_bytes()
+    inner = zstandard.ZstdDecompressor().decompress(raw[8:], max_output_size=int.from_bytes(
+        raw[:8], "little"))
+    n = int.from_bytes(inner[:8], "little")
+    return msgspec.msgpack.decode(inner[8:8 + n])
+
+
+def test_a_session_exports_as_a_viser_recording(make_controller, tmp_path: Path) -> None:
+    ctl = record_session(make_controller)
+    folder = ctl.recorder.folder
+    before = _digest(folder)
+    out = tmp_path / "session.viser"
+    assert main(["console", "--session", str(folder), "--export-viser", str(out)]) in (0, None)
+    meta = _viser_file(out)
+    assert meta["durationSeconds"] == pytest.approx(4 * 3.0)  # four steps, 3 s each
+    times = [t for t, _ in meta["messages"]]
+    assert times == sorted(times) and times[-1] == pytest.approx(9.0)
+    names = [m.get("name", "") for _, m in meta["messages"]]
+    clouds = [t for t, m in meta["messages"]
+              if m.get("name") == "/cloud" and m.get("type") == "PointCloudMessage"]
+    assert clouds == [0.0, 3.0, 6.0, 9.0], {m.get("type") for _, m in meta["messages"]}
+    assert "/title" in names and any(n.startswith("/marks/") for n in names)
+    assert not any(n.startswith("/robot") for n in names)
+    assert _digest(folder) == before  # the recording is only read
+
+
+def test_export_viser_needs_a_recording(capsys) -> None:
+    assert main(["console", "--export-viser", "x.viser"]) == 2
+    assert "--export-viser FILE needs a recording" in capsys.readouterr().err
