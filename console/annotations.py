@@ -18,14 +18,24 @@ the answer when the target is unknown); ``split`` "0".
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import io
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import cv2
+import numpy as np
+
 from console.session import read_steps
 from scenes.errors import DatasetError
-from scenes.freegraspdata import Scenario, write_parquet
+from scenes.files import atomic_write_json
+from scenes.freegraspdata import PARQUET_NAME, Scenario, write_parquet
 from scenes.ground_truth import OcclusionGraph, is_ambiguous
+from scenes.metagraspnet import atomic_write_bytes
+
+SOURCES_FILE = "sources.json"
+"""In an exported folder: where each row's image came from (session, step, scene)."""
 
 
 @dataclass
@@ -33,13 +43,19 @@ class ExportReport:
     rows: list[Scenario] = field(default_factory=list)
     step_ids: list[int] = field(default_factory=list)
     skipped: list[tuple[int, str]] = field(default_factory=list)
+    lines: list[dict[str, Any]] = field(default_factory=list)  # the exported steps' lines
+    sessions: list[Path] = field(default_factory=list)  # each exported step's session
 
 
-def session_rows(session: Path | str) -> ExportReport:
-    """The FreeGraspData rows of a session folder (nothing written)."""
+def session_rows(session: Path | str,
+                 keep: Callable[[dict[str, Any]], bool] | None = None) -> ExportReport:
+    """The FreeGraspData rows of a session folder (nothing written); ``keep(line)``
+    selects steps (default: all)."""
     folder = Path(session)
     report = ExportReport()
     for line in read_steps(folder):
+        if keep is not None and not keep(line):
+            continue
         sid = int(line["id"])
         try:
             row = _row(folder, line)
@@ -51,6 +67,71 @@ def session_rows(session: Path | str) -> ExportReport:
         else:
             report.rows.append(row)
             report.step_ids.append(sid)
+            report.lines.append(line)
+            report.sessions.append(folder)
+    return report
+
+
+def of_kind(kind: str) -> Callable[[Path, dict[str, Any]], bool]:
+    """A step selection for :func:`export_folder`: the steps under the review's filter
+    ``kind`` (:data:`console.recording.FILTERS`: a reviewer's verdict in ``review.jsonl``,
+    else the operator's annotation, else the step's own S / P / M)."""
+    from console.recording import FILTERS, ReviewNotes, open_recording
+
+    if kind not in FILTERS:
+        raise DatasetError(f"unknown step kind {kind!r}; kinds: {', '.join(FILTERS)}")
+    chosen: dict[Path, set[str]] = {}
+
+    def keep(session: Path, line: dict[str, Any]) -> bool:
+        if session not in chosen:
+            rec = open_recording(session)
+            verdicts = ReviewNotes.load(session).verdicts()
+            chosen[session] = {s.key for s in rec.filtered(kind, verdicts)}
+        return f"step{int(line['id']):04d}" in chosen[session]
+
+    return keep
+
+
+def export_folder(sessions: Sequence[Path | str], out: Path | str,
+                  keep: Callable[[Path, dict[str, Any]], bool] | None = None) -> ExportReport:
+    """Write the rows of several sessions (``keep(session, line)`` selects steps) as a
+    FreeGraspData folder: ``freegraspdata.parquet``, ``npz_file/{sceneId}.npz`` with the
+    step's ``instances_objects`` (the simulator's 1-based instance map of that very image)
+    and ``object_ids`` (every object of its occlusion graph, seen or hidden), and
+    ``sources.json``. Each exported image is its own scene (``sceneId`` 0, 1, ... in
+    export order; objects picked earlier are gone from it), so ``sources.json`` maps every
+    ``sceneId`` back to its session, step and original scene."""
+    out = Path(out)
+    report = ExportReport()
+    for session in sessions:
+        part = session_rows(session, None if keep is None else
+                            (lambda line, s=Path(session): keep(s, line)))
+        for field_name in ("rows", "step_ids", "skipped", "lines", "sessions"):
+            getattr(report, field_name).extend(getattr(part, field_name))
+    if not report.rows:
+        reasons = "; ".join(f"#{i}: {r}" for i, r in report.skipped[:5]) or "no steps"
+        raise DatasetError(f"{', '.join(map(str, sessions))}: no selected step has a known "
+                           f"answer to export ({reasons})")
+    rows, sources = [], []
+    for k, (row, line, folder) in enumerate(zip(report.rows, report.lines, report.sessions)):
+        name = (line.get("files") or {}).get("instances")
+        if not name or not (folder / name).exists():
+            raise DatasetError(f"{folder}: step #{line['id']} has no instance map "
+                               f"({name or 'not recorded'}); export it as a .parquet instead")
+        inst = cv2.imread(str(folder / name), cv2.IMREAD_UNCHANGED)
+        if inst is None:
+            raise DatasetError(f"{folder / name}: not a readable PNG")
+        ids = (line.get("truth") or {}).get("ids") or sorted(set(np.unique(inst).tolist()) - {0})
+        buf = io.BytesIO()
+        np.savez_compressed(buf, instances_objects=inst.astype(np.uint16),
+                            object_ids=np.asarray(ids, np.int32))
+        atomic_write_bytes(out / "npz_file" / f"{k}.npz", buf.getvalue())
+        rows.append(replace(row, scene_id=k))
+        sources.append({"sceneId": k, "session": str(folder), "step": int(line["id"]),
+                        "scene": line.get("scene"), "instruction": row.annotation})
+    write_parquet(out / PARQUET_NAME, rows)
+    atomic_write_json(out / SOURCES_FILE, sources)
+    report.rows = rows
     return report
 
 

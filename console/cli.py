@@ -219,6 +219,10 @@ def _add_console(sub: argparse._SubParsersAction) -> None:
                    help="the secret access token browsers must bring (open "
                    "http://HOST:PORT/?token=TOKEN); with --allow-remote one is made and "
                    "printed when this is left out; on loopback none is needed unless given")
+    p.add_argument("--sessions", type=Path, default=None, metavar="ROOT",
+                   help="browse every recorded session under ROOT (e.g. out/sessions) "
+                   "read-only: steps of all sessions filtered by failure kind, verdicts, "
+                   "export of the selection")
     p.add_argument("--export-viser", type=Path, default=None, metavar="FILE",
                    help="with --session DIR (a recorded session) or --episode FILE: write the "
                    "recording's steps as a .viser file for viser's offline player, and exit")
@@ -237,8 +241,15 @@ def _add_annotations(sub: argparse._SubParsersAction) -> None:
                      "succeeded) as FreeGraspData parquet rows: image, sceneId, queryObjId, "
                      "annotation (the instruction), groundTruthObjIds (the answer, 0-based), "
                      "difficulty, ambiguious, split.")
-    e.add_argument("session", type=Path, help="session folder (with steps.jsonl)")
-    e.add_argument("--out", type=Path, required=True, help="output .parquet file")
+    e.add_argument("session", type=Path, nargs="+",
+                   help="session folder(s) (with steps.jsonl)")
+    e.add_argument("--out", type=Path, required=True,
+                   help="a .parquet file (the rows), or a folder: a FreeGraspData folder with "
+                   "the parquet, npz_file/{sceneId}.npz instance maps of each step's image, "
+                   "and sources.json (each sceneId's session and step)")
+    e.add_argument("--kind", default="all", help="only steps of this kind: all, S, P, M, "
+                   "'wrong target', other, 'no failure' (a reviewer's verdict first, then the "
+                   "operator's annotation, then the step's own failure)")
     e.set_defaults(func=_cmd_annotations_export)
 
 
@@ -508,9 +519,10 @@ def _review(a: argparse.Namespace, path: Path, t0: float) -> None:
     review page (:mod:`console.review`)."""
     import time
 
-    from console.recording import open_recording
+    from console.recording import open_recording, open_sessions
 
-    recording = open_recording(path)  # a bad path fails before the server starts
+    # a bad path fails before the server starts
+    recording = open_sessions(path) if path == a.sessions else open_recording(path)
     if a.export_viser is not None:
         from console.viser_export import export_viser
 
@@ -549,8 +561,14 @@ def _cmd_console(a: argparse.Namespace) -> None:
     review = a.episode
     if a.session is not None and (a.session / "steps.jsonl").exists():
         if review is not None:
-            raise FreeGraspError("give one recording to review: --episode or --session")
+            raise FreeGraspError("give one recording to review: --episode, --session or "
+                                 "--sessions")
         review = a.session
+    if a.sessions is not None:
+        if review is not None:
+            raise FreeGraspError("give one recording to review: --episode, --session or "
+                                 "--sessions")
+        review = a.sessions
     if a.export_viser is not None and review is None:
         raise FreeGraspError("--export-viser FILE needs a recording: --session DIR of a "
                              "recorded session, or --episode FILE")
@@ -637,11 +655,24 @@ def _check_row(dataset: Path, row: int | None) -> None:
 
 
 def _cmd_annotations_export(a: argparse.Namespace) -> None:
-    from console.annotations import export_annotations
+    from console.annotations import export_annotations, export_folder, of_kind
 
-    arg.output_file(a.out, (".parquet",))
-    r = export_annotations(a.session, a.out)
-    print(f"wrote {a.out}: {len(r.rows)} rows from steps {r.step_ids}; "
+    keep = of_kind(a.kind)
+    for folder in a.session:
+        if not (folder / "steps.jsonl").exists():
+            raise FreeGraspError(f"{folder}: not a console session folder (no steps.jsonl)")
+    if a.out.suffix.lower() == ".parquet":
+        if len(a.session) != 1 or a.kind != "all":
+            raise FreeGraspError("a .parquet export takes one session and every step; for "
+                                 "several sessions or --kind, give --out a folder")
+        arg.output_file(a.out, (".parquet",))
+        r = export_annotations(a.session[0], a.out)
+        where = f"{a.out}"
+    else:
+        arg.output_folder(a.out)
+        r = export_folder(a.session, a.out, keep)
+        where = f"{a.out} (freegraspdata.parquet, npz_file/, sources.json)"
+    print(f"wrote {where}: {len(r.rows)} rows from steps {r.step_ids}; "
           f"{len(r.skipped)} steps skipped")
     for sid, why in r.skipped:
         print(f"  #{sid}: {printable(why)}")

@@ -18,7 +18,7 @@ import datetime as _dt
 import json
 import threading
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -247,6 +247,37 @@ def open_recording(path: Path | str) -> Recording:
                        "evaluation episode (no episode.json)")
 
 
+def open_sessions(root: Path | str) -> Recording:
+    """Every console session under ``root`` (its sub-folders holding ``steps.jsonl``, oldest
+    first) as one recording, for browsing and filtering across sessions: a step's ``key``
+    is ``"<session>/step0004"`` and its title starts with the session's name."""
+    root = Path(root)
+    if not root.is_dir():
+        raise DatasetError(f"{root}: no such folder (give the folder that holds the "
+                           "sessions, e.g. out/sessions)")
+    folders = sorted(p for p in root.iterdir() if (p / "steps.jsonl").exists())
+    if not folders:
+        raise DatasetError(f"{root}: holds no console session (no sub-folder with "
+                           "steps.jsonl)")
+    steps: list[RecordedStep] = []
+    for folder in folders:
+        for st in _session(folder).steps:
+            steps.append(replace(st, key=f"{folder.name}/{st.key}",
+                                 label=f"{folder.name} {st.label}"))
+    return Recording("sessions", root, f"{len(folders)} console sessions under {root}",
+                     {"sessions": [f.name for f in folders]}, tuple(steps))
+
+
+def step_source(rec: Recording, step: RecordedStep) -> tuple[Path, int] | None:
+    """The session folder and step id of a session step of ``rec`` (None: an episode's)."""
+    if rec.kind == "session":
+        return rec.folder, int(step.key.removeprefix("step"))
+    if rec.kind == "sessions":
+        session, key = step.key.split("/", 1)
+        return rec.folder / session, int(key.removeprefix("step"))
+    return None
+
+
 def _session(folder: Path) -> Recording:
     from console.session import SESSION_FILE, read_steps
 
@@ -341,6 +372,42 @@ class ReviewNotes:
     def verdicts(self) -> dict[str, list[str]]:
         """Step key -> the failure kinds of its latest verdict."""
         return {k: list(d.get("failures", [])) for k, d in self.notes.items()}
+
+
+@dataclass
+class SessionsNotes:
+    """The verdicts of a multi-session recording (:func:`open_sessions`), each kept in its
+    own session's ``review.jsonl`` under the session's step key, so the single-session
+    review and ``annotations export --kind`` see them too. Same interface as
+    :class:`ReviewNotes`, keys ``"<session>/step0004"``."""
+
+    root: Path
+    parts: dict[str, ReviewNotes]
+
+    @property
+    def notes(self) -> dict[str, dict[str, Any]]:
+        return {f"{name}/{k}": v for name, part in self.parts.items() for k, v in part.notes.items()}
+
+    def save(self, step: str, failures: Iterable[str], note: str,
+             by: str = "") -> dict[str, Any]:
+        name, key = step.split("/", 1)
+        if name not in self.parts:
+            raise DatasetError(f"{self.root}: no session {name!r}")
+        return {**self.parts[name].save(key, failures, note, by), "step": step}
+
+    def verdicts(self) -> dict[str, list[str]]:
+        return {k: list(d.get("failures", [])) for k, d in self.notes.items()}
+
+    def file_of(self, step: str) -> Path:
+        return self.root / step.split("/", 1)[0] / REVIEW_FILE
+
+
+def load_notes(rec: Recording) -> ReviewNotes | SessionsNotes:
+    """The verdicts of ``rec``: beside it, or beside each of its sessions."""
+    if rec.kind == "sessions":
+        return SessionsNotes(rec.folder, {name: ReviewNotes.load(rec.folder / name)
+                                          for name in rec.meta.get("sessions", [])})
+    return ReviewNotes.load(rec.folder)
 
 
 def step_markdown(step: RecordedStep, verdict: dict[str, Any] | None = None) -> str:

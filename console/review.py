@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import logging
 import threading
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,13 +30,16 @@ from console.recording import (
     FILTERS,
     RecordedStep,
     Recording,
-    ReviewNotes,
+    SessionsNotes,
     beliefs,
+    load_notes,
     step_markdown,
+    step_source,
     true_mark_edges,
 )
 from console.scene_draw import SceneDrawer, graph_arrows
 from console.state import FAILURE_KINDS
+from scenes.errors import DatasetError
 
 log = logging.getLogger("freegrasp.review")
 
@@ -51,7 +55,7 @@ class ReviewApp:
     def __init__(self, recording: Recording, host: str = "127.0.0.1", port: int = 8080,
                  policy: AccessPolicy | None = None) -> None:
         self.rec = recording
-        self.notes = ReviewNotes.load(recording.folder)
+        self.notes = load_notes(recording)
         if port == 0:
             port = free_port(host)
         self.policy = policy or AccessPolicy.for_bind(host)
@@ -84,6 +88,12 @@ class ReviewApp:
                 "3D arrows: the estimated occlusion graph (orange, the chain to the target "
                 "red); ticked, beside the true one: green agreed, red missed, grey not there"))
             self.text = gui.add_markdown("*No step.*")
+        with gui.add_folder("Export", order=4, expand_by_default=False):
+            self.export = gui.add_button("Export these steps", disabled=recording.kind == "episode",
+                                         hint="the steps under the filter with a known answer, as "
+                                         "a FreeGraspData folder (rows, npz_file/ masks) under "
+                                         "exports/ beside the recording")
+            self.exported = gui.add_markdown("")
         with gui.add_folder("Verdict", order=3):
             self.kinds = {k: gui.add_checkbox(k, False) for k in FAILURE_KINDS}
             self.note = gui.add_text("Note", "", hint="what went wrong, what was right")
@@ -94,6 +104,7 @@ class ReviewApp:
         self.prev.on_click(self._safe(lambda _e: self._move(-1)))
         self.next.on_click(self._safe(lambda _e: self._move(+1)))
         self.save.on_click(self._safe(self._on_save))
+        self.export.on_click(self._safe(lambda _e: self._on_export()))
         self.truth.on_update(self._safe(lambda _e: self._draw_graph()))
         self._refill()
 
@@ -190,12 +201,42 @@ class ReviewApp:
         by = f"tab {getattr(getattr(event, 'client', None), 'client_id', '?')}"
         d = self.notes.save(step.key, [k for k, box in self.kinds.items() if box.value],
                             self.note.value.strip(), by)
-        self.saved.content = (f"Saved to {self.rec.folder / 'review.jsonl'}: "
+        where = self.notes.file_of(step.key) if isinstance(self.notes, SessionsNotes) \
+            else self.rec.folder / "review.jsonl"
+        self.saved.content = (f"Saved to {where}: "
                               f"{', '.join(d['failures']) or 'no failure'}")
         self.filter.options = self._filter_options()
         self.filter.value = next(o for o in self.filter.options
                                  if o.rsplit(" (", 1)[0] == self._filter())
         self.text.content = step_markdown(step, d)
+
+    def export_selection(self) -> tuple[Path, Any]:
+        """Write the shown filter's session steps that have a known answer as a FreeGraspData
+        folder ``exports/<filter>-<time>/`` beside the recording; (folder, report)."""
+        import datetime as dt
+
+        from console.annotations import export_folder
+
+        pairs = [src for s in self.visible() if (src := step_source(self.rec, s)) is not None]
+        if not pairs:
+            raise DatasetError("no console-session step under this filter to export")
+        wanted = {(folder.resolve(), sid) for folder, sid in pairs}
+        sessions = sorted({folder for folder, _ in pairs})
+        stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        name = "".join(c if c.isalnum() else "_" for c in self._filter())
+        out = self.rec.folder / "exports" / f"{name}-{stamp}"
+        report = export_folder(sessions, out, lambda session, line: (
+            Path(session).resolve(), int(line["id"])) in wanted)
+        return out, report
+
+    def _on_export(self) -> None:
+        try:
+            out, r = self.export_selection()
+        except DatasetError as err:
+            self.exported.content = f"*Nothing exported:* {err}"
+            return
+        self.exported.content = (f"Wrote {len(r.rows)} rows to `{out}` ({len(r.skipped)} "
+                                 "steps without a known answer skipped).")
 
     def _safe(self, fn: Any) -> Any:
         def run(*args: Any) -> None:

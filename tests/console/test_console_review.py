@@ -263,3 +263,49 @@ def test_a_session_exports_as_a_viser_recording(make_controller, tmp_path: Path)
 def test_export_viser_needs_a_recording(capsys) -> None:
     assert main(["console", "--export-viser", "x.viser"]) == 2
     assert "--export-viser FILE needs a recording" in capsys.readouterr().err
+
+
+def test_a_browser_across_sessions_filters_files_verdicts_and_exports(make_controller,
+                                                                     tmp_path: Path) -> None:
+    from console.recording import open_sessions
+    from console.review import ReviewApp
+    from scenes.freegraspdata import FreeGraspDataset
+
+    first = record_session(make_controller).recorder.folder
+    second = record_session(make_controller).recorder.folder
+    root = first.parent
+    assert second.parent == root
+    rec = open_sessions(root)
+    assert rec.kind == "sessions" and len(rec.steps) == 8
+    assert rec.steps[0].key == f"{first.name}/step0000"
+    assert rec.steps[4].title().startswith(f"{second.name} #0 ")
+    assert rec.counts()["S"] == 2  # the operator's annotation in each session
+    app = ReviewApp(rec, port=0)
+    try:
+        app.filter.value = next(o for o in app.filter.options if o.startswith("S ("))
+        assert [s.key for s in app.visible()] == [f"{first.name}/step0001",
+                                                  f"{second.name}/step0001"]
+        # a verdict goes to the step's own session, under its own key
+        app.kinds["S"].value, app.kinds["other"].value = True, True
+        app._on_save(SimpleNamespace(client=SimpleNamespace(client_id=3)))
+        assert ReviewNotes.load(first).notes["step0001"]["failures"] == ["S", "other"]
+        assert not (root / REVIEW_FILE).exists()
+        assert "other (1)" in app.filter.options
+        # export what the filter shows
+        out, report = app.export_selection()
+        assert out.parent == root / "exports" and len(report.rows) == 2
+        assert [r.annotation for r in FreeGraspDataset(out)] == ["the sponge", "the sponge"]
+        app.filter.value = next(o for o in app.filter.options if o.startswith("M ("))
+        app._on_export()
+        assert "Nothing exported" in app.exported.content
+    finally:
+        app.close()
+    with pytest.raises(DatasetError, match="holds no console session"):
+        open_sessions(tmp_path / "empty" if (tmp_path / "empty").mkdir() is None else tmp_path)
+
+
+def test_sessions_flag_errors_are_clear(tmp_path: Path, capsys) -> None:
+    assert main(["console", "--sessions", str(tmp_path / "none"), "--port", "0"]) == 2
+    assert "no such folder" in capsys.readouterr().err
+    assert main(["console", "--sessions", str(tmp_path), "--episode", "x.json"]) == 2
+    assert "give one recording to review" in capsys.readouterr().err

@@ -91,3 +91,43 @@ def test_export_of_a_session_without_answers_fails_clearly(make_controller, tmp_
         export_annotations(ctl.recorder.folder, tmp_path / "x.parquet")
     assert main(["annotations", "export", str(tmp_path / "none"), "--out",
                  str(tmp_path / "y.parquet")]) == 2
+
+
+def test_export_a_selection_of_sessions_as_a_folder_with_masks(make_controller, tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]
+                                                              ) -> None:
+    """Two sessions into one FreeGraspData folder: each exported image its own scene, its
+    instance map in npz_file/, the masks matching the simulator's objects in the image."""
+    import json
+
+    import cv2
+    import numpy as np
+
+    first = record_session(make_controller).recorder.folder
+    second = record_session(make_controller).recorder.folder
+    out = tmp_path / "grown"
+    assert main(["annotations", "export", str(first), str(second), "--out", str(out)]) == 0
+    assert "4 rows" in capsys.readouterr().out
+    ds = FreeGraspDataset(out)
+    assert len(ds) == 4 and ds.scene_ids == [0, 1, 2, 3]
+    ds.check_rows()  # every target and answer is an object of its scene's npz
+    sources = json.loads((out / "sources.json").read_text())
+    assert [(Path(s["session"]).name, s["step"]) for s in sources] == [
+        (first.name, 0), (first.name, 1), (second.name, 0), (second.name, 1)]
+    for row, src in zip(ds, sources):
+        line = next(ln for ln in read_steps(src["session"]) if ln["id"] == src["step"])
+        recorded = cv2.imread(str(Path(src["session"]) / line["files"]["instances"]),
+                              cv2.IMREAD_UNCHANGED)
+        assert np.array_equal(ds.masks(row.scene_id).instances, recorded)
+        answer = row.ground_truth[0] + 1  # 1-based in the map
+        assert ds.masks(row.scene_id).mask(answer).sum() > 50  # the answer is in the image
+        assert row.image().shape[:2] == recorded.shape
+    # --kind: the operator filed the second step of each session under S
+    sel = tmp_path / "only_S"
+    assert main(["annotations", "export", str(first), str(second), "--out", str(sel),
+                 "--kind", "S"]) == 0
+    assert [r.annotation for r in FreeGraspDataset(sel)] == ["the sponge", "the sponge"]
+    assert main(["annotations", "export", str(first), "--out", str(tmp_path / "z"),
+                 "--kind", "bogus"]) == 2
+    assert main(["annotations", "export", str(first), str(second), "--out",
+                 str(tmp_path / "two.parquet")]) == 2  # a parquet holds one session
