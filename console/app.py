@@ -62,7 +62,8 @@ class ConsoleApp:
 
     def __init__(self, controller: Controller, host: str = "127.0.0.1", port: int = 8080,
                  seed: int = 0, dataset: str = "", robot: bool = True,
-                 policy: AccessPolicy | None = None, observers: bool = False) -> None:
+                 policy: AccessPolicy | None = None, observers: bool = False,
+                 robot_keep: float | None = None) -> None:
         self.ctl = controller
         if port == 0:
             port = free_port(host)
@@ -79,11 +80,13 @@ class ConsoleApp:
         if robot:
             from console.robot_view import RobotView
 
-            self.robot = RobotView(self.server)
+            self.robot = RobotView(self.server) if robot_keep is None else \
+                RobotView(self.server, keep=robot_keep)
         self.notifications: deque[tuple[float, str, str, str]] = deque(maxlen=200)
         self.shown: deque[tuple[str, float]] = deque(maxlen=10_000)
         self._lock = threading.RLock()
         self._world_id: int | None = None
+        self._workcell: Any = None  # the workcell drawn (sent once while it stays the same)
         self._truth_key: Any = None
         self.plan_view = PlanView(self.server, ghost=robot)
         self._seed, self._dataset = seed, dataset
@@ -238,7 +241,9 @@ class ConsoleApp:
     def _draw_scene(self, state: ConsoleState) -> None:
         world = self.ctl.world
         if world is not None and id(world) != self._world_id:
-            self.draw.draw_workcell(world.workcell)
+            if world.workcell != self._workcell:  # the same cell is not sent again
+                self.draw.draw_workcell(world.workcell)
+                self._workcell = world.workcell
             self._world_id = id(world)
             self.draw.clear_objects()
         if state.image_only is not None:

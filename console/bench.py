@@ -12,7 +12,13 @@ for the browsers:
   update of that pick (target 30), planning pauses included; ``animation_hz_moving`` the
   same without the pauses longer than 0.2 s (``animation_pauses_s``);
 * ``rss_mb`` / ``peak_rss_mb``: the server process's resident memory, from
-  ``/proc/self/status`` (target under 2 GB).
+  ``/proc/self/status`` (target under 2 GB);
+* ``bytes_run_step`` / ``bytes_approve_execute``: what the server queued for the browsers
+  during one Run step and one approved-and-executed pick (:mod:`console.traffic`);
+* ``new_tab_bytes``: the state a tab opened after the pick is sent; ``new_tab_s`` /
+  ``new_tab_rendered_s``: how long headless Chromium (software WebGL) takes to receive it
+  and to render it, beside the same for a console sending the robot's full meshes
+  (``full_meshes_tab_*``, the peer).
 """
 
 from __future__ import annotations
@@ -23,6 +29,8 @@ import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+from console.traffic import ByteMeter, new_tab_seconds, state_bytes
 
 
 def _proc_status_mb(key: str) -> float:
@@ -63,8 +71,34 @@ def auto_instructions(obs: Any) -> list[str]:
     return [f"the {names[i]}" for i in sorted(free, key=rank)]
 
 
-def bench_console(seed: int = 4, n_objects: int | None = 5, instruction: str | None = None,
-                  repeats: int = 5, speed: float = 1.0) -> dict[str, Any]:
+def _new_tab(app: Any, ctl: Any) -> dict[str, Any]:
+    """What a tab opened now is sent and how long it takes to show it; the same for a second
+    app on the same controller that sends the robot's full meshes (the peer)."""
+    from console.app import ConsoleApp
+    from console.observers import ALL_CHANGES
+
+    out: dict[str, Any] = {}
+    out["new_tab_messages"], out["new_tab_bytes"] = state_bytes(app.server)
+    tab = new_tab_seconds(app.url)
+    out["new_tab_s"], out["new_tab_rendered_s"] = tab.get("seconds"), tab.get("rendered_s")
+    if tab.get("seconds") is None:
+        out["new_tab_why"] = tab.get("why")
+        return out
+    full = ConsoleApp(ctl, port=0, robot_keep=1.0)
+    try:
+        full.update(ctl.state, ALL_CHANGES)  # draw the same scene in it
+        _, out["full_meshes_tab_bytes"] = state_bytes(full.server)
+        peer = new_tab_seconds(full.url)
+        out["full_meshes_tab_s"] = peer.get("seconds")
+        out["full_meshes_tab_rendered_s"] = peer.get("rendered_s")
+    finally:
+        ctl.views.remove(full)
+        full.server.stop()
+    return out
+
+
+def bench_console(seed: int = 4, n_objects: int | None = 12, instruction: str | None = None,
+                  repeats: int = 5, speed: float = 1.0, new_tab: bool = True) -> dict[str, Any]:
     from console.app import ConsoleApp
     from console.controller import Controller
     from console.session import SessionRecorder
@@ -97,10 +131,13 @@ def bench_console(seed: int = 4, n_objects: int | None = 5, instruction: str | N
                 out["instruction"] = instruction
             app.instruction.text.value = instruction
             shown = []
-            for _ in range(max(1, repeats)):
+            for k in range(max(1, repeats)):
                 t = time.perf_counter()
-                app.instruction.on_run_step()
-                ctl.wait()
+                with ByteMeter(app.server) as meter:
+                    app.instruction.on_run_step()
+                    ctl.wait()
+                if k == 0:
+                    out["bytes_run_step"] = meter.bytes
                 s = _first_after(app.shown, "proposal", t)
                 if s is not None:
                     shown.append(s - t)
@@ -116,8 +153,11 @@ def bench_console(seed: int = 4, n_objects: int | None = 5, instruction: str | N
             ctl.wait()
             n0 = app.robot.updates if app.robot else 0
             t = time.perf_counter()
-            ctl.approve()
-            ctl.wait()
+            with ByteMeter(app.server) as meter:
+                ctl.approve()
+                ctl.wait()
+            out["bytes_approve_execute"] = meter.bytes
+            out["messages_approve_execute"] = meter.messages
             motion = _first_after(ctl.timeline, "first_motion", t)
             out["approve_to_motion_s"] = None if motion is None else motion - t
             times = [s for s in (app.robot.times if app.robot else []) if s >= t]
@@ -135,6 +175,8 @@ def bench_console(seed: int = 4, n_objects: int | None = 5, instruction: str | N
                 "wall_s": round(getattr(r, "wall_seconds", 0.0), 2)}
             out["rss_mb"] = _proc_status_mb("VmRSS")
             out["peak_rss_mb"] = _proc_status_mb("VmHWM")
+            if new_tab:
+                out.update(_new_tab(app, ctl))
         finally:
             app.close()
     out["targets"] = {
@@ -143,6 +185,10 @@ def bench_console(seed: int = 4, n_objects: int | None = 5, instruction: str | N
         "animation_at_least_30hz": out.get("animation_hz", 0.0) >= 30.0,
         "rss_under_2gb": out.get("peak_rss_mb", 1e9) < 2048.0}
     return {k: (round(v, 3) if isinstance(v, float) else v) for k, v in out.items()}
+
+
+def _kb(n: Any) -> str:
+    return f"{n / 1e3:.0f} kB" if isinstance(n, (int, float)) else str(n)
 
 
 def format_bench(r: dict[str, Any]) -> str:
@@ -168,5 +214,18 @@ def format_bench(r: dict[str, Any]) -> str:
         f"  memory                 {f('rss_mb', 'MB')} resident, {f('peak_rss_mb', 'MB')} peak  "
         f"[{ok[t.get('rss_under_2gb', False)]}]",
         f"  pick                   {r.get('pick')}",
+        f"  sent per step          Run step {_kb(r.get('bytes_run_step'))}, Approve + execute "
+        f"{_kb(r.get('bytes_approve_execute'))} ({r.get('messages_approve_execute')} messages)",
     ]
+    if r.get("new_tab_bytes") is not None:
+        line = (f"  a new tab              {_kb(r['new_tab_bytes'])} of state, received in "
+                f"{f('new_tab_s', 's')}, shown in {f('new_tab_rendered_s', 's')} (software WebGL)")
+        if r.get("full_meshes_tab_bytes"):
+            ratio = r["full_meshes_tab_bytes"] / max(r["new_tab_bytes"], 1)
+            line += (f"; with the robot's full meshes {_kb(r['full_meshes_tab_bytes'])}, "
+                     f"{f('full_meshes_tab_s', 's')} / {f('full_meshes_tab_rendered_s', 's')} "
+                     f"({ratio:.1f}x the bytes)")
+        elif r.get("new_tab_why"):
+            line += f"; no browser timing: {r['new_tab_why']}"
+        lines.append(line)
     return "\n".join(lines)

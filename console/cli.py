@@ -150,14 +150,19 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                      description="Start the console on a free port with the embedded backends and "
                      "time, against the live server: 'Run step' until the decision is shown, "
                      "'Approve' (run to target) until the arm first moves, robot animation "
-                     "updates per second during the pick, and the server's resident memory.")
+                     "updates per second during the pick, the server's resident memory, the "
+                     "bytes sent per step, and (headless Chromium) how long a new tab takes to "
+                     "receive and show the scene, beside a console sending the robot's full "
+                     "meshes.")
     c.add_argument("--seed", type=arg.seed, default=4, help="scene seed (default 4)")
-    c.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=5,
-                   help="objects in the scene (default 5)")
+    c.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=12,
+                   help="objects in the scene (default 12, the console's own)")
     c.add_argument("--instruction", default=None,
                    help="instruction (default: 'the <class>' of a free, unambiguous object)")
     c.add_argument("--repeats", type=arg.positive_int, default=5,
                    help="timed 'Run step' clicks (default 5)")
+    c.add_argument("--no-browser", action="store_true",
+                   help="skip the new-tab timing (it needs Chromium and Playwright)")
     c.set_defaults(func=_cmd_bench_console)
 
 
@@ -682,7 +687,7 @@ def _cmd_bench_console(a: argparse.Namespace) -> None:
     from console.bench import bench_console, format_bench
 
     r = bench_console(seed=a.seed, n_objects=a.objects, instruction=a.instruction,
-                      repeats=a.repeats)
+                      repeats=a.repeats, new_tab=not a.no_browser)
     print(format_bench(r))
     print(json.dumps(r))
 

@@ -28,6 +28,9 @@ PHASE_RGB = {"approach": (70, 130, 255), "descend": (40, 200, 90), "lift": (250,
 """Colour of each phase's stretch of the tcp path."""
 PROBLEM_RGB = (230, 30, 30)
 GHOST_RGBA = (0.45, 0.65, 1.0, 0.35)
+GHOST_KEEP = 0.08
+"""Share of the arm's triangles the translucent ghost is drawn with (its outline is what
+matters)."""
 PLAY_HZ = 30.0
 
 
@@ -111,7 +114,8 @@ class PlanView:
         if self.ghost is None:
             from console.robot_view import RobotView
 
-            self.ghost = RobotView(self.server, root="/plan/ghost", colour=GHOST_RGBA)
+            self.ghost = RobotView(self.server, root="/plan/ghost", colour=GHOST_RGBA,
+                                   keep=GHOST_KEEP)
         self.ghost.urdf.show_visual = True
         k = s.index_at(self.fraction)
         # the gripper is open until the grasp closes, then closed on the object

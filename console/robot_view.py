@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
+from typing import Any
 
 import numpy as np
 import viser
@@ -27,18 +28,65 @@ def cfg_from_joint_state(actuated: tuple[str, ...], q: np.ndarray, gripper: floa
     return np.array([by_name.get(n, 0.0) for n in actuated])
 
 
+MESH_KEEP = 0.2
+"""Share of each visual mesh's triangles the browser gets (open3d quadric decimation): the
+UR5e + 2F-85 visuals have 145k triangles (6.3 MB per copy sent to every tab); a fifth of
+them looks the same at the console's scale."""
+MIN_TRIANGLES = 120
+
+
+def _colour_of(mesh: Any) -> np.ndarray:
+    """The RGBA (uint8) a mesh is drawn in: its material's main colour, else its visual's."""
+    visual = getattr(mesh, "visual", None)
+    material = getattr(visual, "material", None)
+    for source in (material, visual):
+        c = getattr(source, "main_color", None)
+        if c is not None:
+            return np.asarray(c, np.uint8)
+    return np.array([180, 180, 180, 255], np.uint8)
+
+
+def simplify_meshes(urdf: Any, keep: float = MESH_KEEP) -> int:
+    """Replace ``urdf``'s visual meshes (its yourdfpy scene) by decimated copies holding
+    ``keep`` of their triangles (at least :data:`MIN_TRIANGLES`), in one flat colour each;
+    primitives stay. Returns the triangle count after."""
+    import open3d as o3d
+    import trimesh
+
+    total = 0
+    for name, mesh in list(urdf.scene.geometry.items()):
+        if isinstance(mesh, trimesh.primitives.Primitive) or not hasattr(mesh, "faces"):
+            continue
+        plain = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=True)
+        target = max(MIN_TRIANGLES, int(len(plain.faces) * keep))
+        if len(plain.faces) > target:
+            o = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(plain.vertices),
+                                          o3d.utility.Vector3iVector(plain.faces))
+            o = o.simplify_quadric_decimation(target)
+            plain = trimesh.Trimesh(np.asarray(o.vertices), np.asarray(o.triangles),
+                                    process=False)
+        plain.visual = trimesh.visual.ColorVisuals(
+            plain, face_colors=np.tile(_colour_of(mesh), (len(plain.faces), 1)))
+        urdf.scene.geometry[name] = plain
+        total += len(plain.faces)
+    return total
+
+
 class RobotView:
     """The robot model in ``server``'s scene; :meth:`show` moves it."""
 
     def __init__(self, server: viser.ViserServer, root: str = "/robot",
-                 colour: tuple[float, float, float, float] | None = None) -> None:
-        """``colour``: one RGBA (0..1) for every mesh instead of the URDF's (a ghost)."""
+                 colour: tuple[float, float, float, float] | None = None,
+                 keep: float = MESH_KEEP) -> None:
+        """``colour``: one RGBA (0..1) for every mesh instead of the URDF's (a ghost);
+        ``keep``: the share of the meshes' triangles sent (1: the full meshes)."""
         import yourdfpy
         from viser.extras import ViserUrdf
 
         urdf = yourdfpy.URDF.load(str(combined_urdf_path()), load_meshes=True,
                                   build_scene_graph=True, load_collision_meshes=False,
                                   build_collision_scene_graph=False)
+        self.triangles = simplify_meshes(urdf, keep) if keep < 1.0 else None
         self.urdf = ViserUrdf(server, urdf_or_path=urdf, root_node_name=root,
                               mesh_color_override=colour)
         self.actuated = tuple(self.urdf.get_actuated_joint_names())
