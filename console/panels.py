@@ -210,6 +210,8 @@ class DecisionPanel:
             self.image = gui.add_image(np.zeros((48, 64, 3), np.uint8), label="what the reasoner saw",
                                        format="png")
             self.text = gui.add_markdown(decision_markdown_empty())
+            self.graph = gui.add_image(np.zeros((8, 8, 3), np.uint8), visible=False,
+                                       label="the occlusion graph it estimated", format="png")
             self.marks = gui.add_dropdown("Override mark", (NONE,),
                                           hint="pick another mark, or click its sphere in 3D")
             self.override = gui.add_button("Override with this mark", icon=viser.Icon.HAND_FINGER)
@@ -240,6 +242,12 @@ class DecisionPanel:
             if self._shown != id(p.marked):
                 self.image.image = p.marked
                 self._shown = id(p.marked)
+                from console.recording import belief_picture, beliefs
+
+                pic = belief_picture(beliefs({"decision": {"raw": p.decision.raw}}), p.marks)
+                if pic is not None:
+                    self.graph.image = pic
+                self.graph.visible = pic is not None
             opts = [f"{m.id}: {m.label}" if m.label else f"{m.id}" for m in p.marks]
             chosen = next((o for o in opts if _mark_id(o) == p.decision.mark_id), None)
             _set_options(self.marks, opts, chosen)
@@ -249,6 +257,7 @@ class DecisionPanel:
             if img is not None and self._shown != id(img):
                 self.image.image = img
                 self._shown = id(img)
+            self.graph.visible = False
             _set_options(self.marks, [])
 
 

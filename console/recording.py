@@ -165,6 +165,28 @@ def beliefs(record: Mapping[str, Any]) -> Beliefs | None:
         return None
 
 
+def belief_picture(b: Beliefs | None, marks: Sequence[Mark], width: int = 360,
+                   height: int = 240) -> np.ndarray | None:
+    """The estimated occlusion graph as a small RGB picture over the marks: one node per
+    mark (laid out by occlusion layer and image column), an arrow from each object to the
+    one it lies on, the target gold and the pick green; None without beliefs."""
+    if b is None:
+        return None
+    from scenes.ground_truth import OcclusionGraph
+    from scenes.show import draw_graph
+
+    ids = sorted({m.id for m in marks} | {i for e in b.edges for i in e})
+    graph = OcclusionGraph.from_edges(ids, [(int(a), int(c)) for a, c in b.edges])
+    x_of = {m.id: float(m.uv[0]) for m in marks}
+    names = {m.id: m.label for m in marks if m.label}
+    pick = (b.chain[0],) if b.chain else ()
+    bgr = draw_graph(graph, x_of, names, width, height, b.target, pick,
+                     title="what the reasoner believed: A -> B = A lies on B",
+                     fractions=False, legend=f"target {b.target} (gold), pick "
+                     f"{pick[0] if pick else '-'} (green)")
+    return np.ascontiguousarray(bgr[..., ::-1])
+
+
 def true_mark_edges(t: Mapping[str, Any] | None) -> set[tuple[int, int]] | None:
     """The simulator's occlusion graph carried over to a step's marks (a mark stands for
     the instance under it), from the step's ``truth`` record

@@ -31,6 +31,7 @@ from console.recording import (
     RecordedStep,
     Recording,
     SessionsNotes,
+    belief_picture,
     beliefs,
     load_notes,
     step_markdown,
@@ -84,6 +85,8 @@ class ReviewApp:
         with gui.add_folder("Step", order=2):
             self.image = gui.add_image(np.zeros((48, 64, 3), np.uint8),
                                        label="what the reasoner saw")
+            self.graph_image = gui.add_image(np.zeros((8, 8, 3), np.uint8), visible=False,
+                                             label="the occlusion graph it estimated")
             self.truth = gui.add_checkbox("Show the simulator's graph", False, hint=(
                 "3D arrows: the estimated occlusion graph (orange, the chain to the target "
                 "red); ticked, beside the true one: green agreed, red missed, grey not there"))
@@ -165,6 +168,10 @@ class ReviewApp:
             mask = step.mask()
             if marked is not None:
                 self.image.image = with_mask(marked, mask)
+            pic = belief_picture(beliefs(step.record), step.marks())
+            if pic is not None:
+                self.graph_image.image = pic
+            self.graph_image.visible = pic is not None
             verdict = self.notes.notes.get(step.key)
             self.text.content = step_markdown(step, verdict)
             for k, box in self.kinds.items():

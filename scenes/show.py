@@ -61,8 +61,11 @@ def layout(graph: OcclusionGraph, x_of: dict[int, float], width: int, height: in
 
 
 def draw_graph(graph: OcclusionGraph, x_of: dict[int, float], names: dict[int, str], width: int,
-               height: int, target: int | None = None, first_picks: tuple[int, ...] = ()) -> np.ndarray:
-    """BGR panel of the occlusion graph: arrows occluder -> occluded, labelled with F."""
+               height: int, target: int | None = None, first_picks: tuple[int, ...] = (),
+               title: str = "occlusion graph: A -> B = A hides fraction of B",
+               fractions: bool = True, legend: str | None = None) -> np.ndarray:
+    """BGR panel of the occlusion graph: arrows occluder -> occluded, labelled with F
+    (``fractions``); ``legend`` replaces the target line at the bottom."""
     img = np.full((height, width, 3), 30, np.uint8)
     pos = layout(graph, x_of, width, height)
     r = 16
@@ -73,9 +76,10 @@ def draw_graph(graph: OcclusionGraph, x_of: dict[int, float], names: dict[int, s
         s, e = pa + d / n * r, pb - d / n * r
         cv2.arrowedLine(img, tuple(s.astype(int)), tuple(e.astype(int)), EDGE_BGR, 1, cv2.LINE_AA,
                         tipLength=min(0.3, 10 / n))
-        mid = ((s + e) / 2).astype(int)
-        cv2.putText(img, f"{f:.2f}", (int(mid[0]) + 3, int(mid[1]) - 3), cv2.FONT_HERSHEY_SIMPLEX,
-                    0.35, (220, 220, 120), 1, cv2.LINE_AA)
+        if fractions:
+            mid = ((s + e) / 2).astype(int)
+            cv2.putText(img, f"{f:.2f}", (int(mid[0]) + 3, int(mid[1]) - 3),
+                        cv2.FONT_HERSHEY_SIMPLEX, 0.35, (220, 220, 120), 1, cv2.LINE_AA)
     for n, (x, y) in pos.items():
         col = TARGET_BGR if n == target else FIRST_PICK_BGR if n in first_picks else NODE_BGR
         cv2.circle(img, (x, y), r, col, -1, cv2.LINE_AA)
@@ -86,9 +90,11 @@ def draw_graph(graph: OcclusionGraph, x_of: dict[int, float], names: dict[int, s
         cv2.putText(img, label, (x - tw // 2, y + th // 2), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
         name = names.get(n, "")[:14]
         cv2.putText(img, name, (x - 30, y + r + 13), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (230, 230, 230), 1, cv2.LINE_AA)
-    title = "occlusion graph: A -> B = A hides fraction of B"
     cv2.putText(img, title, (10, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
-    if target is not None:
+    if legend is not None:
+        cv2.putText(img, legend, (10, height - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                    (255, 255, 255), 1, cv2.LINE_AA)
+    elif target is not None:
         cv2.putText(img, f"target {target} (gold), first picks {list(first_picks)} (green)",
                     (10, height - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
     return img

@@ -83,6 +83,7 @@ def test_the_plan_panel_and_the_ghost(make_app) -> None:
     ctl = app.ctl
     assert plan_markdown(ctl.state) == NO_PLAN and app.plan.slider.disabled
     _approved(ctl)
+    assert not app.decision.graph.visible  # the fake reasoner writes no occlusion graph
     assert not app.plan.slider.disabled and "Planned" in app.plan.text.content
     assert app.plan_view.shown is ctl.state.plan and app.plan_view.root.visible
     # the ghost starts at the grasp; the slider scrubs it

@@ -309,3 +309,24 @@ def test_sessions_flag_errors_are_clear(tmp_path: Path, capsys) -> None:
     assert "no such folder" in capsys.readouterr().err
     assert main(["console", "--sessions", str(tmp_path), "--episode", "x.json"]) == 2
     assert "give one recording to review" in capsys.readouterr().err
+
+
+def test_the_belief_picture_draws_the_chain_over_the_marks() -> None:
+    from console.recording import Beliefs, belief_picture
+    from pipeline.records import Mark
+    from scenes.ground_truth import OcclusionGraph
+    from scenes.show import FIRST_PICK_BGR, TARGET_BGR, layout
+
+    marks = [Mark(1, (50.0, 20.0), "book"), Mark(2, (120.0, 40.0), "cup"),
+             Mark(3, (200.0, 60.0), "spoon"), Mark(4, (10.0, 90.0), "")]
+    b = Beliefs(((1, 2), (2, 3)), (1, 2, 3), 3)
+    pic = belief_picture(b, marks, 360, 240)
+    assert pic.shape == (240, 360, 3) and pic.dtype == np.uint8
+    pos = layout(OcclusionGraph.from_edges([1, 2, 3, 4], [(1, 2), (2, 3)]),
+                 {m.id: m.uv[0] for m in marks}, 360, 240)
+    assert pos[1][1] < pos[2][1] < pos[3][1]  # the pile's layers, top first
+    x, y = pos[3]  # inside each node's disc, above its number
+    assert tuple(pic[y - 10, x]) == tuple(TARGET_BGR[::-1])  # RGB of the gold target
+    x, y = pos[1]
+    assert tuple(pic[y - 10, x]) == tuple(FIRST_PICK_BGR[::-1])  # the pick
+    assert belief_picture(None, marks) is None

@@ -156,6 +156,7 @@ def test_instruct_approve_execute_annotate(console: Any, tabs: Any, tmp_path: Pa
     _wait_text(page, "awaiting approval", 120)
     d = ctl.proposal.decision
     assert d.ok and d.class_name == "cup", d
+    assert console.decision.graph.visible  # the geometric reasoner's graph, as a picture
     _wait_text(page, f"Mark {d.mark_id} — cup — the target")  # the decision is shown
     _wait_text(page, d.rationale[:30])
     _wait_text(other, f"Mark {d.mark_id} — cup", 90)  # and in the other tab
