@@ -94,6 +94,13 @@ def decision_markdown(state: ConsoleState) -> str:
              f"Times [s]: localize {t.localize:.2f} · mark {t.mark:.2f} · reason {t.reason:.2f} · "
              f"segment {t.segment:.2f} · grasp {t.grasp:.2f} · **decision {t.decision:.2f}**"
              + (f" · execute {t.execute:.1f}" if t.execute else "")]
+    if p.recognitions:
+        from console.recording import recognitions_line
+
+        lines += ["", recognitions_line([
+            {"mark_id": g.mark_id, "classes": g.classes, "colours": g.colours,
+             "known": g.known, "reason": g.reason}
+            for _, g in sorted(p.recognitions.items())])]
     if p.model_calls:
         lines += ["", model_calls_markdown(p.model_calls)]
     return "\n".join(lines)

@@ -432,6 +432,21 @@ def load_notes(rec: Recording) -> ReviewNotes | SessionsNotes:
     return ReviewNotes.load(rec.folder)
 
 
+def recognitions_line(recognitions: Sequence[Mapping[str, Any]]) -> str:
+    """``*Recognizer, per mark:* 3: mug 0.97, red 0.88 · 4: not sure (...)`` ("" for none);
+    each item a recorded recognition (``mark_id``, ``classes``, ``colours``, ``known``,
+    ``reason``)."""
+    seen = []
+    for g in recognitions:
+        if g.get("known", True) and g.get("classes"):
+            c, p = g["classes"][0]
+            col = f", {g['colours'][0][0]} {g['colours'][0][1]:.2f}" if g.get("colours") else ""
+            seen.append(f"{g['mark_id']}: {c} {p:.2f}{col}")
+        else:
+            seen.append(f"{g['mark_id']}: not sure ({g.get('reason') or 'nothing to see'})")
+    return "*Recognizer, per mark:* " + " · ".join(seen) if seen else ""
+
+
 def step_markdown(step: RecordedStep, verdict: dict[str, Any] | None = None) -> str:
     """What a reviewer reads about a recorded step: the instruction, the decision and its
     rationale, what the recognizer made of each mark, the model calls (prompt and raw
@@ -450,17 +465,9 @@ def step_markdown(step: RecordedStep, verdict: dict[str, Any] | None = None) -> 
         head = f"**No object chosen**: {d['status']}{tied}"
     lines = [f"*Instruction:* \"{r['instruction']}\"", "", head, "",
              f"> {d.get('rationale') or '(no rationale)'}", ""]
-    rec = r.get("recognitions") or []
-    if rec:
-        seen = []
-        for g in rec:
-            if g.get("known", True) and g.get("classes"):
-                c, p = g["classes"][0]
-                col = f", {g['colours'][0][0]} {g['colours'][0][1]:.2f}" if g.get("colours") else ""
-                seen.append(f"{g['mark_id']}: {c} {p:.2f}{col}")
-            else:
-                seen.append(f"{g['mark_id']}: not sure ({g.get('reason') or 'nothing to see'})")
-        lines += ["*Recognizer, per mark:* " + " · ".join(seen), ""]
+    seen = recognitions_line(r.get("recognitions") or [])
+    if seen:
+        lines += [seen, ""]
     n = len(r.get("grasps") or [])
     chosen = r.get("chosen_grasp")
     lines.append(f"*Grasps:* {n} candidate{'s' * (n != 1)}"

@@ -140,3 +140,21 @@ def test_the_history_shows_earlier_steps_and_one_in_3d(make_app) -> None:
     assert app._history_step is None and not h.in_3d.value
     assert app.draw._obs is ctl.state.obs
     assert len(h.step.options) == 2 and h.step.options[0].startswith("#1 ")
+
+
+def test_the_decision_panel_lists_the_recognizers_reading(make_controller) -> None:
+    from dataclasses import replace
+
+    from console.panels import decision_markdown
+    from pipeline.records import Recognition
+
+    ctl, _ = make_controller()
+    assert ctl.run_step("the mug") and ctl.wait(30)
+    p = ctl.proposal
+    seen = {4: Recognition(4, (("mug", 0.91), ("cup", 0.06)), (("red", 0.8),)),
+            2: Recognition(2, (), (), known=False, reason="unlike any object it was trained on")}
+    state = replace(ctl.state, proposal=replace(p, recognitions=seen))
+    text = decision_markdown(state)
+    assert ("*Recognizer, per mark:* 2: not sure (unlike any object it was trained on) · "
+            "4: mug 0.91, red 0.80") in text
+    assert "Recognizer" not in decision_markdown(ctl.state)  # the fakes recognise nothing

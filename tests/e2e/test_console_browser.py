@@ -157,6 +157,7 @@ def test_instruct_approve_execute_annotate(console: Any, tabs: Any, tmp_path: Pa
     d = ctl.proposal.decision
     assert d.ok and d.class_name == "cup", d
     assert console.decision.graph.visible  # the geometric reasoner's graph, as a picture
+    assert "Recognizer, per mark:" in console.decision.text.content  # the learned one's reading
     _wait_text(page, f"Mark {d.mark_id} — cup — the target")  # the decision is shown
     _wait_text(page, d.rationale[:30])
     _wait_text(other, f"Mark {d.mark_id} — cup", 90)  # and in the other tab
