@@ -203,6 +203,8 @@ def run_meta(argv: list[str]) -> dict[str, object]:
 
     import torch
 
+    from scenes.environment import package_versions
+
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                                 text=True, timeout=10, cwd=Path(__file__).resolve().parent
@@ -216,6 +218,7 @@ def run_meta(argv: list[str]) -> dict[str, object]:
             "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.system()}",
             "python": platform.python_version(), "torch": torch.__version__,
+            "packages": package_versions(),
             "commit": (commit + ("+changes" if dirty else "")) if commit else None}
 
 

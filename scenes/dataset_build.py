@@ -176,8 +176,10 @@ def build_dataset(out: Path, n_scenarios: int, seed: int = 0, workers: int = 1,
     got: dict[tuple[str, bool], list[tuple[int, dict[str, Any]]]] = {c: [] for c in CATEGORIES}
     from scenes.class_ids import CLASS_IDS
 
+    from scenes.environment import package_versions, physics_differences
+
     meta = {"seed": seed, "scenarios": n_scenarios, "config": config.__dict__,
-            "class_ids": CLASS_IDS}
+            "class_ids": CLASS_IDS, "packages": package_versions()}
     meta_path = out / "dataset.json"
     if meta_path.exists():
         try:
@@ -194,6 +196,12 @@ def build_dataset(out: Path, n_scenarios: int, seed: int = 0, workers: int = 1,
         if old.get("seed") != seed or old.get("config") != meta["config"]:
             raise DatasetError(f"{out}: holds a build with seed {old.get('seed')} and config "
                                f"{old.get('config')}; use another --out or the same settings")
+        changed = physics_differences(old.get("packages"))
+        if changed:
+            raise DatasetError(f"{out}: was built with other physics packages "
+                               f"({'; '.join(changed)}): resumed scenes would not be the "
+                               "seed's; use another --out, or install the recorded versions "
+                               "(make install uses constraints.txt)")
     atomic_write_json(meta_path, meta)
     max_scenes = MAX_SCENES_PER_SCENARIO * n_scenarios
     t0 = time.perf_counter()

@@ -56,6 +56,10 @@ def _provenance(doc: dict[str, Any], spec: dict[str, Any]) -> list[str]:
             if meta.get(k)]
     if bits:
         lines.append("- " + "; ".join(bits))
+    packages = meta.get("packages") or {}
+    if packages:
+        lines.append("- packages: " + ", ".join(f"{k} {v}" for k, v in packages.items()
+                                                if k != "python"))
     return lines
 
 
@@ -137,6 +141,8 @@ def build_summary(folder: Path) -> str:
              f"`{meta.get('command', '?')}` (commit {meta.get('commit', '?')}, "
              f"{meta.get('machine', '?')}; dataset build seed {ds.get('seed', '?')}, "
              f"{ds.get('scenarios', '?')} scenarios, {spec.get('rows', '?')} rows).", "",
+             *([f"Packages: {', '.join(f'{k} {v}' for k, v in meta['packages'].items())}.",
+                ""] if meta.get("packages") else []),
              *markdown_tables(runs)]
     for path in _found(folder, "episodes.json"):
         edoc = _load(path)
