@@ -175,7 +175,6 @@ def build_dataset(out: Path, n_scenarios: int, seed: int = 0, workers: int = 1,
     want = quotas(n_scenarios)
     got: dict[tuple[str, bool], list[tuple[int, dict[str, Any]]]] = {c: [] for c in CATEGORIES}
     from scenes.class_ids import CLASS_IDS
-
     from scenes.environment import package_versions, physics_differences
 
     meta = {"seed": seed, "scenarios": n_scenarios, "config": config.__dict__,
