@@ -195,6 +195,11 @@ def test_instruct_approve_execute_annotate(console: Any, tabs: Any, tmp_path: Pa
     shot = _shot(page, tmp_path, "console_placed.png")
     assert shot.stat().st_size > 20_000
 
+    # the History panel lists the step, with who did what
+    page.get_by_text("History", exact=True).first.click()
+    _wait_text(page, "#0 ep1 step 1: mark", 60)
+    _wait_text(page, "Operator: approved", 60)
+
     steps = ctl.recorder.folder / "steps.jsonl"
     line = json.loads(steps.read_text().splitlines()[-1])
     assert line["status"] == "executed" and line["record"]["outcome"]["placed"]
