@@ -71,14 +71,17 @@ def auto_instructions(obs: Any) -> list[str]:
     return [f"the {names[i]}" for i in sorted(free, key=rank)]
 
 
-def _new_tab(app: Any, ctl: Any) -> dict[str, Any]:
-    """What a tab opened now is sent and how long it takes to show it; the same for a second
-    app on the same controller that sends the robot's full meshes (the peer)."""
+def _new_tab(app: Any, ctl: Any, browser: bool = True) -> dict[str, Any]:
+    """What a tab opened now is sent and (``browser``) how long it takes to show it; the same
+    for a second app on the same controller that sends the robot's full meshes (the peer)."""
     from console.app import ConsoleApp
     from console.observers import ALL_CHANGES
 
     out: dict[str, Any] = {}
     out["new_tab_messages"], out["new_tab_bytes"] = state_bytes(app.server)
+    if not browser:
+        out["new_tab_why"] = "--no-browser"
+        return out
     tab = new_tab_seconds(app.url)
     out["new_tab_s"], out["new_tab_rendered_s"] = tab.get("seconds"), tab.get("rendered_s")
     if tab.get("seconds") is None:
@@ -175,8 +178,7 @@ def bench_console(seed: int = 4, n_objects: int | None = 12, instruction: str | 
                 "wall_s": round(getattr(r, "wall_seconds", 0.0), 2)}
             out["rss_mb"] = _proc_status_mb("VmRSS")
             out["peak_rss_mb"] = _proc_status_mb("VmHWM")
-            if new_tab:
-                out.update(_new_tab(app, ctl))
+            out.update(_new_tab(app, ctl, browser=new_tab))
         finally:
             app.close()
     out["targets"] = {

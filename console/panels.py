@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import functools
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -19,8 +19,8 @@ import viser
 
 from console.controller import Controller
 from console.state import FAILURE_KINDS, Annotation, ConsoleState
+from console.step_text import model_calls_markdown, recognitions_line
 from console.suggest import DIFFICULTIES
-from pipeline.vlm.record import ModelCall
 
 log = logging.getLogger("freegrasp.console")
 NONE = "—"
@@ -95,8 +95,6 @@ def decision_markdown(state: ConsoleState) -> str:
              f"segment {t.segment:.2f} · grasp {t.grasp:.2f} · **decision {t.decision:.2f}**"
              + (f" · execute {t.execute:.1f}" if t.execute else "")]
     if p.recognitions:
-        from console.recording import recognitions_line
-
         lines += ["", recognitions_line([
             {"mark_id": g.mark_id, "classes": g.classes, "colours": g.colours,
              "known": g.known, "reason": g.reason}
@@ -104,32 +102,6 @@ def decision_markdown(state: ConsoleState) -> str:
     if p.model_calls:
         lines += ["", model_calls_markdown(p.model_calls)]
     return "\n".join(lines)
-
-
-MAX_SHOWN_CHARS = 600  # of a prompt or an answer in the decision panel
-FENCE = "`" * 3
-
-
-def model_calls_markdown(calls: Sequence[ModelCall]) -> str:
-    """Per model call of a step: model, server, tokens, latency, the user prompt sent and
-    the raw answer (each cut to :data:`MAX_SHOWN_CHARS`)."""
-
-    def block(text: str) -> list[str]:
-        text = text.replace(FENCE, "'''")
-        if len(text) > MAX_SHOWN_CHARS:
-            text = text[:MAX_SHOWN_CHARS] + " …"
-        return [FENCE, text, FENCE]
-
-    out: list[str] = []
-    for k, c in enumerate(calls, 1):
-        r = c.request
-        tokens = (f"{c.prompt_tokens} + {c.completion_tokens} tokens"
-                  if c.prompt_tokens is not None else "tokens not reported")
-        failed = f" · **failed**: {c.error}" if c.error else ""
-        out += [f"**Model call {k}**: {r.model} at {r.base_url} · {tokens} · "
-                f"{c.latency_s:.2f} s{failed}", "", "Prompt:", *block(r.user),
-                "Answer:", *block(c.text or c.refusal or "(none)")]
-    return "\n".join(out)
 
 
 def outcome_markdown(state: ConsoleState) -> str:
@@ -249,7 +221,7 @@ class DecisionPanel:
             if self._shown != id(p.marked):
                 self.image.image = p.marked
                 self._shown = id(p.marked)
-                from console.recording import belief_picture, beliefs
+                from console.recording import belief_picture, beliefs  # recording: no GUI
 
                 pic = belief_picture(beliefs({"decision": {"raw": p.decision.raw}}), p.marks)
                 if pic is not None:

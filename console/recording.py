@@ -26,6 +26,7 @@ import cv2
 import numpy as np
 
 from console.state import FAILURE_KINDS
+from console.step_text import model_calls_markdown, recognitions_line
 from pipeline.records import GraspCandidate, Mark
 from pipeline.storage import decode_depth_png
 from scenes.camera import Camera
@@ -432,27 +433,11 @@ def load_notes(rec: Recording) -> ReviewNotes | SessionsNotes:
     return ReviewNotes.load(rec.folder)
 
 
-def recognitions_line(recognitions: Sequence[Mapping[str, Any]]) -> str:
-    """``*Recognizer, per mark:* 3: mug 0.97, red 0.88 · 4: not sure (...)`` ("" for none);
-    each item a recorded recognition (``mark_id``, ``classes``, ``colours``, ``known``,
-    ``reason``)."""
-    seen = []
-    for g in recognitions:
-        if g.get("known", True) and g.get("classes"):
-            c, p = g["classes"][0]
-            col = f", {g['colours'][0][0]} {g['colours'][0][1]:.2f}" if g.get("colours") else ""
-            seen.append(f"{g['mark_id']}: {c} {p:.2f}{col}")
-        else:
-            seen.append(f"{g['mark_id']}: not sure ({g.get('reason') or 'nothing to see'})")
-    return "*Recognizer, per mark:* " + " · ".join(seen) if seen else ""
-
-
 def step_markdown(step: RecordedStep, verdict: dict[str, Any] | None = None) -> str:
     """What a reviewer reads about a recorded step: the instruction, the decision and its
     rationale, what the recognizer made of each mark, the model calls (prompt and raw
     answer), the grasps, the outcome and failure, the operator's action and annotation,
     and the reviewer's own ``verdict``."""
-    from console.panels import model_calls_markdown
     from pipeline.vlm.record import ModelCall
 
     r = step.record

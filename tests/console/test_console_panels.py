@@ -276,7 +276,7 @@ def test_robot_view_animates_from_joint_states(make_app) -> None:
 
 
 def test_the_decision_panel_shows_each_model_call() -> None:
-    from console.panels import MAX_SHOWN_CHARS, model_calls_markdown
+    from console.step_text import MAX_SHOWN_CHARS, model_calls_markdown
     from pipeline.vlm import ModelCall, ModelRequest
 
     req = ModelRequest("gpt-4o", "https://api.openai.com/v1", "system", "Grasp the mug " * 100)

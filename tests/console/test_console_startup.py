@@ -74,15 +74,22 @@ def test_console_refuses_a_public_address_without_the_flag() -> None:
 
 @pytest.mark.slow
 def test_bench_console_reports_its_figures() -> None:
-    r = subprocess.run([EXE, "bench", "console", "--repeats", "3"], capture_output=True,
-                       text=True, timeout=300, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    # a small scene and no browser timing here (tests/e2e times a new tab)
+    r = subprocess.run([EXE, "bench", "console", "--repeats", "3", "--objects", "5",
+                        "--no-browser"], capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "PYTHONUNBUFFERED": "1"})
     assert r.returncode == 0, r.stderr[-3000:]
     out = json.loads(r.stdout.strip().splitlines()[-1])
     # figures, not targets: the targets are judged from the benchmark's output
     assert out["decision"]["status"] == "ok"
     assert "placed" in out["pick"]
-    for key in ("decision_shown_s", "animation_hz", "peak_rss_mb", "approve_to_motion_s"):
+    for key in ("decision_shown_s", "animation_hz", "peak_rss_mb", "approve_to_motion_s",
+                "bytes_run_step", "bytes_approve_execute", "new_tab_bytes"):
         assert out[key] > 0, key
+    # the pick streams many small robot poses; a new tab gets the scene, not the history
+    assert out["messages_approve_execute"] > 100
+    assert out["new_tab_bytes"] < 4_000_000 and out["new_tab_why"] == "--no-browser"
+    assert "a new tab" in r.stdout and "sent per step" in r.stdout
     print(r.stdout)
 
 

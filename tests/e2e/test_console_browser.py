@@ -341,3 +341,23 @@ def test_observer_tabs_watch_without_controls(console: Any, browser: Any) -> Non
         ctl.views.remove(app)
         app.plan_view.stop()
         app.server.stop()
+
+
+def test_a_new_tab_is_timed_until_it_has_the_state() -> None:
+    """``freegrasp bench console``'s new-tab figure, on a server of known state."""
+    import numpy as np
+    import viser
+
+    from console.app import free_port
+    from console.traffic import new_tab_seconds, state_bytes
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        pts = np.random.default_rng(1).uniform(-0.5, 0.5, (100_000, 3)).astype(np.float32)
+        server.scene.add_point_cloud("/c", pts, np.full((len(pts), 3), 200, np.uint8))
+        _, sent = state_bytes(server)
+        r = new_tab_seconds(f"http://127.0.0.1:{server.get_port()}/")
+        assert r["seconds"] is not None and 0 < r["seconds"] <= r["rendered_s"] < 120
+        assert r["bytes_received"] >= 0.9 * sent  # the cloud arrived (900 kB)
+    finally:
+        server.stop()
