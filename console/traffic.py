@@ -62,13 +62,15 @@ def state_bytes(server: Any) -> tuple[int, int]:
     return _size(ser)
 
 
-def new_tab_seconds(url: str, timeout: float = 180.0) -> dict[str, Any]:
+def new_tab_seconds(url: str, timeout: float = 180.0, browser: Any = None) -> dict[str, Any]:
     """Open ``url`` in headless Chromium (Debian's, driven by Playwright, when both are
-    installed) and time how long the page takes to receive the console's state over its
-    WebSocket (``seconds``: until the last frame of it, once a second passes with nothing
-    new) and then render two frames (``rendered_s``, software WebGL). ``{"seconds": None,
-    "why": ...}`` when no browser is available."""
-    import time
+    installed; or in ``browser``, a Playwright browser already running) and time how long
+    the page takes to receive the console's state over its WebSocket (``seconds``: until
+    the last frame of it, once a second passes with nothing new) and then render two frames
+    (``rendered_s``, software WebGL). ``{"seconds": None, "why": ...}`` when no browser is
+    available."""
+    if browser is not None:
+        return _time_tab(browser, url, timeout)
     from pathlib import Path
 
     chromium = Path("/usr/bin/chromium")
@@ -80,6 +82,17 @@ def new_tab_seconds(url: str, timeout: float = 180.0) -> dict[str, Any]:
         return {"seconds": None, "why": f"{chromium} is not installed"}
     args = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
             "--disable-dev-shm-usage"]
+    with sync_playwright() as p:
+        launched = p.chromium.launch(executable_path=str(chromium), headless=True, args=args)
+        try:
+            return _time_tab(launched, url, timeout)
+        finally:
+            launched.close()
+
+
+def _time_tab(browser: Any, url: str, timeout: float) -> dict[str, Any]:
+    import time
+
     received = {"bytes": 0, "last": 0.0}
 
     def on_ws(ws: Any) -> None:
@@ -88,24 +101,22 @@ def new_tab_seconds(url: str, timeout: float = 180.0) -> dict[str, Any]:
             received["last"] = time.perf_counter()
         ws.on("framereceived", frame)
 
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(chromium), headless=True, args=args)
-        try:
-            page = browser.new_page(viewport={"width": 1200, "height": 760})
-            page.on("websocket", on_ws)
-            t0 = time.perf_counter()
-            page.goto(url, timeout=timeout * 1000)
-            while time.perf_counter() - t0 < timeout:
-                last = received["last"]
-                if last and time.perf_counter() - last > 1.0:
-                    break
-                page.wait_for_timeout(50)  # Playwright delivers events only inside its calls
-            shown = (received["last"] or time.perf_counter()) - t0
-            t_frames = time.perf_counter()
-            page.evaluate("new Promise(r => requestAnimationFrame(() => "
-                          "requestAnimationFrame(r)))")
-            frames = time.perf_counter() - t_frames
-            return {"seconds": round(shown, 2), "rendered_s": round(shown + frames, 2),
-                    "bytes_received": received["bytes"], "software_webgl": True}
-        finally:
-            browser.close()
+    page = browser.new_page(viewport={"width": 1200, "height": 760})
+    try:
+        page.on("websocket", on_ws)
+        t0 = time.perf_counter()
+        page.goto(url, timeout=timeout * 1000)
+        while time.perf_counter() - t0 < timeout:
+            last = received["last"]
+            if last and time.perf_counter() - last > 1.0:
+                break
+            page.wait_for_timeout(50)  # Playwright delivers events only inside its calls
+        shown = (received["last"] or time.perf_counter()) - t0
+        t_frames = time.perf_counter()
+        page.evaluate("new Promise(r => requestAnimationFrame(() => "
+                      "requestAnimationFrame(r)))")
+        frames = time.perf_counter() - t_frames
+        return {"seconds": round(shown, 2), "rendered_s": round(shown + frames, 2),
+                "bytes_received": received["bytes"], "software_webgl": True}
+    finally:
+        page.close()

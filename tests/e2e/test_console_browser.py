@@ -343,7 +343,7 @@ def test_observer_tabs_watch_without_controls(console: Any, browser: Any) -> Non
         app.server.stop()
 
 
-def test_a_new_tab_is_timed_until_it_has_the_state() -> None:
+def test_a_new_tab_is_timed_until_it_has_the_state(browser: Any) -> None:
     """``freegrasp bench console``'s new-tab figure, on a server of known state."""
     import numpy as np
     import viser
@@ -356,7 +356,7 @@ def test_a_new_tab_is_timed_until_it_has_the_state() -> None:
         pts = np.random.default_rng(1).uniform(-0.5, 0.5, (100_000, 3)).astype(np.float32)
         server.scene.add_point_cloud("/c", pts, np.full((len(pts), 3), 200, np.uint8))
         _, sent = state_bytes(server)
-        r = new_tab_seconds(f"http://127.0.0.1:{server.get_port()}/")
+        r = new_tab_seconds(f"http://127.0.0.1:{server.get_port()}/", browser=browser)
         assert r["seconds"] is not None and 0 < r["seconds"] <= r["rendered_s"] < 120
         assert r["bytes_received"] >= 0.9 * sent  # the cloud arrived (900 kB)
     finally:
