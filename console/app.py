@@ -93,10 +93,7 @@ class ConsoleApp:
         self.observers = observers
         self.operator: int | None = None  # the tab holding control (observer mode)
         self.watchers: dict[int, ObserverPanel] = {}
-        self.panels: list[Any] = []
-        self.status = self.instruction = self.decision = self.grasps = None  # type: ignore[assignment]
-        self.execute = self.plan = self.scene = self.dataset = None  # type: ignore[assignment]
-        self.backends = self.annotate = self.history = None  # type: ignore[assignment]
+        self._drop_panels()
         self._history_step: Any = None  # a recorded step shown in 3D instead of the live scene
         self.draw.may_click = self._may_act
         self.draw.acting = lambda event: controller.acting(getattr(event, "client_id", None))
@@ -107,6 +104,13 @@ class ConsoleApp:
             self._install(self.server.gui)
         controller.add_view(self)
         self.update(controller.state, frozenset({"busy", "backends"}))
+
+    def _drop_panels(self) -> None:
+        """No control panels (observer mode while no tab holds control)."""
+        self.panels: list[Any] = []
+        self.status = self.instruction = self.decision = self.grasps = None  # type: ignore[assignment]
+        self.execute = self.plan = self.scene = self.dataset = None  # type: ignore[assignment]
+        self.backends = self.annotate = self.history = None  # type: ignore[assignment]
 
     def _install(self, gui: Any) -> None:
         """Build the control panels on ``gui`` (the server's, or the operator tab's)."""
@@ -153,10 +157,7 @@ class ConsoleApp:
             if client.client_id != self.operator:
                 return
             self.operator = None
-            self.panels = []
-            self.status = self.instruction = self.decision = self.grasps = None  # type: ignore[assignment]
-            self.execute = self.plan = self.scene = self.dataset = None  # type: ignore[assignment]
-            self.backends = self.annotate = self.history = None  # type: ignore[assignment]
+            self._drop_panels()  # they went with the operator's tab
             clients = self.server.get_clients()
             for cid in sorted(self.watchers):  # the longest-watching tab takes over
                 if cid in clients:

@@ -17,6 +17,7 @@ import viser
 from console.recording import RecordedStep, Recording, open_recording, step_markdown
 from console.scene_draw import SceneDrawer
 from console.state import ConsoleState
+from scenes.errors import DatasetError
 
 NO_STEP = "(no step yet)"
 MASK_TINT = np.array([40, 200, 255], np.float32)
@@ -112,7 +113,7 @@ class HistoryPanel:
         self._seen = state.session_steps
         try:
             self.recording = open_recording(state.session)
-        except Exception:  # a session with no step yet
+        except DatasetError:  # a session with no step yet
             self.recording = None
         steps = list(reversed(self.recording.steps)) if self.recording is not None else []
         options = tuple(s.title() for s in steps) or (NO_STEP,)
