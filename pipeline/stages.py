@@ -43,6 +43,16 @@ class Localizer(Protocol):
 
 
 @runtime_checkable
+class SegmentingLocalizer(Localizer, Protocol):
+    """A localizer that also knows each mark's segment (the ``depth`` localizer): the
+    pipeline grows the marks' regions from those segments instead of from their points."""
+
+    def locate_regions(self, obs: Observation) -> tuple[list[Mark], dict[int, np.ndarray]]:
+        """The marks and each one's segment (mark id -> (H, W) bool)."""
+        ...
+
+
+@runtime_checkable
 class Recognizer(Protocol):
     """Names the object under each mark (class and colour, with confidence) from its
     region; a mark it cannot tell gets ``known=False``."""

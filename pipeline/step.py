@@ -3,7 +3,8 @@ per stage.
 
 ``Pipeline.propose`` returns a ``Proposal`` for the operator (or the automatic approver)
 to accept or change; ``Pipeline.revise`` re-segments and re-grasps for another mark.
-Per-mark regions (a watershed seeded by all marks) are computed once per step; the
+Per-mark regions (a watershed seeded by all marks: a disc at each point, or the segment a
+segmenting localizer found it in) are computed once per step; the
 recognizer names the object in each, and the reasoner gets both
 (``context.extra["regions"]``, ``context.recognitions``): its colour and occlusion
 estimates need the regions whatever segmenter is chosen.
@@ -31,6 +32,7 @@ from pipeline.stages import (
     Reasoner,
     Recognizer,
     Segmenter,
+    SegmentingLocalizer,
 )
 from pipeline.vlm.record import ModelCall, model_calls
 from scenes.views import Observation
@@ -88,11 +90,16 @@ class Pipeline:
     def perceive(self, obs: Observation) -> Perception:
         """Localize, draw the marks, cut a region per mark, recognise each."""
         t0 = time.perf_counter()
-        marks = tuple(self.localizer.locate(observation_for(self.localizer, obs)))
+        seen_by_localizer = observation_for(self.localizer, obs)
+        seeds: dict[int, np.ndarray] | None = None
+        if isinstance(self.localizer, SegmentingLocalizer):
+            found, seeds = self.localizer.locate_regions(seen_by_localizer)
+        else:
+            found = self.localizer.locate(seen_by_localizer)
+        marks = tuple(found)
         t1 = time.perf_counter()
         marked = draw_marks(obs.rgb, marks)
-        blind = obs.without_truth()
-        regions = watershed_regions(blind, marks) if marks else {}
+        regions = watershed_regions(obs.without_truth(), marks, seeds=seeds) if marks else {}
         t2 = time.perf_counter()
         recognitions: dict[int, Recognition] = {}
         if self.recognizer is not None and marks:

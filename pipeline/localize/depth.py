@@ -12,12 +12,15 @@ colour, and points at each segment.
    merged when the surface is continuous across their border (median depths within
    ``merge_depth``) and their colours agree (mean CIELAB within ``merge_colour``), which
    undoes splits along texture (labels, facelets) and along steep but smooth sides.
-4. Parts of one object cut apart by a depth step inside it (a stapler's top and base)
-   are joined when the learned recognizer names both the same class and their union fits
-   that class's size (:mod:`pipeline.localize.merge_parts`; ``join_parts=False`` turns
-   it off).
+4. Parts of one object cut apart by a depth step inside it (a stapler's top and base),
+   or by another object lying across it, are joined when the learned recognizer names
+   both the same class and their union fits one object of that class
+   (:mod:`pipeline.localize.merge_parts`; ``join_parts=False`` turns it off).
 5. Each segment of at least ``min_area`` pixels gets a mark at its interior point.
    Labels are empty: the marks carry no class (the recognizer names them later).
+   ``locate_regions`` also returns each mark's segment; the pipeline grows the marks'
+   regions from them (:func:`pipeline.segment.watershed.watershed_regions`), which keeps
+   an object's low-lying pixels that a region grown from its point loses to the floor.
 """
 
 from __future__ import annotations
@@ -159,6 +162,10 @@ class DepthLocalizer:
             self.recognizer = recognizer
 
     def locate(self, obs: Observation) -> list[Mark]:
+        return self.locate_regions(obs)[0]
+
+    def locate_regions(self, obs: Observation) -> tuple[list[Mark], dict[int, np.ndarray]]:
+        """The marks and the segment each was placed in (mark id -> (H, W) bool)."""
         segs = segments(obs, self.config)
         if self.join_parts and len(segs) > 1:
             if self.recognizer is None:
@@ -169,4 +176,5 @@ class DepthLocalizer:
         pts = [interior_point(m) for m in segs]
         # number left-to-right, top-to-bottom in rows, as a person reads
         order = sorted(range(len(pts)), key=lambda i: (round(pts[i][1] / 80), pts[i][0]))
-        return [Mark(k + 1, pts[i], "") for k, i in enumerate(order)]
+        marks = [Mark(k + 1, pts[i], "") for k, i in enumerate(order)]
+        return marks, {m.id: segs[i] for m, i in zip(marks, order, strict=True)}

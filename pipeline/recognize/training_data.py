@@ -7,9 +7,11 @@ a recognizer never trains on a scene it is later evaluated on. Each scene:
 * 4-20 objects, random classes, colour variants, sizes and resting poses (the generator);
 * a camera preset drawn per scene (640x480, or the D415's 1280x720) and depth noise on
   (``DEPTH_NOISE`` [m at 1 m] and a dropout fraction, both drawn);
-* the marks of two localizers, as the recognizer meets them: the ``oracle`` points with
-  the watershed regions seeded by all marks, and the ``depth`` localizer's segments; plus
-  the true visible mask of every marked object, its box jittered. Occluded and partial
+* the marks of two localizers, each with the watershed regions seeded by all its marks:
+  the ``oracle`` points, and the ``depth`` localizer's, its parts joined by
+  ``merge_parts.CROPS_MERGE`` (which asks the recognizer shipped when the crops are cut,
+  so a retrain's crops depend on the weights it replaces: the model card names them);
+  plus the true visible mask of every marked object, its box jittered. Occluded and partial
   views are included as they come (the oracle marks objects from 5 % visible).
 
 A crop's label is the simulator's instance under the region (its class and colour
@@ -112,6 +114,7 @@ def scene_crops(seed: int, k: int) -> CropSet | None:
 def view_crops(view: SceneView, k: int, rng: np.random.Generator) -> CropSet | None:
     """The crops of one rendered view (see the module docstring), tagged with scene ``k``."""
     from pipeline.localize import DepthLocalizer, OracleLocalizer
+    from pipeline.localize.merge_parts import CROPS_MERGE
     from pipeline.segment.watershed import watershed_regions
     from scenes.views import Observation
 
@@ -139,7 +142,7 @@ def view_crops(view: SceneView, k: int, rng: np.random.Generator) -> CropSet | N
             add(region, 0, None)
     for inst in oracle.last_instances.values():
         add(view.instances == inst, 2, rng)
-    depth_marks = DepthLocalizer().locate(obs)
+    depth_marks = DepthLocalizer(merge=CROPS_MERGE).locate(obs)
     if depth_marks:
         for region in watershed_regions(obs, depth_marks).values():
             add(region, 1, None)

@@ -11,7 +11,7 @@ borders are depth steps.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import cv2
@@ -31,8 +31,11 @@ class WatershedConfig:
 
 
 def watershed_regions(obs: Observation, marks: Sequence[Mark],
-                      config: WatershedConfig | None = None) -> dict[int, np.ndarray]:
-    """Region (H, W) bool of every mark, disjoint."""
+                      config: WatershedConfig | None = None,
+                      seeds: Mapping[int, np.ndarray] | None = None) -> dict[int, np.ndarray]:
+    """Region (H, W) bool of every mark, disjoint. ``seeds`` (mark id -> (H, W) bool),
+    e.g. the localizer's own segments, seed a mark with its whole segment instead of a
+    disc at its point."""
     cfg = config or WatershedConfig()
     H, W = obs.depth.shape
     fg = foreground(obs, cfg.foreground)
@@ -48,7 +51,10 @@ def watershed_regions(obs: Observation, marks: Sequence[Mark],
     markers[~cv2.dilate(fg.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)] = 1
     r = max(1, round(cfg.seed_radius * H / 480))
     for m in marks:
-        cv2.circle(markers, (round(m.uv[0]), round(m.uv[1])), r, int(m.id) + 1, -1)
+        if seeds is not None and m.id in seeds:
+            markers[np.asarray(seeds[m.id], bool) & fg] = int(m.id) + 1
+        else:
+            cv2.circle(markers, (round(m.uv[0]), round(m.uv[1])), r, int(m.id) + 1, -1)
     cv2.watershed(np.ascontiguousarray(img), markers)
     return {m.id: (markers == m.id + 1) & fg for m in marks}
 

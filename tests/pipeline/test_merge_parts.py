@@ -1,22 +1,28 @@
-"""Joining the parts of one object cut apart by a depth step, on hand-made segments with a
-stand-in recognizer: same class and the union fits the class -> one segment; two dice side
-by side, two classes, segments that do not touch, or an unsure recognizer -> unchanged."""
+"""Joining the parts of one object cut apart by a depth step, or by another object lying
+across it, on hand-made segments with a stand-in recognizer: same class and the union fits
+the class -> one segment; two dice side by side, two classes, pieces with floor between
+them, or an unsure recognizer -> unchanged."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from pipeline.localize.merge_parts import longest_extent, merge_parts
+from pipeline.localize.merge_parts import bridged, longest_extent, merge_parts
 from pipeline.records import Recognition
 from scenes.camera import Camera, Intrinsics
 from scenes.views import Observation
 
 W, H, F, Z = 640, 480, 600.0, 0.5  # 1 px = Z / F = 0.83 mm on the floor
+TOP = Z - 0.02  # [m] camera depth of the segments' surfaces, 2 cm above the floor
 
 
-def observation() -> Observation:
+def observation(*raised: tuple[np.ndarray, float]) -> Observation:
+    """A camera 0.5 m above the floor; ``raised`` (mask, depth [m]) pixels nearer."""
     cam = Camera.looking_down(Intrinsics(W, H, F, F, W / 2, H / 2), np.zeros(3), Z)
-    return Observation(np.zeros((H, W, 3), np.uint8), np.full((H, W), Z, np.float32), cam)
+    depth = np.full((H, W), Z, np.float32)
+    for mask, z in raised:
+        depth[mask] = z
+    return Observation(np.zeros((H, W, 3), np.uint8), depth, cam)
 
 
 def box(u0: int, v0: int, u1: int, v1: int) -> np.ndarray:
@@ -60,8 +66,14 @@ def test_what_stays_apart() -> None:
     assert len(merge_parts(obs, [a, b], Names([(a, "dice"), (b, "dice")]))) == 2  # 52 mm > 30
     c, d = box(100, 200, 180, 230), box(182, 200, 262, 230)
     assert len(merge_parts(obs, [c, d], Names([(c, "stapler"), (d, "hammer")]))) == 2
-    e, f = box(100, 300, 180, 330), box(200, 300, 280, 330)  # 20 px apart
-    assert len(merge_parts(obs, [e, f], Names([(e, "stapler"), (f, "stapler")]))) == 2
+    e, f = box(100, 300, 180, 330), box(200, 300, 280, 330)  # 20 px of floor apart
+    floor_between = observation((e, TOP), (f, TOP))
+    assert len(merge_parts(floor_between, [e, f], Names([(e, "stapler"), (f, "stapler")]))) == 2
+    # two water bottles lying side by side: as long as one, but twice as wide (0.10 m
+    # against the catalog bottle's 0.07 m)
+    g, h = box(100, 340, 340, 400), box(100, 402, 340, 462)  # 0.20 m x 0.05 m each
+    bottles = Names([(g, "water bottle"), (h, "water bottle")])
+    assert len(merge_parts(obs, [g, h], bottles)) == 2
     unsure = Names([(c, "stapler"), (d, "stapler")], confidence=0.4)
     assert len(merge_parts(obs, [c, d], unsure)) == 2
 
@@ -71,3 +83,26 @@ def test_a_joined_pair_is_recognised_again_before_joining_a_third() -> None:
     rec = Names([(p, "hammer") for p in parts])  # 3 x 42 mm = 0.128 m: fits a hammer
     out = merge_parts(observation(), parts, rec)
     assert len(out) == 1 and rec.calls == 3  # all three, then each union once
+
+
+def test_an_object_lying_across_another_leaves_it_one_object() -> None:
+    # a 0.13 m hammer, 2 cm high, with a box 4 cm high across its middle: two pieces
+    left, right = box(100, 100, 150, 130), box(170, 100, 256, 130)
+    across = box(150, 60, 170, 170)
+    obs = observation((left | right, TOP), (across, Z - 0.04))
+    assert bridged(obs.depth, left, right)
+    out = merge_parts(obs, [left, right, across],
+                      Names([(left, "hammer"), (right, "hammer"), (across, "book")]))
+    assert len(out) == 2 and any(np.array_equal(s, left | right) for s in out)
+    # the same pieces with floor between them are two objects
+    apart = observation((left | right, TOP))
+    assert not bridged(apart.depth, left, right)
+    assert len(merge_parts(apart, [left, right], Names([(left, "hammer"), (right, "hammer")]))) == 2
+
+
+def test_a_bridge_that_is_mostly_floor_is_no_bridge() -> None:
+    # a thin stick across the gap covers a sixth of it: the rest is floor
+    left, right = box(100, 100, 150, 130), box(170, 100, 220, 130)
+    stick = box(150, 112, 170, 117)
+    obs = observation((left | right, TOP), (stick, Z - 0.04))
+    assert not bridged(obs.depth, left, right)

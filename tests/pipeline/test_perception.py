@@ -136,3 +136,35 @@ def test_depth_marks_name_parts_with_the_pipeline_s_recognizer() -> None:
     assert p.recognizer is not None and p.localizer.recognizer is p.recognizer
     alone = BackendChoice(localizer="depth", recognizer="none").build()
     assert alone.recognizer is None and alone.localizer.recognizer is None
+
+
+def test_depth_marks_regions_grow_from_their_segments(views) -> None:
+    """The depth localizer hands each mark its segment; the pipeline's regions are the
+    watershed seeded by those segments: disjoint, each holding its mark and its segment,
+    and closer to the true masks than the watershed seeded by a disc at each mark (the
+    disc loses an object's low-lying pixels to the floor)."""
+    from pipeline.backends import BackendChoice
+
+    pipe = BackendChoice(localizer="depth", reasoner="oracle").build()
+    seeded_iou, disc_iou = [], []
+    for v in views:
+        obs = Observation(v.rgb, v.depth, v.camera, None)
+        marks, segs = pipe.localizer.locate_regions(obs)
+        assert [m.id for m in marks] == sorted(segs)
+        seen = pipe.perceive(obs)
+        assert [m.uv for m in seen.marks] == [m.uv for m in marks]
+        stack = np.stack(list(seen.regions.values()))
+        assert stack.sum(axis=0).max() <= 1
+        discs = watershed_regions(obs, marks)
+        for m in marks:
+            u, v_ = round(m.uv[0]), round(m.uv[1])
+            assert seen.regions[m.id][v_, u] and segs[m.id][v_, u]
+            assert not (segs[m.id] & ~seen.regions[m.id]).any()
+            inst = int(v.instances[v_, u])
+            if inst == 0:
+                continue
+            truth = v.instances == inst
+            for got, out in ((seen.regions[m.id], seeded_iou), (discs[m.id], disc_iou)):
+                out.append((got & truth).sum() / (got | truth).sum())
+    # measured: mean IoU 0.85 against 0.81, median 0.92 against 0.89
+    assert np.mean(seeded_iou) > np.mean(disc_iou) + 0.025, (np.mean(seeded_iou), np.mean(disc_iou))
