@@ -1,8 +1,9 @@
 """``watershed`` segmenter: marker-controlled watershed on depth and colour, seeded by all
 marks at once, so neighbouring objects compete for pixels.
 
-Markers: a small disc at every mark (one label each) and the background (everything that
-is not bin content, from the depth localizer's foreground test). The flooding image is
+Markers: a small disc at every mark (one label each), or the mark's whole segment where
+the caller has one (``seeds``: the depth localizer's), and the background (everything
+that is not bin content, from the depth localizer's foreground test). The flooding image is
 the depth stretched over the bin contents' depth range, blended with CIELAB lightness by
 ``colour_weight``. Depth alone worked best on our scenes (median IoU 0.88 with oracle
 marks against 0.50 for colour and depth stacked): objects are textured, while their
