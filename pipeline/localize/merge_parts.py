@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import cv2
 import numpy as np
@@ -68,13 +68,7 @@ def floor_extents(obs: Observation, mask: np.ndarray) -> tuple[float, float]:
     return float(max(w, h)), float(min(w, h))
 
 
-def longest_extent(obs: Observation, mask: np.ndarray) -> float:
-    """The longest side [m] of the smallest rectangle around the mask's points in the
-    table plane (world x, y), or inf without depth."""
-    return floor_extents(obs, mask)[0]
-
-
-@lru_cache(maxsize=None)
+@cache
 def class_extents(name: str) -> tuple[float, float, float]:
     """The sides [m] of the smallest box around one object of class ``name`` at its
     largest size, longest first (the catalog's shapes)."""

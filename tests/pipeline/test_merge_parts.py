@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.localize.merge_parts import bridged, longest_extent, merge_parts
+from pipeline.localize.merge_parts import bridged, class_extents, floor_extents, merge_parts
 from pipeline.records import Recognition
 from scenes.camera import Camera, Intrinsics
 from scenes.views import Observation
@@ -48,9 +48,22 @@ class Names:
         return out
 
 
-def test_longest_extent_is_measured_in_metres_on_the_floor() -> None:
+def test_extents_are_measured_in_metres_on_the_floor() -> None:
     # 120 px x 30 px at 0.83 mm / px -> 0.100 m x 0.025 m
-    assert abs(longest_extent(observation(), box(100, 100, 220, 130)) - 120 * Z / F) < 2e-3
+    long_side, short_side = floor_extents(observation(), box(100, 100, 220, 130))
+    assert abs(long_side - 120 * Z / F) < 2e-3 and abs(short_side - 30 * Z / F) < 2e-3
+
+
+def test_class_extents_are_the_catalog_shape_at_its_largest() -> None:
+    from scenes.catalog import get_class
+
+    for name in ("water bottle", "wrench", "dice"):
+        cls = get_class(name)
+        ext = class_extents(name)
+        assert ext[0] >= ext[1] >= ext[2] > 0
+        assert abs(ext[0] - cls.size_range[1]) < 0.01 * cls.size_range[1]
+    assert class_extents("wrench")[2] < 0.25 * class_extents("wrench")[1]  # flat
+    assert class_extents("dice")[2] > 0.9 * class_extents("dice")[0]  # a cube
 
 
 def test_two_halves_of_a_stapler_become_one() -> None:
