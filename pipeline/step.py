@@ -3,8 +3,9 @@ per stage.
 
 ``Pipeline.propose`` returns a ``Proposal`` for the operator (or the automatic approver)
 to accept or change; ``Pipeline.revise`` re-segments and re-grasps for another mark.
-Per-mark regions (a watershed seeded by all marks: a disc at each point, or the segment a
-segmenting localizer found it in) are computed once per step; the
+Per-mark regions (a watershed seeded by all marks, each with its depth segment: the one a
+segmenting localizer found it in, or the one under a point alone in it; else a disc at the
+point) are computed once per step; the
 recognizer names the object in each, and the reasoner gets both
 (``context.extra["regions"]``, ``context.recognitions``): its colour and occlusion
 estimates need the regions whatever segmenter is chosen.
@@ -24,7 +25,7 @@ import numpy as np
 from pipeline.firewall import context_for, observation_for
 from pipeline.marks import draw_marks
 from pipeline.records import Decision, GraspCandidate, Mark, Mask, Recognition, StageTimes
-from pipeline.segment.watershed import watershed_regions
+from pipeline.segment.watershed import point_seeds, watershed_regions
 from pipeline.stages import (
     GraspEstimator,
     Localizer,
@@ -91,15 +92,16 @@ class Pipeline:
         """Localize, draw the marks, cut a region per mark, recognise each."""
         t0 = time.perf_counter()
         seen_by_localizer = observation_for(self.localizer, obs)
-        seeds: dict[int, np.ndarray] | None = None
+        blind = obs.without_truth()
         if isinstance(self.localizer, SegmentingLocalizer):
             found, seeds = self.localizer.locate_regions(seen_by_localizer)
+            marks = tuple(found)
         else:
-            found = self.localizer.locate(seen_by_localizer)
-        marks = tuple(found)
+            marks = tuple(self.localizer.locate(seen_by_localizer))
+            seeds = point_seeds(blind, marks) if marks else {}
         t1 = time.perf_counter()
         marked = draw_marks(obs.rgb, marks)
-        regions = watershed_regions(obs.without_truth(), marks, seeds=seeds) if marks else {}
+        regions = watershed_regions(blind, marks, seeds=seeds) if marks else {}
         t2 = time.perf_counter()
         recognitions: dict[int, Recognition] = {}
         if self.recognizer is not None and marks:

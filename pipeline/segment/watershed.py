@@ -60,6 +60,30 @@ def watershed_regions(obs: Observation, marks: Sequence[Mark],
     return {m.id: (markers == m.id + 1) & fg for m in marks}
 
 
+def point_seeds(obs: Observation, marks: Sequence[Mark],
+                config: DepthLocalizerConfig | None = None) -> dict[int, np.ndarray]:
+    """Seeds for marks that are points only (oracle, Molmo): the depth segment (see
+    :func:`pipeline.localize.depth.segments`) under each mark's point, for the marks that
+    are alone in their segment. A segment holding two marks (two objects touching at one
+    height) seeds neither; a mark off every segment keeps its disc."""
+    from pipeline.localize.depth import segments
+
+    segs = segments(obs, config or DepthLocalizerConfig())
+    if not segs:
+        return {}
+    label = np.zeros(obs.depth.shape, np.int32)
+    for k, seg in enumerate(segs):
+        label[seg] = k + 1
+    H, W = label.shape
+    under: dict[int, list[int]] = {}
+    for m in marks:
+        u = int(np.clip(round(m.uv[0]), 0, W - 1))
+        v = int(np.clip(round(m.uv[1]), 0, H - 1))
+        if label[v, u]:
+            under.setdefault(int(label[v, u]), []).append(m.id)
+    return {ids[0]: segs[k - 1] for k, ids in under.items() if len(ids) == 1}
+
+
 @dataclass
 class WatershedSegmenter:
     config: WatershedConfig = field(default_factory=WatershedConfig)
