@@ -168,3 +168,38 @@ def test_depth_marks_regions_grow_from_their_segments(views) -> None:
                 out.append((got & truth).sum() / (got | truth).sum())
     # measured: mean IoU 0.85 against 0.81, median 0.92 against 0.89
     assert np.mean(seeded_iou) > np.mean(disc_iou) + 0.025, (np.mean(seeded_iou), np.mean(disc_iou))
+
+
+def test_points_grow_their_regions_from_the_depth_segment_they_are_alone_in(views) -> None:
+    """Oracle points (as Molmo's) carry no segment: each is seeded with the depth segment
+    under it when no other point shares it. A second point on the same segment leaves
+    both unseeded; the seeded regions are closer to the true masks than disc-grown ones."""
+    from pipeline.backends import BackendChoice
+    from pipeline.segment.watershed import point_seeds
+
+    pipe = BackendChoice(localizer="oracle", reasoner="oracle").build()
+    seeded_iou, disc_iou = [], []
+    for v in views:
+        obs = Observation.from_view(v)
+        seen = pipe.perceive(obs)
+        blind = obs.without_truth()
+        seeds = point_seeds(blind, seen.marks)
+        assert seeds and set(seeds) <= {m.id for m in seen.marks}
+        for m in seen.marks:
+            u, v_ = round(m.uv[0]), round(m.uv[1])
+            if m.id in seeds:
+                assert seeds[m.id][v_, u] and not (seeds[m.id] & ~seen.regions[m.id]).any()
+        # a second point on a seeded segment: neither is seeded any more
+        first = next(m for m in seen.marks if m.id in seeds)
+        ys, xs = np.nonzero(seeds[first.id])
+        twin = Mark(999, (float(xs[len(xs) // 2]), float(ys[len(ys) // 2])), "")
+        again = point_seeds(blind, [*seen.marks, twin])
+        assert first.id not in again and twin.id not in again
+        assert set(again) == set(seeds) - {first.id}
+        discs = watershed_regions(blind, seen.marks)
+        for m in seen.marks:
+            truth = v.instances == pipe.localizer.last_instances[m.id]
+            for got, out in ((seen.regions[m.id], seeded_iou), (discs[m.id], disc_iou)):
+                out.append((got & truth).sum() / (got | truth).sum())
+    # measured: mean IoU 0.85 against 0.82
+    assert np.mean(seeded_iou) > np.mean(disc_iou) + 0.02, (np.mean(seeded_iou), np.mean(disc_iou))
