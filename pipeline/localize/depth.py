@@ -80,8 +80,9 @@ def boundaries(obs: Observation, cfg: DepthLocalizerConfig) -> np.ndarray:
     return cv2.dilate((jump | edges).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
 
 
-def segments(obs: Observation, cfg: DepthLocalizerConfig) -> list[np.ndarray]:
-    """Object segments (bool masks), largest first."""
+def segment_labels(obs: Observation, cfg: DepthLocalizerConfig) -> np.ndarray:
+    """(H, W) int32 label image of the object segments: 0 where there is none, k for the
+    k-th largest (k = 1, 2, ...); pieces under ``cfg.min_area`` are 0."""
     H, W = obs.depth.shape
     scale = H * W / (640 * 480)
     free = foreground(obs, cfg) & ~boundaries(obs, cfg)
@@ -90,7 +91,15 @@ def segments(obs: Observation, cfg: DepthLocalizerConfig) -> list[np.ndarray]:
     ids, areas = np.unique(labels[labels > 0], return_counts=True)
     min_area = max(20, int(cfg.min_area * scale))
     keep = [int(i) for i, a in sorted(zip(ids, areas), key=lambda t: -t[1]) if a >= min_area]
-    return [labels == k for k in keep]
+    rank = np.zeros(int(labels.max()) + 1, np.int32)
+    rank[keep] = np.arange(1, len(keep) + 1, dtype=np.int32)
+    return rank[labels]
+
+
+def segments(obs: Observation, cfg: DepthLocalizerConfig) -> list[np.ndarray]:
+    """Object segments (bool masks), largest first."""
+    labels = segment_labels(obs, cfg)
+    return [labels == k for k in range(1, int(labels.max()) + 1)]
 
 
 def _merge_continuous(labels: np.ndarray, n: int, obs: Observation, cfg: DepthLocalizerConfig,

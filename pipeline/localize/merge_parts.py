@@ -86,13 +86,31 @@ def bridged(depth: np.ndarray, a: np.ndarray, b: np.ndarray, gap: float = 0.005,
     the shortest ways between them (the pixels within ``_BAND_PX`` of a shortest
     connecting line), at least ``cover`` are more than ``gap`` [m] nearer the camera
     than both pieces beside them. That is how one object looks with another lying across
-    it; between two objects apart lies floor, or things no higher than they are."""
+    it; between two objects apart lies floor, or things no higher than they are.
+
+    Computed in a window around the pair (see :func:`_pair_window`), and on the whole
+    image where the band between them reaches the window's edge: the same answer, at a
+    fraction of the cost for pieces small against the image."""
+    if cover > 1.0 or not a.any() or not b.any():
+        return False
+    win = _pair_window(a, b)
+    out = _bridged_in(depth[win], a[win], b[win], gap, cover, open_edges=True)
+    return _bridged_in(depth, a, b, gap, cover, open_edges=False) if out is None else out
+
+
+def _bridged_in(depth: np.ndarray, a: np.ndarray, b: np.ndarray, gap: float, cover: float,
+                open_edges: bool) -> bool | None:
+    """:func:`bridged` on these arrays; None where ``open_edges`` and the band between the
+    pieces comes within 3 px of the arrays' edge (it may go on beyond it)."""
     da = cv2.distanceTransform((~a).astype(np.uint8), cv2.DIST_L2, 5)
     db = cv2.distanceTransform((~b).astype(np.uint8), cv2.DIST_L2, 5)
     d_ab = float(da[b].min())
     between = (da + db <= d_ab + _BAND_PX) & ~a & ~b
     if not between.any():
         return False
+    if open_edges and (between[:3].any() or between[-3:].any()
+                       or between[:, :3].any() or between[:, -3:].any()):
+        return None
     near_between = cv2.dilate(between.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
     beside = []
     for piece in (a, b):
@@ -105,6 +123,20 @@ def bridged(depth: np.ndarray, a: np.ndarray, b: np.ndarray, gap: float = 0.005,
     with np.errstate(invalid="ignore"):
         near = np.isfinite(z) & (z < min(beside) - gap)
     return float(near.mean()) >= cover
+
+
+def _pair_window(a: np.ndarray, b: np.ndarray) -> tuple[slice, slice]:
+    """The image window :func:`bridged` needs: the bounding box of ``a | b``, grown by
+    how far a pixel between them can lie outside it. A pixel p with d_a(p) + d_b(p) <=
+    d_ab + band lies in an ellipse whose foci are two points of the pieces at least d_ab
+    apart, so within sqrt(band (2 d_ab + band)) / 2 of the line joining them, which lies
+    in the box; d_ab is at most the box's diagonal. Beyond that: the 5x5 dilation beside
+    the band (2 px), and slack for the chamfer distance's error (under 2 %)."""
+    x, y, w, h = cv2.boundingRect((a | b).astype(np.uint8))
+    diag = float(np.hypot(w, h))
+    pad = int(np.ceil(1.1 * np.sqrt(_BAND_PX * (2 * diag + _BAND_PX)) / 2)) + 4
+    H, W = a.shape
+    return slice(max(y - pad, 0), min(y + h + pad, H)), slice(max(x - pad, 0), min(x + w + pad, W))
 
 
 def _recognize(recognizer, obs: Observation, segs: Sequence[np.ndarray]

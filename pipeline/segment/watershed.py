@@ -2,8 +2,10 @@
 marks at once, so neighbouring objects compete for pixels.
 
 Markers: a small disc at every mark (one label each), or the mark's whole segment where
-the caller has one (``seeds``: the depth localizer's), and the background (everything
-that is not bin content, from the depth localizer's foreground test). The flooding image is
+the caller has one (``seeds``), and the background (everything that is not bin content,
+from the depth localizer's foreground test). The depth localizer's marks bring their own
+segments; for marks that are points only (oracle, Molmo), :func:`point_seeds` takes the
+depth segment under each point where that point is alone in it. The flooding image is
 the depth stretched over the bin contents' depth range, blended with CIELAB lightness by
 ``colour_weight``. Depth alone worked best on our scenes (median IoU 0.88 with oracle
 marks against 0.50 for colour and depth stacked): objects are textured, while their
@@ -66,14 +68,9 @@ def point_seeds(obs: Observation, marks: Sequence[Mark],
     :func:`pipeline.localize.depth.segments`) under each mark's point, for the marks that
     are alone in their segment. A segment holding two marks (two objects touching at one
     height) seeds neither; a mark off every segment keeps its disc."""
-    from pipeline.localize.depth import segments
+    from pipeline.localize.depth import segment_labels
 
-    segs = segments(obs, config or DepthLocalizerConfig())
-    if not segs:
-        return {}
-    label = np.zeros(obs.depth.shape, np.int32)
-    for k, seg in enumerate(segs):
-        label[seg] = k + 1
+    label = segment_labels(obs, config or DepthLocalizerConfig())
     H, W = label.shape
     under: dict[int, list[int]] = {}
     for m in marks:
@@ -81,7 +78,7 @@ def point_seeds(obs: Observation, marks: Sequence[Mark],
         v = int(np.clip(round(m.uv[1]), 0, H - 1))
         if label[v, u]:
             under.setdefault(int(label[v, u]), []).append(m.id)
-    return {ids[0]: segs[k - 1] for k, ids in under.items() if len(ids) == 1}
+    return {ids[0]: label == k for k, ids in under.items() if len(ids) == 1}
 
 
 @dataclass

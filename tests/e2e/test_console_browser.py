@@ -178,8 +178,8 @@ def test_instruct_approve_execute_annotate(console: Any, tabs: Any, tmp_path: Pa
     thumb.press("Home")
     _wait(lambda: console.plan.slider.value == 0.0 and ghost.updates > n)
     thumb.press("End")
-    _wait(lambda: console.plan.slider.value == 100.0)
-    assert console.plan_view.fraction == 1.0
+    # viser sets the slider's value before its update callback runs, in another thread
+    _wait(lambda: console.plan.slider.value == 100.0 and console.plan_view.fraction == 1.0)
     assert ctl.world.sim_time == t0
     time.sleep(1.0)
     _shot(page, tmp_path, "console_plan.png")

@@ -119,3 +119,30 @@ def test_a_bridge_that_is_mostly_floor_is_no_bridge() -> None:
     stick = box(150, 112, 170, 117)
     obs = observation((left | right, TOP), (stick, Z - 0.04))
     assert not bridged(obs.depth, left, right)
+
+
+def test_the_windowed_bridge_test_answers_as_the_whole_image_does() -> None:
+    """``bridged`` looks only at a window around the pair; on random pairs of pieces with
+    a gap between them, some at the image's edge, and a random bar across or beside the
+    gap, its answer is that of the same test on the whole image."""
+    from pipeline.localize.merge_parts import _bridged_in
+
+    rng = np.random.default_rng(7)
+    answers = []
+    for _ in range(60):
+        u0 = int(rng.integers(-40, W - 60))
+        v0 = int(rng.integers(-20, H - 30))
+        wa, wb, h = (int(x) for x in rng.integers(8, 120, 3))
+        gap, dv = int(rng.integers(3, 80)), int(rng.integers(-h // 2, h // 2 + 1))
+        a = box(max(u0, 0), max(v0, 0), u0 + wa, v0 + h)
+        b = box(u0 + wa + gap, max(v0 + dv, 0), u0 + wa + gap + wb, v0 + dv + h)
+        if not a.any() or not b.any():
+            continue
+        bv = v0 + int(rng.integers(-h, h))
+        bar = box(max(u0 + wa - 5, 0), max(bv, 0), u0 + wa + gap + 5, bv + int(rng.integers(2, 2 * h)))
+        bar &= ~a & ~b
+        depth = observation((a | b, TOP), (bar, Z - float(rng.uniform(0.0, 0.05)))).depth
+        whole = _bridged_in(depth, a, b, 0.005, 0.5, open_edges=False)
+        assert bridged(depth, a, b) == whole
+        answers.append(whole)
+    assert 10 <= sum(answers) <= len(answers) - 10, sum(answers)  # both answers are exercised
