@@ -288,7 +288,9 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
                      "segments, true masks), train the recognizer CNN on CPU, calibrate it on "
                      "held-out scenes and write recognizer.safetensors, report.json, "
                      "confusion.png and MODEL_CARD.md to --out. The shipped model lives in "
-                     "pipeline/recognize/weights. Reproducible from --seed.")
+                     "pipeline/recognize/weights. Reproducible from --seed. A run stopped part way "
+                     "resumes from its last finished epoch (--out/checkpoint.pt) when run again "
+                     "with the same --out and settings.")
     r.add_argument("--out", type=Path, required=True, help="folder for the weights and report")
     r.add_argument("--scenes", type=arg.positive_int, default=2000,
                    help="training scenes to render (default 2000)")

@@ -10,6 +10,9 @@
 4. The report (top-1 per class and per colour, the class confusion matrix as JSON and
    PNG), the weights (:mod:`pipeline.recognize.weights`) and a model card.
 
+A run stopped part way resumes from its last finished epoch when started again with the
+same ``out_dir`` (:mod:`pipeline.recognize.checkpoint`).
+
 Reproducible from the seed on a CPU: the seed fixes the scenes, the split, the batches,
 the augmentations and torch's initialisation and dropout (deterministic algorithms, a
 fixed thread count).
@@ -28,6 +31,13 @@ import numpy as np
 import torch
 from torch import nn
 
+from pipeline.recognize.checkpoint import (
+    TrainingState,
+    crops_fingerprint,
+    load_checkpoint,
+    remove_checkpoint,
+    save_checkpoint,
+)
 from pipeline.recognize.crops import dihedral, to_tensor
 from pipeline.recognize.model import NetConfig, RecognizerNet
 from pipeline.recognize.recognizer import mahalanobis_to_nearest
@@ -213,10 +223,20 @@ def train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None = 
     y_cls = torch.from_numpy(tr.classes.astype(np.int64))
     y_col = torch.from_numpy(tr.colours.astype(np.int64))
     held = data.subset(cal | test)
-    step = 0
+    step, start, spent = 0, 0, 0.0
+    fingerprint = crops_fingerprint(data) if out_dir is not None else ""
+    resumed = load_checkpoint(out_dir, config, fingerprint)
+    if resumed is not None:
+        net.load_state_dict(resumed.net)
+        opt.load_state_dict(resumed.optimizer)
+        sched.load_state_dict(resumed.schedule)
+        rng.bit_generator.state = resumed.batch_rng
+        torch.set_rng_state(resumed.torch_rng)
+        step, start, spent = resumed.step, resumed.epoch, resumed.train_seconds
+        history = list(resumed.history)
     if progress:
-        progress(0, config.epochs, "")
-    for epoch in range(config.epochs):
+        progress(start, config.epochs, f"resumed after epoch {start}" if start else "")
+    for epoch in range(start, config.epochs):
         net.train()
         total, correct, seen = 0.0, 0, 0
         for idx in _batches(len(tr), config.batch, rng):
@@ -240,12 +260,18 @@ def train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None = 
             row["held_out_class_top1"] = float((lc.argmax(1) == held.classes).mean())
             row["held_out_colour_top1"] = float((lk.argmax(1) == held.colours).mean())
         history.append(row)
+        if out_dir is not None:
+            save_checkpoint(Path(out_dir), TrainingState(
+                epoch + 1, step, net.state_dict(), opt.state_dict(), sched.state_dict(),
+                rng.bit_generator.state, torch.get_rng_state(), history,
+                spent + time.perf_counter() - t_start), config, fingerprint)
         if progress:
             progress(epoch + 1, config.epochs, " ".join(
                 f"{k} {v:.3f}" for k, v in row.items() if k != "epoch"))
-    t_train = time.perf_counter() - t_start
+    t_train = spent + time.perf_counter() - t_start
     weights, report = _calibrate_and_report(net, data, tr, cal, test, config, history)
-    report.seconds = {"train": round(t_train, 1), "total": round(time.perf_counter() - t_start, 1)}
+    report.seconds = {"train": round(t_train, 1),
+                      "total": round(spent + time.perf_counter() - t_start, 1)}
     report.command = command
     weights.training = {"command": command, "seed": config.seed, "scenes": config.scenes,
                         "crops": report.crops, "epochs": config.epochs,
@@ -253,6 +279,7 @@ def train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None = 
                         "held_out_colour_top1": report.colour_top1}
     if out_dir is not None:
         write_outputs(Path(out_dir), weights, report)
+        remove_checkpoint(out_dir)
     return weights, report
 
 

@@ -116,6 +116,55 @@ def test_training_is_reproducible_from_the_seed(tiny_crops: CropSet, tiny_traine
     assert r1.class_top1 == r2.class_top1 and r1.temperature == r2.temperature
 
 
+class _Stop(Exception):
+    pass
+
+
+def test_a_stopped_training_resumes_to_the_same_weights(tiny_crops: CropSet, tiny_trained,
+                                                        tmp_path: Path) -> None:
+    """Stopped after epoch 4 of 10 and run again with the same folder, training goes on
+    from its checkpoint and ends with the uninterrupted run's weights, to the bit."""
+    from dataclasses import replace
+
+    from pipeline.recognize.checkpoint import CHECKPOINT
+
+    config = TrainConfig(scenes=30, seed=3, **TINY)
+
+    def stop_after_4(done: int, total: int, text: str) -> None:
+        if done == 4:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        train_recognizer(tiny_crops, config, tmp_path, stop_after_4)
+    assert (tmp_path / CHECKPOINT).exists() and not (tmp_path / "recognizer.safetensors").exists()
+
+    # a checkpoint of other settings or other crops is refused, and kept
+    with pytest.raises(RecognizerError, match=r"other settings \(lr 0.01 -> 0.02\)"):
+        train_recognizer(tiny_crops, replace(config, lr=2e-2), tmp_path)
+    fewer = tiny_crops.subset(np.arange(len(tiny_crops.classes)) % 7 != 0)
+    with pytest.raises(RecognizerError, match="other crops"):
+        train_recognizer(fewer, config, tmp_path)
+    assert (tmp_path / CHECKPOINT).exists()
+
+    told: list[tuple[int, str]] = []
+    w, report = train_recognizer(tiny_crops, config, tmp_path, lambda d, t, x: told.append((d, x)))
+    assert told[0] == (4, "resumed after epoch 4") and [d for d, _ in told[1:]] == list(range(5, 11))
+    w0, r0 = tiny_trained
+    s0, s1 = w0.net.state_dict(), w.net.state_dict()
+    assert all(torch.equal(s0[k], s1[k]) for k in s0)
+    assert [h["loss"] for h in report.history] == [h["loss"] for h in r0.history]
+    assert report.class_top1 == r0.class_top1
+    assert not (tmp_path / CHECKPOINT).exists() and (tmp_path / "recognizer.safetensors").exists()
+
+
+def test_a_damaged_checkpoint_is_a_clear_error(tiny_crops: CropSet, tmp_path: Path) -> None:
+    from pipeline.recognize.checkpoint import CHECKPOINT
+
+    (tmp_path / CHECKPOINT).write_bytes(b"PK\x03\x04 not a checkpoint")
+    with pytest.raises(RecognizerError, match=r"damaged checkpoint .*delete it to train from the start"):
+        train_recognizer(tiny_crops, TrainConfig(scenes=30, seed=3, **TINY), tmp_path)
+
+
 def test_held_out_scenes_are_never_trained_on() -> None:
     scenes = np.repeat(np.arange(20), 5)
     train, cal, test = split_scenes(scenes, 0.2, seed=0)
