@@ -36,8 +36,13 @@ install: $(STAMP) browser
 run: $(STAMP)
 	$(BIN)/freegrasp console
 
+# Tests in TEST_WORKERS processes (pytest-xdist; 0 runs them in this one), a test file
+# whole on one worker so its module fixtures (one console, one Ray cluster) are made once.
+TEST_WORKERS ?= 2
+
 test: $(STAMP) browser
-	FREEGRASP_REQUIRE_BROWSER=1 $(BIN)/python -m pytest -q --durations=15
+	FREEGRASP_REQUIRE_BROWSER=1 $(BIN)/python -m pytest -q --durations=15 \
+		-n $(TEST_WORKERS) --dist loadfile
 
 lint: $(STAMP)
 	$(BIN)/ruff check console pipeline scenes robots tests
