@@ -83,6 +83,16 @@ class Segmenter(Protocol):
 
 
 @runtime_checkable
+class RegionSegmenter(Segmenter, Protocol):
+    """A segmenter whose mask of a mark is the region perception already grew for it
+    (``regions``: mark id -> (H, W) bool, :meth:`pipeline.step.Pipeline.perceive`), so one
+    region per mark serves recognition, reasoning and the grasp."""
+
+    def segment_in(self, obs: Observation, decision: Decision, marks: Sequence[Mark],
+                   regions: Mapping[int, np.ndarray]) -> Mask: ...
+
+
+@runtime_checkable
 class GraspEstimator(Protocol):
     """Grasp candidates on the masked object, best first (possibly none)."""
 

@@ -18,6 +18,7 @@ the target instance.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -32,6 +33,7 @@ from pipeline.stages import (
     ReasonContext,
     Reasoner,
     Recognizer,
+    RegionSegmenter,
     Segmenter,
     SegmentingLocalizer,
 )
@@ -142,11 +144,21 @@ class Pipeline:
                             d.raw, "ok", d.target_id)
         return self._segment_and_grasp(replace(proposal, decision=decision))
 
+    def segment(self, obs: Observation, decision: Decision, marks: Sequence[Mark],
+                regions: Mapping[int, np.ndarray]) -> Mask:
+        """The decided object's mask: the perception's own region of the mark for a
+        segmenter that takes it (:class:`pipeline.stages.RegionSegmenter`, the default
+        ``watershed``), else the segmenter's own (``oracle``, ``gdino-sam``)."""
+        seen = observation_for(self.segmenter, obs)
+        if isinstance(self.segmenter, RegionSegmenter):
+            return self.segmenter.segment_in(seen, decision, marks, regions)
+        return self.segmenter.segment(seen, decision, marks)
+
     def _segment_and_grasp(self, p: Proposal) -> Proposal:
         if not p.decision.ok:
             return p
         t0 = time.perf_counter()
-        mask = self.segmenter.segment(observation_for(self.segmenter, p.obs), p.decision, p.marks)
+        mask = self.segment(p.obs, p.decision, p.marks, p.regions)
         t1 = time.perf_counter()
         grasps = tuple(self.grasper.estimate(observation_for(self.grasper, p.obs), mask)) \
             if mask.area else ()

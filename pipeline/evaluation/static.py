@@ -29,7 +29,6 @@ import numpy as np
 from pipeline.backends import BackendChoice
 from pipeline.evaluation.results import RowResult, StaticResults
 from pipeline.evaluation.runner import Progress, check_run, run_units
-from pipeline.firewall import observation_for
 from pipeline.metrics import localization_score, reasoning_success, segmentation_success
 from pipeline.records import GraspCandidate, Mark, Mask
 from pipeline.stages import ReasonContext
@@ -180,8 +179,7 @@ def _static_worker(job: StaticJob) -> Callable[[str], dict[str, Any]]:
             grounded = instance_under(seen.marks, target_mark, instances) == row.target_instance
             if decision.ok:
                 predicted = instance_under(seen.marks, decision.mark_id, instances)
-                mask = pipeline.segmenter.segment(observation_for(pipeline.segmenter, obs),
-                                                  decision, seen.marks)
+                mask = pipeline.segment(obs, decision, seen.marks, seen.regions)
                 ssr = segmentation_success(mask.mask, instances, row.first_pick_instances)
             t2 = time.perf_counter()
             out_rows.append(asdict(RowResult(

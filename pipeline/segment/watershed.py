@@ -87,6 +87,17 @@ class WatershedSegmenter:
     name: str = "watershed"
 
     def segment(self, obs: Observation, decision: Decision, marks: Sequence[Mark]) -> Mask:
+        """The decided mark's region, grown from a disc at every mark."""
         m = mark_by_id(marks, decision.mark_id)
         region = watershed_regions(obs, marks, self.config)[m.id]
+        return Mask(region, m.id, 1.0 if region.any() else 0.0)
+
+    def segment_in(self, obs: Observation, decision: Decision, marks: Sequence[Mark],
+                   regions: Mapping[int, np.ndarray]) -> Mask:
+        """The decided mark's region as perception grew it (from its segment where it had
+        one); :meth:`segment` where ``regions`` lacks the mark."""
+        m = mark_by_id(marks, decision.mark_id)
+        if m.id not in regions:
+            return self.segment(obs, decision, marks)
+        region = np.asarray(regions[m.id], bool)
         return Mask(region, m.id, 1.0 if region.any() else 0.0)

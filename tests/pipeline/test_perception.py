@@ -203,3 +203,33 @@ def test_points_grow_their_regions_from_the_depth_segment_they_are_alone_in(view
                 out.append((got & truth).sum() / (got | truth).sum())
     # measured: mean IoU 0.85 against 0.82
     assert np.mean(seeded_iou) > np.mean(disc_iou) + 0.02, (np.mean(seeded_iou), np.mean(disc_iou))
+
+
+def test_the_grasp_mask_is_the_region_the_reasoner_saw(views) -> None:
+    """With the default ``watershed`` segmenter the proposal's mask is the perception's
+    region of the chosen mark (seeded by its depth segment), not a second watershed from
+    discs; a segmenter without regions (``oracle``) gives its own mask; a mark perception
+    has no region for falls back to the disc-seeded watershed."""
+    from dataclasses import replace
+
+    from pipeline.backends import BackendChoice
+
+    pipe = BackendChoice(localizer="oracle", reasoner="oracle").build()
+    v = views[0]
+    obs = Observation.from_view(v)
+    seen = pipe.perceive(obs)
+    blind = obs.without_truth()
+    discs = watershed_regions(blind, seen.marks)
+    differs = 0
+    for m in seen.marks:
+        d = Decision(m.id, "", True, "test")
+        mask = pipe.segment(obs, d, seen.marks, seen.regions)
+        assert mask.mark_id == m.id and np.array_equal(mask.mask, seen.regions[m.id])
+        differs += not np.array_equal(mask.mask, discs[m.id])
+        inst = pipe.localizer.last_instances[m.id]
+        oracle = replace(pipe, segmenter=OracleSegmenter()).segment(obs, d, seen.marks, seen.regions)
+        assert np.array_equal(oracle.mask, v.instances == inst)
+    assert differs >= len(seen.marks) // 3  # the seeded regions are not the disc-grown ones
+    m = seen.marks[0]
+    fallback = pipe.segment(obs, Decision(m.id, "", True, "test"), seen.marks, {})
+    assert np.array_equal(fallback.mask, discs[m.id])
