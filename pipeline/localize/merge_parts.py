@@ -146,6 +146,10 @@ def _recognize(recognizer, obs: Observation, segs: Sequence[np.ndarray]
     return [out.get(k + 1) for k in range(len(segs))]
 
 
+def _grow(mask: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    return cv2.dilate(mask.astype(np.uint8), kernel) > 0
+
+
 def _sure(r: Recognition | None, cfg: MergeConfig) -> bool:
     return r is not None and r.sure and r.confidence >= cfg.min_confidence
 
@@ -164,8 +168,8 @@ def merge_parts(obs: Observation, segs: list[np.ndarray], recognizer,
     segs = list(segs)
     recs = _recognize(recognizer, obs, segs)
     refused: set[tuple[int, int]] = set()  # pairs (by segment identity) that do not fit
+    grown = [_grow(s, kernel) for s in segs]  # kept beside segs: only a union is new
     while True:
-        grown = [cv2.dilate(s.astype(np.uint8), kernel) > 0 for s in segs]
         pairs = []
         for i in range(len(segs)):
             if not _sure(recs[i], cfg):
@@ -186,6 +190,7 @@ def merge_parts(obs: Observation, segs: list[np.ndarray], recognizer,
                     and short_side <= class_extents(name)[1] * cfg.width_slack):
                 keep = [k for k in range(len(segs)) if k not in (i, j)]
                 segs = [segs[k] for k in keep] + [union]
+                grown = [grown[k] for k in keep] + [_grow(union, kernel)]
                 recs = [recs[k] for k in keep] + _recognize(recognizer, obs, [union])
                 break
             refused.add((id(segs[i]), id(segs[j])))
