@@ -13,9 +13,9 @@ never mixed in. The finished run deletes its checkpoint.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
-import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -61,14 +61,15 @@ class TrainingState:
 
 def save_checkpoint(out: Path, state: TrainingState, config: Any, fingerprint: str) -> Path:
     """Write ``out/checkpoint.pt`` (a temporary file, then a rename)."""
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / CHECKPOINT
-    tmp = path.with_name(path.name + ".partial")
-    payload = {**asdict(state), "batch_rng": json.dumps(state.batch_rng),
-               "history": json.dumps(state.history),
-               "config": json.dumps(_settings(config)), "crops": fingerprint}
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
+    from scenes.files import atomic_write_bytes
+
+    payload = {f.name: getattr(state, f.name) for f in fields(state)}  # no deep copies
+    payload.update(batch_rng=json.dumps(state.batch_rng), history=json.dumps(state.history),
+                   config=json.dumps(_settings(config)), crops=fingerprint)
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
+    path = Path(out) / CHECKPOINT
+    atomic_write_bytes(path, buffer.getvalue())
     return path
 
 

@@ -65,7 +65,7 @@ def watershed_regions(obs: Observation, marks: Sequence[Mark],
 def point_seeds(obs: Observation, marks: Sequence[Mark],
                 config: DepthLocalizerConfig | None = None) -> dict[int, np.ndarray]:
     """Seeds for marks that are points only (oracle, Molmo): the depth segment (see
-    :func:`pipeline.localize.depth.segments`) under each mark's point, for the marks that
+    :func:`pipeline.localize.depth.segment_labels`) under each mark's point, for the marks that
     are alone in their segment. A segment holding two marks (two objects touching at one
     height) seeds neither; a mark off every segment keeps its disc."""
     from pipeline.localize.depth import segment_labels
