@@ -3,16 +3,20 @@
 Depth steps inside one object (a stapler's top over its base, a spray bottle's head over
 its body, a hammer's head beside its handle) split it into several segments, and an
 object lying across another cuts the lower one in two, so one object gets several marks.
-Two segments are joined when the learned recognizer is sure both are the same class, they
-touch or something lies across the space between them (:func:`bridged`), and their union
-fits one object of that class: no longer than the catalog's ``size_range`` upper bound
-and no wider than the class's second-longest side (both with ``size_slack``). The width
-test keeps apart two bottles lying side by side, which are as long as one; the length
-test keeps apart two dice side by side. Truth-free: the recognizer sees what the
-localizer sees, and the catalog's shapes are what anyone knows of the classes.
+Two segments are joined when they touch or something joins them across the space between
+them (:func:`bridged`), the learned recognizer names them one class, and their union fits
+one object of that class: no longer than the catalog's ``size_range`` upper bound and no
+wider than the class's second-longest side (both with ``size_slack``). "Names them one
+class" is either: sure of the same class for both, or sure of one part and unsure of the
+other (a hammer's head alone looks like little), which then joins when the recognizer is
+sure their union is the first part's class (``absorb_below``). The width test keeps apart
+two bottles lying side by side, which are as long as one; the length test keeps apart two
+dice side by side. Truth-free: the recognizer sees what the localizer sees, and the
+catalog's shapes are what anyone knows of the classes.
 
-Segments are joined greedily, most confident pairs first; a joined segment is
-recognised again before it can join a third.
+Segments are joined greedily, most confident pairs first; the unions of all candidate
+pairs are recognised in one batch, so a joined segment has its recognition before it can
+join a third. Whether two parts are linked is computed once per pair.
 """
 
 from __future__ import annotations
@@ -25,7 +29,6 @@ import cv2
 import numpy as np
 import trimesh
 
-from pipeline.localize.points import interior_point
 from pipeline.records import Mark, Recognition
 from scenes.views import Observation
 
@@ -39,7 +42,9 @@ class MergeConfig:
     the recognizer for both parts; ``size_slack``: the union may be this much longer
     than the class's largest size, ``width_slack`` this much wider than its second side
     (inf: no width test); ``bridge_gap`` [m] and ``bridge_cover``: see :func:`bridged`
-    (a cover above 1 joins no pieces that do not touch)."""
+    (a cover above 1 joins no pieces that do not touch); ``absorb_below``: a part the
+    recognizer is less sure of than this, and than its sure neighbour, joins that
+    neighbour when their union is recognised as the neighbour's class (0: never)."""
 
     touch_px: int = 6
     min_confidence: float = 0.6
@@ -47,10 +52,14 @@ class MergeConfig:
     width_slack: float = 1.15
     bridge_gap: float = 0.005
     bridge_cover: float = 0.5
+    absorb_below: float = 0.75
+    absorb_prior: float = 0.05
 
 
-CROPS_MERGE = MergeConfig(touch_px=4, width_slack=float("inf"), bridge_cover=2.0)
-"""The join rule before pieces across an object and the width test: the recognizer's
+CROPS_MERGE = MergeConfig(touch_px=4, width_slack=float("inf"), bridge_cover=2.0,
+                          absorb_below=0.0)
+"""The join rule before pieces across an object, the width test and absorbed fragments:
+the recognizer's
 training crops (``pipeline.recognize.training_data``) are cut with it, so that
 ``build_crops`` reproduces the shipped weights' cached crops."""
 
@@ -82,11 +91,14 @@ def class_extents(name: str) -> tuple[float, float, float]:
 
 def bridged(depth: np.ndarray, a: np.ndarray, b: np.ndarray, gap: float = 0.005,
             cover: float = 0.5) -> bool:
-    """Whether something lies across the space between segments ``a`` and ``b``: along
-    the shortest ways between them (the pixels within ``_BAND_PX`` of a shortest
-    connecting line), at least ``cover`` are more than ``gap`` [m] nearer the camera
-    than both pieces beside them. That is how one object looks with another lying across
-    it; between two objects apart lies floor, or things no higher than they are.
+    """Whether something joins segments ``a`` and ``b`` across the space between them:
+    along the shortest ways between them (the pixels within ``_BAND_PX`` of a shortest
+    connecting line), at least ``cover`` are no more than ``gap`` [m] farther from the
+    camera than the farther of the two pieces beside them. That is how one object looks
+    with another lying across it (nearer than both, or than its lower part: a pair of
+    scissors over a hammer's handle, below its head), or with a thin stretch of itself
+    that the depth-jump bands ate (a screwdriver's shaft, the strip between a stapler's
+    top and base); between two objects apart lies floor, or things lower than both.
 
     Computed in a window around the pair (see :func:`_pair_window`), and on the whole
     image where the band between them reaches the window's edge: the same answer, at a
@@ -121,8 +133,8 @@ def _bridged_in(depth: np.ndarray, a: np.ndarray, b: np.ndarray, gap: float, cov
         beside.append(float(np.median(z)))
     z = depth[between]
     with np.errstate(invalid="ignore"):
-        near = np.isfinite(z) & (z < min(beside) - gap)
-    return float(near.mean()) >= cover
+        raised = np.isfinite(z) & (z < max(beside) + gap)
+    return float(raised.mean()) >= cover
 
 
 def _pair_window(a: np.ndarray, b: np.ndarray) -> tuple[slice, slice]:
@@ -141,17 +153,57 @@ def _pair_window(a: np.ndarray, b: np.ndarray) -> tuple[slice, slice]:
 
 def _recognize(recognizer, obs: Observation, segs: Sequence[np.ndarray]
                ) -> list[Recognition | None]:
-    marks = [Mark(k + 1, interior_point(s), "") for k, s in enumerate(segs)]
+    """The recognitions of ``segs``, in one batch (the recognizer reads only the regions;
+    each mark's point is its segment's box centre)."""
+    marks = []
+    for k, s in enumerate(segs):
+        x, y, w, h = cv2.boundingRect(s.view(np.uint8))
+        marks.append(Mark(k + 1, (x + w / 2, y + h / 2), ""))
     out = recognizer.recognize(obs, marks, {m.id: s for m, s in zip(marks, segs, strict=True)})
     return [out.get(k + 1) for k in range(len(segs))]
 
 
 def _grow(mask: np.ndarray, kernel: np.ndarray) -> np.ndarray:
-    return cv2.dilate(mask.astype(np.uint8), kernel) > 0
+    return cv2.dilate(mask.view(np.uint8), kernel) > 0
+
+
+def _confidence(r: Recognition | None) -> float:
+    return r.confidence if r is not None and r.known else 0.0
 
 
 def _sure(r: Recognition | None, cfg: MergeConfig) -> bool:
     return r is not None and r.sure and r.confidence >= cfg.min_confidence
+
+
+def _pair_kind(ra: Recognition | None, rb: Recognition | None, cfg: MergeConfig) -> str | None:
+    """``same`` when both parts are surely one class; ``absorb`` when the surer part is
+    sure and the other less sure than ``cfg.absorb_below`` (and than it); else None."""
+    if _sure(ra, cfg) and _sure(rb, cfg) and ra.class_name == rb.class_name:
+        return "same"
+    sure, other = (ra, rb) if _confidence(ra) >= _confidence(rb) else (rb, ra)
+    if (_sure(sure, cfg) and _confidence(other) < min(cfg.absorb_below, _confidence(sure))
+            and _probability(other, sure.class_name) >= cfg.absorb_prior):
+        return "absorb"
+    return None
+
+
+def _probability(r: Recognition | None, name: str) -> float:
+    """The probability ``r`` gives class ``name`` (0 when it lists it not, or is None;
+    1 when it recognised nothing: no crop, or an object unlike any it knows)."""
+    if r is None or not r.known:
+        return 1.0
+    return next((p for c, p in r.classes if c == name), 0.0)
+
+
+@dataclass
+class _Part:
+    """A segment while parts are joined: a serial number (pairs are remembered by it),
+    the mask, its dilation by the touch radius and its recognition."""
+
+    serial: int
+    mask: np.ndarray
+    grown: np.ndarray
+    rec: Recognition | None
 
 
 def merge_parts(obs: Observation, segs: list[np.ndarray], recognizer,
@@ -165,34 +217,50 @@ def merge_parts(obs: Observation, segs: list[np.ndarray], recognizer,
         return segs
     r = max(1, round(cfg.touch_px * obs.depth.shape[0] / 480))
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-    segs = list(segs)
-    recs = _recognize(recognizer, obs, segs)
-    refused: set[tuple[int, int]] = set()  # pairs (by segment identity) that do not fit
-    grown = [_grow(s, kernel) for s in segs]  # kept beside segs: only a union is new
+    parts = [_Part(k, s, _grow(s, kernel), rec)
+             for k, (s, rec) in enumerate(zip(segs, _recognize(recognizer, obs, segs), strict=True))]
+    serial = len(parts)
+    linked: dict[tuple[int, int], bool] = {}  # touching or bridged, by serial pair
+    union_rec: dict[tuple[int, int], Recognition | None] = {}
+    refused: set[tuple[int, int]] = set()  # pairs that do not fit one object
+
+    def is_linked(a: _Part, b: _Part) -> bool:
+        key = (a.serial, b.serial)
+        if key not in linked:
+            linked[key] = bool((a.grown & b.mask).any()) or bridged(
+                obs.depth, a.mask, b.mask, cfg.bridge_gap, cfg.bridge_cover)
+        return linked[key]
+
     while True:
-        pairs = []
-        for i in range(len(segs)):
-            if not _sure(recs[i], cfg):
-                continue
-            for j in range(i + 1, len(segs)):
-                if (id(segs[i]), id(segs[j])) in refused or not _sure(recs[j], cfg) \
-                        or recs[j].class_name != recs[i].class_name \
-                        or not ((grown[i] & segs[j]).any()
-                                or bridged(obs.depth, segs[i], segs[j], cfg.bridge_gap,
-                                           cfg.bridge_cover)):
+        pairs = [(a, b, kind) for i, a in enumerate(parts) for b in parts[i + 1:]
+                 if (a.serial, b.serial) not in refused
+                 and (kind := _pair_kind(a.rec, b.rec, cfg)) is not None and is_linked(a, b)]
+        new = [(a, b) for a, b, _ in pairs if (a.serial, b.serial) not in union_rec]
+        if new:
+            unions = _recognize(recognizer, obs, [a.mask | b.mask for a, b in new])
+            union_rec.update(((a.serial, b.serial), rec) for (a, b), rec in zip(new, unions, strict=True))
+        ranked = []
+        for a, b, kind in pairs:
+            joined = union_rec[(a.serial, b.serial)]
+            if kind == "same":
+                name, score = a.rec.class_name, min(a.rec.confidence, b.rec.confidence)
+            else:
+                name = (a if _confidence(a.rec) >= _confidence(b.rec) else b).rec.class_name
+                if not (_sure(joined, cfg) and joined.class_name == name):
+                    refused.add((a.serial, b.serial))
                     continue
-                pairs.append((min(recs[i].confidence, recs[j].confidence), i, j))
-        for _, i, j in sorted(pairs, reverse=True):
-            union = segs[i] | segs[j]
-            name = recs[i].class_name
+                score = min(max(_confidence(a.rec), _confidence(b.rec)), joined.confidence)
+            ranked.append((score, a.serial, b.serial, a, b, name))
+        for _, _, _, a, b, name in sorted(ranked, key=lambda t: t[:3], reverse=True):
+            union = a.mask | b.mask
             long_side, short_side = floor_extents(obs, union)
             if (long_side <= get_class(name).size_range[1] * cfg.size_slack
                     and short_side <= class_extents(name)[1] * cfg.width_slack):
-                keep = [k for k in range(len(segs)) if k not in (i, j)]
-                segs = [segs[k] for k in keep] + [union]
-                grown = [grown[k] for k in keep] + [_grow(union, kernel)]
-                recs = [recs[k] for k in keep] + _recognize(recognizer, obs, [union])
+                parts = [p for p in parts if p is not a and p is not b]
+                parts.append(_Part(serial, union, _grow(union, kernel),
+                                   union_rec[(a.serial, b.serial)]))
+                serial += 1
                 break
-            refused.add((id(segs[i]), id(segs[j])))
+            refused.add((a.serial, b.serial))
         else:
-            return sorted(segs, key=lambda s: -int(s.sum()))
+            return sorted((p.mask for p in parts), key=lambda s: -int(s.sum()))

@@ -146,3 +146,61 @@ def test_the_windowed_bridge_test_answers_as_the_whole_image_does() -> None:
         assert bridged(depth, a, b) == whole
         answers.append(whole)
     assert 10 <= sum(answers) <= len(answers) - 10, sum(answers)  # both answers are exercised
+
+
+def test_what_joins_two_pieces_across_the_gap() -> None:
+    """Joined: scissors lying over a hammer's handle but below its head (nearer than the
+    handle only), a stretch of the object itself at the pieces' height (a thin shaft the
+    depth-jump bands ate). Apart: a lower thing between two higher pieces."""
+    head, handle = box(100, 100, 150, 140), box(170, 110, 260, 130)
+    head_z, handle_z = Z - 0.035, Z - 0.015
+    scissors = box(150, 60, 170, 170)
+    over_handle = observation((head, head_z), (handle, handle_z), (scissors, Z - 0.025))
+    assert bridged(over_handle.depth, head, handle)
+    # two stretches of a 12 px shaft, each 3 px narrower on both sides (the jump bands),
+    # with 20 px of the shaft between them 2 mm lower
+    shaft = box(100, 114, 220, 126)
+    a, b = box(100, 117, 150, 123), box(170, 117, 220, 123)
+    stretch = observation((shaft, TOP + 0.002), (a | b, TOP))
+    assert bridged(stretch.depth, a, b)
+    low = observation((head, head_z), (handle, head_z), (scissors, Z - 0.010))
+    assert not bridged(low.depth, head, handle)
+
+
+class Unsure:
+    """A stand-in recognizer: ``named`` (box, classes) per segment, by the first box it
+    overlaps; a segment overlapping two boxes (a union) gets ``union``."""
+
+    def __init__(self, named: list[tuple[np.ndarray, tuple[tuple[str, float], ...]]],
+                 union: tuple[tuple[str, float], ...]):
+        self.named, self.union = named, union
+
+    def recognize(self, obs, marks, regions):
+        out = {}
+        for m in marks:
+            hits = [c for b, c in self.named if (b & regions[m.id]).any()]
+            out[m.id] = Recognition(m.id, self.union if len(hits) > 1 else hits[0], (("red", 1.0),))
+        return out
+
+
+def test_an_unsure_fragment_joins_its_sure_neighbour_when_the_union_is_that_class() -> None:
+    head, handle = box(100, 100, 140, 140), box(142, 112, 262, 128)  # 0.135 m together
+    obs = observation()
+    hammer = (("hammer", 0.95),)
+    fragment = (("teddy bear", 0.55), ("hammer", 0.30))  # a hammer's head alone
+    out = merge_parts(obs, [head, handle], Unsure([(head, fragment), (handle, hammer)], hammer))
+    assert len(out) == 1 and np.array_equal(out[0], head | handle)
+    # the union looks like something else: apart
+    other = Unsure([(head, fragment), (handle, hammer)], (("book", 0.7),))
+    assert len(merge_parts(obs, [head, handle], other)) == 2
+    # the fragment gives the neighbour's class no chance (a die beside a hammer): apart
+    die = (("dice", 0.55), ("lego brick", 0.40))
+    assert len(merge_parts(obs, [head, handle], Unsure([(head, die), (handle, hammer)], hammer))) == 2
+    # sure of another class: apart
+    sure = (("teddy bear", 0.9), ("hammer", 0.08))
+    assert len(merge_parts(obs, [head, handle], Unsure([(head, sure), (handle, hammer)], hammer))) == 2
+    # off in the crops' rule (the shipped weights' training crops are cut without it)
+    from pipeline.localize.merge_parts import CROPS_MERGE
+
+    assert len(merge_parts(obs, [head, handle], Unsure([(head, fragment), (handle, hammer)], hammer),
+                           CROPS_MERGE)) == 2
