@@ -134,6 +134,22 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                       "the misses, then one JSON line.")
     arg.add_backend_flags(gr)
     gr.set_defaults(func=_cmd_bench_grounding)
+    lo = s.add_parser("localize", help="how a localizer marks full bins: objects marked once, "
+                      "twice, merged or missed",
+                      description="Perceive generated bins (seeds SEED, SEED+1, ...) with the "
+                      "chosen localizer and, beside it, the oracle points, the other backends "
+                      "the defaults; judge each object against the simulator's truth: marked "
+                      "once, split (two or more marks), merged (in another mark's region), "
+                      "missed; and whether the recognizer names a once-marked object right "
+                      "('usable'). By visibility and by class; then one JSON line. Its scenes "
+                      "are not those of the hand-written grounding set, which is never tuned on.")
+    lo.add_argument("--localizer", choices=("depth", "oracle"), default="depth",
+                    help="localizer to judge (default depth)")
+    lo.add_argument("--scenes", type=arg.positive_int, default=20, help="bins (default 20)")
+    lo.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=20,
+                    help="objects per bin (default 20: full bins)")
+    lo.add_argument("--seed", type=arg.seed, default=9000, help="seed of the first bin (default 9000)")
+    lo.set_defaults(func=_cmd_bench_localize)
     fz = s.add_parser("fuzz", help="property-based fuzz: scene.json files and instructions",
                       description="Generate many scene.json documents (a valid scene with one "
                       "field damaged, or any JSON) and many instructions (any Unicode, escapes, "
@@ -466,6 +482,24 @@ def _cmd_bench_grounding(a: argparse.Namespace) -> None:
     print(f"grounding {r.grounding:.3f} on {len(r.rows)} hand-written instructions "
           f"(labels: {r.labels}); {r.seconds:.0f} s")
     print(json.dumps(r.to_json()))
+
+
+def _cmd_bench_localize(a: argparse.Namespace) -> None:
+    from pipeline.evaluation.localization import localization_reports
+
+    names = [a.localizer] + (["oracle"] if a.localizer != "oracle" else [])
+    reports = localization_reports(names, a.scenes, a.seed, a.objects)
+    for r in reports.values():
+        print(r.markdown(), end="\n\n")
+    main, peer = reports[a.localizer], reports.get("oracle")
+    out = {"localizer": a.localizer, "seed": a.seed, **main.summary()}
+    if peer is not None and a.localizer != "oracle":
+        ps = peer.summary()
+        out["oracle_usable"] = ps["usable"]
+        out["usable_vs_oracle"] = out["usable"] / ps["usable"] if ps["usable"] else None
+        print(f"usable {out['usable']:.3f} against {ps['usable']:.3f} with oracle points "
+              f"(ratio {out['usable_vs_oracle']:.3f})")
+    print(json.dumps(out))
 
 
 def _cmd_bench_fuzz(a: argparse.Namespace) -> None:
