@@ -26,7 +26,12 @@ import numpy as np
 from pipeline.firewall import context_for, observation_for
 from pipeline.marks import draw_marks
 from pipeline.records import Decision, GraspCandidate, Mark, Mask, Recognition, StageTimes
-from pipeline.segment.watershed import point_seeds, watershed_regions
+from pipeline.segment.watershed import (
+    WatershedConfig,
+    WatershedSegmenter,
+    point_seeds,
+    watershed_regions,
+)
 from pipeline.stages import (
     GraspEstimator,
     Localizer,
@@ -84,6 +89,12 @@ class Pipeline:
     recognizer: Recognizer | None = None
 
     @property
+    def region_config(self) -> WatershedConfig | None:
+        """How perception grows each mark's region: the ``watershed`` segmenter's own
+        settings, since its grasp mask is that region (None: the defaults)."""
+        return self.segmenter.config if isinstance(self.segmenter, WatershedSegmenter) else None
+
+    @property
     def backends(self) -> dict[str, str]:
         return {"localizer": self.localizer.name,
                 "recognizer": self.recognizer.name if self.recognizer else "none",
@@ -103,7 +114,7 @@ class Pipeline:
             seeds = point_seeds(blind, marks) if marks else {}
         t1 = time.perf_counter()
         marked = draw_marks(obs.rgb, marks)
-        regions = watershed_regions(blind, marks, seeds=seeds) if marks else {}
+        regions = watershed_regions(blind, marks, self.region_config, seeds) if marks else {}
         t2 = time.perf_counter()
         recognitions: dict[int, Recognition] = {}
         if self.recognizer is not None and marks:

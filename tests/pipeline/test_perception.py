@@ -233,3 +233,27 @@ def test_the_grasp_mask_is_the_region_the_reasoner_saw(views) -> None:
     m = seen.marks[0]
     fallback = pipe.segment(obs, Decision(m.id, "", True, "test"), seen.marks, {})
     assert np.array_equal(fallback.mask, discs[m.id])
+
+
+def test_perception_grows_its_regions_with_the_watershed_segmenter_s_settings(views) -> None:
+    """The grasp mask is the perceived region, so a segmenter configured otherwise (here a
+    flood on lightness only, which draws other borders) changes the regions perception
+    grows: they are the ones ``watershed_regions`` gives with that configuration."""
+    from dataclasses import replace
+
+    from pipeline.backends import BackendChoice
+    from pipeline.segment.watershed import WatershedConfig, point_seeds
+
+    pipe = BackendChoice(localizer="oracle", reasoner="oracle").build()
+    cfg = WatershedConfig(seed_radius=6, colour_weight=1.0)
+    tuned = replace(pipe, segmenter=WatershedSegmenter(cfg))
+    obs = Observation.from_view(views[1])
+    default, seen = pipe.perceive(obs), tuned.perceive(obs)
+    blind = obs.without_truth()
+    expected = watershed_regions(blind, seen.marks, cfg, point_seeds(blind, seen.marks))
+    assert seen.regions.keys() == expected.keys()
+    assert all(np.array_equal(seen.regions[k], expected[k]) for k in expected)
+    assert any(not np.array_equal(seen.regions[k], default.regions[k]) for k in expected)
+    d = Decision(seen.marks[0].id, "", True, "test")
+    assert np.array_equal(tuned.segment(obs, d, seen.marks, seen.regions).mask,
+                          expected[seen.marks[0].id])
