@@ -2,9 +2,10 @@
 
 For each bin size (4, 10 and 20 objects), ``scenes`` generated scenes; in each, an
 episode of ``picks`` picks of free objects (free in the true occlusion graph: the
-benchmark chooses what to pick, the system does the rest): the oracle points (no labels),
-the watershed mask of the chosen mark and the antipodal grasps (the default backends),
-then the simulated pick and place. A free object without a grasp, or whose grasp the
+benchmark chooses what to pick, the system does the rest): the pipeline's perception with
+the oracle points (no labels), the grasp mask the pipeline plans on (the perceived region
+of the chosen mark, :meth:`pipeline.step.Pipeline.segment`) and the antipodal grasps (the
+default backends), then the simulated pick and place. A free object without a grasp, or whose grasp the
 executor refuses, gives way to the next free one. Reported per size: picks, success (the
 chosen object held and placed in the blue bin), wall seconds per simulated second, the
 split of the wall time (physics stepping, waking frozen objects, planning with its checks,
@@ -21,12 +22,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pipeline.backends import make
+from pipeline.backends import BackendChoice
 from pipeline.records import Decision
 from scenes.generate import generate_scene
 from scenes.views import Observation
 
 if TYPE_CHECKING:
+    from pipeline.step import Pipeline
     from robots.pick_config import FreezeMode
 
 
@@ -34,23 +36,25 @@ def _scene_seed(seed: int, n: int, k: int) -> int:
     return int(np.random.SeedSequence([seed, n, k, 0xC1]).generate_state(1)[0])
 
 
-def pick_free_object(world: Any, obs: Observation, rng: np.random.Generator, segmenter: Any,
-                     grasper: Any, localizer: Any) -> dict[str, Any] | None:
+def pick_free_object(world: Any, obs: Observation, rng: np.random.Generator,
+                     pipeline: Pipeline) -> dict[str, Any] | None:
     """Pick one free object of ``obs`` (the first, in a seeded order, that has a grasp the
-    executor accepts); None when none could be tried."""
+    executor accepts) with ``pipeline``'s marks, regions and grasps; its localizer must be
+    ``oracle`` (which mark is which object comes from its ``last_instances``). None when
+    none could be tried."""
     truth = obs.truth
     assert truth is not None
-    marks = localizer.locate(obs)
-    mark_of = {inst: m for m, inst in localizer.last_instances.items()}
+    seen = pipeline.perceive(obs)
+    mark_of = {inst: m for m, inst in pipeline.localizer.last_instances.items()}
     free = [i for i in truth.graph.free_objects() if i in mark_of]
     refused = 0
     for inst in rng.permutation(free).tolist():
         m = mark_of[inst]
         decision = Decision(m, "", True, "benchmark: a free object", target_id=m)
-        mask = segmenter.segment(obs.without_truth(), decision, marks)
+        mask = pipeline.segment(obs, decision, seen.marks, seen.regions)
         if not mask.area:
             continue
-        grasps = grasper.estimate(obs.without_truth(), mask)
+        grasps = pipeline.grasper.estimate(obs.without_truth(), mask)
         for g in grasps[:3]:
             r = world.pick_and_place(g.T_world_tcp, g.width, int(inst))
             if r.refused:
@@ -68,9 +72,7 @@ def bench_clutter(sizes: tuple[int, ...] = (4, 10, 20), scenes: int = 3, picks: 
     from robots.pick import PickConfig
     from robots.world import SimWorld
 
-    localizer = make("localizer", "oracle")
-    segmenter = make("segmenter", "watershed")
-    grasper = make("grasper", "antipodal")
+    pipeline = BackendChoice(localizer="oracle", recognizer="none").build()
     config = replace(PickConfig(), freeze=freeze)
     out: dict[str, Any] = {"freeze": freeze, "sizes": {}, "seed": seed}
     total = len(sizes) * scenes
@@ -88,8 +90,7 @@ def bench_clutter(sizes: tuple[int, ...] = (4, 10, 20), scenes: int = 3, picks: 
                 clock0 = world.clock.snapshot()
                 t0 = time.perf_counter()
                 for _ in range(picks):
-                    r = pick_free_object(world, world.observe(), rng, segmenter, grasper,
-                                         localizer)
+                    r = pick_free_object(world, world.observe(), rng, pipeline)
                     if r is None:
                         break
                     rows.append({**r, "scene_seed": s})
