@@ -479,6 +479,11 @@ def _cmd_bench_grounding(a: argparse.Namespace) -> None:
         if not row["grounded"]:
             print(printable(f"miss: scene {row['scene']} {row['text']!r}: meant {row['target']}, "
                             f"believed {row['believed']} ({row['status']}: {row['rationale']})"))
+    for seed, moved in sorted(r.settled_otherwise.items()):
+        print(f"warning: scene {seed} settled otherwise than recorded in "
+              f"pipeline/data/handwritten_settled.json ({len(moved)} objects moved, up to "
+              f"{max(moved.values()) * 1000:.0f} mm): instructions naming positions in it may "
+              "no longer hold")
     print(f"grounding {r.grounding:.3f} on {len(r.rows)} hand-written instructions "
           f"(labels: {r.labels}); {r.seconds:.0f} s")
     print(json.dumps(r.to_json()))
