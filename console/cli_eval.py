@@ -203,7 +203,7 @@ def run_meta(argv: list[str]) -> dict[str, object]:
 
     import torch
 
-    from scenes.environment import package_versions
+    from scenes.environment import machine_description, package_versions
 
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
@@ -216,7 +216,7 @@ def run_meta(argv: list[str]) -> dict[str, object]:
         commit, dirty = None, False
     return {"command": "freegrasp " + " ".join(shlex.quote(x) for x in argv),
             "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-            "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.system()}",
+            "machine": machine_description(),
             "python": platform.python_version(), "torch": torch.__version__,
             "packages": package_versions(),
             "commit": (commit + ("+changes" if dirty else "")) if commit else None}

@@ -175,10 +175,11 @@ def build_dataset(out: Path, n_scenarios: int, seed: int = 0, workers: int = 1,
     want = quotas(n_scenarios)
     got: dict[tuple[str, bool], list[tuple[int, dict[str, Any]]]] = {c: [] for c in CATEGORIES}
     from scenes.class_ids import CLASS_IDS
-    from scenes.environment import package_versions, physics_differences
+    from scenes.environment import machine_description, package_versions, physics_differences
 
     meta = {"seed": seed, "scenarios": n_scenarios, "config": config.__dict__,
-            "class_ids": CLASS_IDS, "packages": package_versions()}
+            "class_ids": CLASS_IDS, "packages": package_versions(),
+            "machine": machine_description()}
     meta_path = out / "dataset.json"
     if meta_path.exists():
         try:

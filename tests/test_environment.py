@@ -69,3 +69,24 @@ def test_a_build_made_with_other_physics_is_not_resumed(tmp_path: Path) -> None:
     (tmp_path / "dataset.json").write_text(json.dumps(meta))
     with pytest.raises(DatasetError, match=r"other physics packages \(numpy 1\.0\.0 then"):
         build_dataset(tmp_path, 6, seed=3, workers=1)
+
+
+def test_the_cpu_is_named_from_cpuinfo(tmp_path: Path) -> None:
+    from scenes.environment import cpu_model, machine_description
+
+    info = tmp_path / "cpuinfo"
+    info.write_text("processor\t: 0\nvendor_id\t: AuthenticAMD\nmodel name\t: AMD EPYC 7B13\n"
+                    "processor\t: 1\nmodel name\t: AMD EPYC 7B13\n")
+    assert cpu_model(info) == "AMD EPYC 7B13"
+    info.write_text("processor\t: 0\nmodel name\t:   \n")  # named nothing: fall back
+    assert cpu_model(info) == cpu_model(tmp_path / "absent") != ""
+    assert machine_description().startswith(cpu_model())
+
+
+def test_a_build_records_the_machine_it_ran_on(tmp_path: Path) -> None:
+    from scenes.dataset_build import build_dataset
+    from scenes.environment import machine_description
+
+    build_dataset(tmp_path, 6, seed=3, workers=1)
+    meta = json.loads((tmp_path / "dataset.json").read_text())
+    assert meta["machine"] == machine_description() and meta["packages"] == package_versions()

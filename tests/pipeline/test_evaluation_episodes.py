@@ -161,6 +161,8 @@ def test_stats_and_report_commands(small_dataset, tmp_path: Path, capsys) -> Non
     assert "## Static evaluation (`static`)" in report and "## Instruction statistics" in report
     assert "- command: `freegrasp eval static --dataset" in report
     assert "build seed 5, 12 scenarios, 36 rows; 6 evaluated" in report
+    run = json.loads((runs / "static" / "run.json").read_text())
+    assert f"parquet sha256 {run['dataset_id']['parquet_sha256']}" in report
     assert "FreeGrasp (paper), GT localization" in report and "Like for like" in report
     capsys.readouterr()
     assert main(["eval", "report", str(tmp_path / "empty-not-there")]) == 2
