@@ -131,7 +131,12 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                       "handwritten_instructions.json (106 instructions a person wrote looking at "
                       "rendered scenes), perceive and decide with the chosen backends, and count "
                       "the instructions whose believed target is the intended object. Prints "
-                      "the misses, then one JSON line.")
+                      "the misses, a warning for every scene that settles away from the "
+                      "positions recorded in pipeline/data/handwritten_settled.json, then one "
+                      "JSON line.")
+    gr.add_argument("--record-settled", action="store_true",
+                    help="instead, record where the scenes' objects settle on this machine "
+                    "(after checking the instructions still hold on their images), then exit")
     arg.add_backend_flags(gr)
     gr.set_defaults(func=_cmd_bench_grounding)
     lo = s.add_parser("localize", help="how a localizer marks full bins: objects marked once, "
@@ -472,18 +477,23 @@ def _cmd_train_recognizer(a: argparse.Namespace) -> None:
 
 
 def _cmd_bench_grounding(a: argparse.Namespace) -> None:
-    from pipeline.handwritten import grounding_report
+    from pipeline.handwritten import SETTLED, grounding_report, load_handwritten, record_settled
 
+    if a.record_settled:
+        print(f"recorded the settled positions of the set's scenes in {record_settled()}")
+        return
     r = grounding_report(arg.backend_choice(a))
     for row in r.rows:
         if not row["grounded"]:
             print(printable(f"miss: scene {row['scene']} {row['text']!r}: meant {row['target']}, "
                             f"believed {row['believed']} ({row['status']}: {row['rationale']})"))
+    objects = load_handwritten()[0] if r.settled_otherwise else {}
     for seed, moved in sorted(r.settled_otherwise.items()):
-        print(f"warning: scene {seed} settled otherwise than recorded in "
-              f"pipeline/data/handwritten_settled.json ({len(moved)} objects moved, up to "
-              f"{max(moved.values()) * 1000:.0f} mm): instructions naming positions in it may "
-              "no longer hold")
+        print(f"warning: scene {seed} settled otherwise than recorded in {SETTLED.name} "
+              f"({len(moved)} objects moved, up to {max(moved.values()) * 1000:.0f} mm): "
+              "instructions naming positions in it may no longer hold; look at it "
+              f"(freegrasp scenes generate --seed {seed} --objects {objects[seed]} --out out/) "
+              "before trusting the figure, and see --record-settled")
     print(f"grounding {r.grounding:.3f} on {len(r.rows)} hand-written instructions "
           f"(labels: {r.labels}); {r.seconds:.0f} s")
     print(json.dumps(r.to_json()))
@@ -496,10 +506,9 @@ def _cmd_bench_localize(a: argparse.Namespace) -> None:
     reports = localization_reports(names, a.scenes, a.seed, a.objects)
     for r in reports.values():
         print(r.markdown(), end="\n\n")
-    main, peer = reports[a.localizer], reports.get("oracle")
-    out = {"localizer": a.localizer, "seed": a.seed, **main.summary()}
-    if peer is not None and a.localizer != "oracle":
-        ps = peer.summary()
+    out = {"localizer": a.localizer, "seed": a.seed, **reports[a.localizer].summary()}
+    if a.localizer != "oracle":
+        ps = reports["oracle"].summary()
         out["oracle_usable"] = ps["usable"]
         out["usable_vs_oracle"] = out["usable"] / ps["usable"] if ps["usable"] else None
         print(f"usable {out['usable']:.3f} against {ps['usable']:.3f} with oracle points "

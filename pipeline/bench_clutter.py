@@ -5,8 +5,8 @@ episode of ``picks`` picks of free objects (free in the true occlusion graph: th
 benchmark chooses what to pick, the system does the rest): the pipeline's perception with
 the oracle points (no labels), the grasp mask the pipeline plans on (the perceived region
 of the chosen mark, :meth:`pipeline.step.Pipeline.segment`) and the antipodal grasps (the
-default backends), then the simulated pick and place. A free object without a grasp, or whose grasp the
-executor refuses, gives way to the next free one. Reported per size: picks, success (the
+default backends), then the simulated pick and place. A free object without a grasp, or
+whose grasp the executor refuses, gives way to the next free one. Reported per size: picks, success (the
 chosen object held and placed in the blue bin), wall seconds per simulated second, the
 split of the wall time (physics stepping, waking frozen objects, planning with its checks,
 the checks alone),

@@ -64,10 +64,7 @@ def load_handwritten(path: Path = HANDWRITTEN) -> tuple[dict[int, int], list[Han
 
 
 def instance_under(mark: Mark, instances: np.ndarray) -> int:
-    h, w = instances.shape
-    u = int(np.clip(round(mark.uv[0]), 0, w - 1))
-    v = int(np.clip(round(mark.uv[1]), 0, h - 1))
-    return int(instances[v, u])
+    return int(instances[mark.pixel(instances.shape)])
 
 
 def believed_target(d: Decision) -> int | None:
@@ -107,7 +104,8 @@ def load_settled(path: Path = SETTLED) -> dict[int, dict[int, list[float]]]:
                 for seed, objs in doc["scenes"].items()}
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
         raise DatasetError(f"{path}: not a settled-positions file ({err}); rewrite it with "
-                           "pipeline.handwritten.record_settled()") from err
+                           "`freegrasp bench grounding --record-settled` "
+                           "(pipeline.handwritten.record_settled)") from err
 
 
 def record_settled(path: Path = SETTLED, instructions: Path = HANDWRITTEN) -> Path:

@@ -31,6 +31,12 @@ class Mark:
     uv: tuple[float, float]
     label: str = ""
 
+    def pixel(self, shape: tuple[int, ...]) -> tuple[int, int]:
+        """(row, column) of the point in an image of ``shape`` (H, W, ...): rounded, and
+        clipped to the image."""
+        return (int(min(max(round(self.uv[1]), 0), shape[0] - 1)),
+                int(min(max(round(self.uv[0]), 0), shape[1] - 1)))
+
 
 @dataclass(frozen=True)
 class Recognition:

@@ -139,10 +139,8 @@ def _episode_worker(job: EpisodeJob) -> Callable[[str], dict[str, Any]]:
             if p.obs.truth is not None and rec.decision.mark_id is not None:
                 m = next((m for m in p.marks if m.id == rec.decision.mark_id), None)
                 if m is not None:
-                    h, w = p.obs.truth.instances.shape
-                    u = int(np.clip(round(m.uv[0]), 0, w - 1))
-                    v = int(np.clip(round(m.uv[1]), 0, h - 1))
-                    point_ok = int(p.obs.truth.instances[v, u]) in acceptable
+                    instances = p.obs.truth.instances
+                    point_ok = int(instances[m.pixel(instances.shape)]) in acceptable
             o = rec.outcome
             placed = bool(o.placed and o.held == row.target_instance)
             facts.append(StepFacts(rec.failure, failure_stage(rec.failure, point_ok,

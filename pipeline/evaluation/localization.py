@@ -77,12 +77,7 @@ def judge_view(view: SceneView, marks: Sequence[Mark], regions: Mapping[int, np.
                min_pixels: int = 60) -> ViewJudgement:
     """Judge one view's perception against its truth (see the module docstring)."""
     inst = view.instances
-    H, W = inst.shape
-    owner: dict[int, int] = {}
-    for m in marks:
-        u = int(np.clip(round(m.uv[0]), 0, W - 1))
-        v = int(np.clip(round(m.uv[1]), 0, H - 1))
-        owner[m.id] = int(inst[v, u])
+    owner = {m.id: int(inst[m.pixel(inst.shape)]) for m in marks}
     spec = {o.instance: o for o in view.scene.objects}
     purity = []
     for mid, o in owner.items():

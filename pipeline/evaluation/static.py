@@ -120,10 +120,7 @@ def instance_under(marks: Sequence[Mark], mark_id: int | None,
     m = next((m for m in marks if m.id == mark_id), None)
     if m is None:
         return None
-    h, w = instances.shape
-    u = int(np.clip(round(m.uv[0]), 0, w - 1))
-    v = int(np.clip(round(m.uv[1]), 0, h - 1))
-    return int(instances[v, u]) or None
+    return int(instances[m.pixel(instances.shape)]) or None
 
 
 @dataclass(frozen=True)

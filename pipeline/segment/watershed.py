@@ -71,13 +71,10 @@ def point_seeds(obs: Observation, marks: Sequence[Mark],
     from pipeline.localize.depth import segment_labels
 
     label = segment_labels(obs, config or DepthLocalizerConfig())
-    H, W = label.shape
     under: dict[int, list[int]] = {}
     for m in marks:
-        u = int(np.clip(round(m.uv[0]), 0, W - 1))
-        v = int(np.clip(round(m.uv[1]), 0, H - 1))
-        if label[v, u]:
-            under.setdefault(int(label[v, u]), []).append(m.id)
+        if k := int(label[m.pixel(label.shape)]):
+            under.setdefault(k, []).append(m.id)
     return {ids[0]: label == k for k, ids in under.items() if len(ids) == 1}
 
 

@@ -13,6 +13,7 @@ from pipeline.handwritten import (
     load_handwritten,
     load_settled,
     moved_objects,
+    record_settled,
     settled_positions,
 )
 from scenes.errors import DatasetError
@@ -42,6 +43,16 @@ def test_corrupt_files_name_themselves(tmp_path: Path) -> None:
     torn.write_text('{"scenes": [{"seed": 1}]')
     with pytest.raises(DatasetError, match=r"instructions\.json: not the hand-written"):
         load_handwritten(torn)
+
+
+def test_recorded_positions_read_back_within_the_tolerance(tmp_path: Path) -> None:
+    inst = tmp_path / "instructions.json"
+    inst.write_text(json.dumps({"scenes": [{"seed": 7004, "objects": 9}], "instructions": []}))
+    path = record_settled(tmp_path / "settled.json", inst)
+    recorded = load_settled(path)
+    scene = generate_scene(7004, n_objects=9)
+    assert set(recorded) == {7004} and len(recorded[7004]) == 9
+    assert moved_objects(scene, recorded[7004], tolerance=1e-4) == {}  # 5 decimals kept
 
 
 @pytest.mark.slow

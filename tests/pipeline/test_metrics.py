@@ -75,3 +75,16 @@ def test_rouge_l_by_hand() -> None:
     assert rouge_l("the red toy car", "the toy car at the bottom") == pytest.approx(2 * p * r / (p + r))
     assert rouge_l("banana", "banana") == 1.0 and rouge_l("", "x") == 0.0
     assert mean_pairwise(["a b", "a b", "c"]) == pytest.approx((1 + 0 + 0) / 3)
+
+
+def test_a_mark_s_pixel_is_rounded_and_clipped_to_the_image() -> None:
+    from pipeline.records import Mark
+
+    shape = (480, 640, 3)
+    assert Mark(1, (10.4, 20.6)).pixel(shape) == (21, 10)  # (row, column)
+    assert Mark(2, (639.7, -3.0)).pixel(shape) == (0, 639)
+    assert Mark(3, (-0.4, 999.0)).pixel(shape[:2]) == (479, 0)
+    img = np.arange(480 * 640).reshape(480, 640)
+    for u, v in [(0.0, 0.0), (123.5, 77.5), (700.0, 500.0)]:
+        uc, vc = int(np.clip(round(u), 0, 639)), int(np.clip(round(v), 0, 479))
+        assert img[Mark(4, (u, v)).pixel(img.shape)] == img[vc, uc]
