@@ -68,6 +68,16 @@ def _add_scenes(sub: argparse._SubParsersAction) -> None:
                    help="camera preset (default 640x480)")
     g.set_defaults(func=_cmd_generate)
 
+    c = s.add_parser("compare", help="which scenes of two builds settled otherwise",
+                     description="Compare two builds scene by scene by the digests of their "
+                     "settled object poses (dataset.json's scene_digests; positions rounded "
+                     "to 1 mm): lists the scenes that differ and, where both folders hold the "
+                     "scene, how far its objects moved. A or B may be a build's dataset.json "
+                     "alone, e.g. one copied from another machine.")
+    c.add_argument("a", type=Path, help="build folder or its dataset.json")
+    c.add_argument("b", type=Path, help="build folder or its dataset.json")
+    c.set_defaults(func=_cmd_compare)
+
 
 def _add_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks; each ends with one JSON line of its figures")
@@ -382,6 +392,21 @@ def _cmd_build(a: argparse.Namespace) -> None:
           f"({r.resumed} resumed, {r.failed} failed) in {r.seconds:.1f} s")
     for name, n in r.counts.items():
         print(f"  {name:28s} {n}")
+
+
+def _cmd_compare(a: argparse.Namespace) -> None:
+    from scenes.pose_digest import compare_builds
+
+    r = compare_builds(a.a, a.b)
+    print(f"{r.common} scenes in both builds, {len(r.differ)} settled otherwise"
+          + (f"; {len(r.only_a)} only in {a.a}" if r.only_a else "")
+          + (f"; {len(r.only_b)} only in {a.b}" if r.only_b else ""))
+    for d in r.differ:
+        moved = (f": {d.moved} of {d.objects} objects moved more than 1 mm, the farthest "
+                 f"{d.max_mm:.1f} mm" if d.max_mm is not None else
+                 " (the scene files are not in both folders)")
+        print(f"  scene {d.scene_id}{moved}")
+    print(json.dumps(r.to_json()))
 
 
 def _cmd_show(a: argparse.Namespace) -> None:

@@ -176,6 +176,7 @@ def build_dataset(out: Path, n_scenarios: int, seed: int = 0, workers: int = 1,
     got: dict[tuple[str, bool], list[tuple[int, dict[str, Any]]]] = {c: [] for c in CATEGORIES}
     from scenes.class_ids import CLASS_IDS
     from scenes.environment import machine_description, package_versions, physics_differences
+    from scenes.pose_digest import DIGESTS_KEY, build_digests
 
     meta = {"seed": seed, "scenarios": n_scenarios, "config": config.__dict__,
             "class_ids": CLASS_IDS, "packages": package_versions(),
@@ -274,6 +275,10 @@ def build_dataset(out: Path, n_scenarios: int, seed: int = 0, workers: int = 1,
                 rows.append(Scenario(png, scene_id, cand["target"] - 1, text,
                                      tuple(i - 1 for i in cand["first_picks"]), c[0], c[1], str(split)))
     write_parquet(out / PARQUET_NAME, rows)
+    # which scenes settled otherwise elsewhere; the scenes consumed, not those a worker
+    # had started when the quotas filled
+    meta[DIGESTS_KEY] = build_digests(out, range(scenes))
+    atomic_write_json(meta_path, meta)
     counts = {category_name(*c): len(got[c]) for c in CATEGORIES}
     return BuildReport(scenes, resumed, failed, len(rows) // 3, time.perf_counter() - t0, counts)
 
