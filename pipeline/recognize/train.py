@@ -148,6 +148,7 @@ def predict(net: RecognizerNet, data: CropSet, batch: int = 512
     outs: list[list[np.ndarray]] = [[], [], []]
     for k in range(0, len(data), batch):
         x = torch.from_numpy(to_tensor(data.images[k:k + batch]))
+        x = x.contiguous(memory_format=torch.channels_last)
         s = torch.from_numpy(data.scalars[k:k + batch].astype(np.float32))
         for o, t in zip(outs, net(x, s)):
             o.append(t.numpy())
@@ -213,6 +214,8 @@ def train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None = 
     n_cls, n_col = len(data.class_names), len(data.colour_names)
     net = RecognizerNet(NetConfig(n_cls, n_col, tuple(config.channels), config.hidden,
                                   crop_size=data.images.shape[-1]))
+    # channels-last memory: oneDNN's convolutions run faster on this CPU (as at inference)
+    net = net.to(memory_format=torch.channels_last)
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     steps = config.epochs * max(1, -(-len(tr) // config.batch))
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=config.lr, total_steps=steps)
@@ -243,7 +246,7 @@ def train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None = 
             if len(idx) < 2:  # batch norm needs two samples
                 continue
             x, s = _augment(tr.images[idx], tr.scalars[idx], rng)
-            lc, lk, _ = net(x, s)
+            lc, lk, _ = net(x.contiguous(memory_format=torch.channels_last), s)
             loss = loss_cls(lc, y_cls[idx]) + config.colour_weight * loss_col(lk, y_col[idx])
             opt.zero_grad()
             loss.backward()
