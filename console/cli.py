@@ -395,14 +395,14 @@ def _cmd_build(a: argparse.Namespace) -> None:
 
 
 def _cmd_compare(a: argparse.Namespace) -> None:
-    from scenes.pose_digest import compare_builds
+    from scenes.pose_digest import ROUND_MM, compare_builds
 
     r = compare_builds(a.a, a.b)
     print(f"{r.common} scenes in both builds, {len(r.differ)} settled otherwise"
           + (f"; {len(r.only_a)} only in {a.a}" if r.only_a else "")
           + (f"; {len(r.only_b)} only in {a.b}" if r.only_b else ""))
     for d in r.differ:
-        moved = (f": {d.moved} of {d.objects} objects moved more than 1 mm, the farthest "
+        moved = (f": {d.moved} of {d.objects} objects moved more than {ROUND_MM:g} mm, the farthest "
                  f"{d.max_mm:.1f} mm" if d.max_mm is not None else
                  " (the scene files are not in both folders)")
         print(f"  scene {d.scene_id}{moved}")

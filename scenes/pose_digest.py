@@ -92,7 +92,10 @@ def _read_meta(build: Path) -> tuple[Path, dict[str, Any]]:
 def recorded_digests(build: Path) -> dict[str, str]:
     """The digests a build recorded in its ``dataset.json`` (``build`` is the folder or the
     file), or, for a build made before they were recorded, those of its scene folders."""
-    meta_path, meta = _read_meta(build)
+    return _digests(*_read_meta(build))
+
+
+def _digests(meta_path: Path, meta: dict[str, Any]) -> dict[str, str]:
     digests = meta.get(DIGESTS_KEY)
     if digests is None:  # a build made before they were recorded: its folders say
         folders = build_digests(meta_path.parent)
@@ -156,7 +159,7 @@ def compare_builds(a: Path, b: Path) -> BuildComparison:
             raise DatasetError(f"{pa} and {pb}: built with other {key}s ({ma[key]} and "
                                f"{mb[key]}), so their scenes are other scenes; compare two "
                                "builds of one seed and settings")
-    da, db = recorded_digests(a), recorded_digests(b)
+    da, db = _digests(pa, ma), _digests(pb, mb)
     common = sorted(da.keys() & db.keys(), key=int)
     out = BuildComparison(len(common), sorted(int(k) for k in da.keys() - db.keys()),
                           sorted(int(k) for k in db.keys() - da.keys()))
