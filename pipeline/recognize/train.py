@@ -4,7 +4,9 @@
    in ``data_dir`` so a second run with the same scenes and seed reuses them.
 2. A split by scene: ``held_out`` of the scenes never trained on, half of them to fit
    the calibration (softmax temperature, unseen-object threshold), half to report.
-3. AdamW with a one-cycle schedule, cross-entropy on classes plus ``colour_weight`` x
+3. AdamW with a one-cycle schedule, from a random initialisation or, fine-tuning, from the
+   weights of an earlier run on the same scenes (``init``: same seed and scenes, so the
+   same scenes stay held out), cross-entropy on classes plus ``colour_weight`` x
    cross-entropy on colours (label smoothing), each batch in one of the eight flips and
    quarter turns of a top-down view, brightness and size jitter.
 4. The report (top-1 per class and per colour, the class confusion matrix as JSON and
@@ -57,7 +59,9 @@ Progress = Callable[[int, int, str], None]
 class TrainConfig:
     """``scenes`` rendered for training (``held_out`` of them kept apart), ``epochs`` over
     the training crops in batches of ``batch``; ``lr`` peak learning rate; ``threads`` the
-    torch CPU threads (fixed so a run is reproducible)."""
+    torch CPU threads (fixed so a run is reproducible); ``init`` a weights file to start
+    from (fine-tuning; empty: random initialisation) and ``init_sha256`` its digest, so a
+    run, and a resumed one, starts from exactly those weights."""
 
     scenes: int = 2000
     seed: int = 0
@@ -73,6 +77,8 @@ class TrainConfig:
     channels: tuple[int, ...] = (32, 64, 128, 192)
     hidden: int = 192
     ood_quantile: float = 0.995
+    init: str = ""
+    init_sha256: str = ""
 
 
 @dataclass
@@ -94,6 +100,7 @@ class TrainReport:
     command: str = ""
     ood_mahalanobis_threshold: float = float("inf")
     recalibrated: bool = False  # calibrated again later by --calibrate-only
+    init_training: dict[str, Any] = field(default_factory=dict)  # the init weights' own record
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -105,6 +112,47 @@ def _seed_everything(seed: int, threads: int) -> None:
     torch.manual_seed(seed)
     torch.set_num_threads(threads)
     torch.use_deterministic_algorithms(True)
+
+
+def file_sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def read_init(config: TrainConfig) -> RecognizerWeights:
+    """The weights ``config.init`` names, checked before anything is rendered or trained:
+    a missing file, one of another digest, or one trained on another seed or scene count
+    (fine-tuning on another split would train on the scenes this run holds out) is a
+    :class:`RecognizerError`."""
+    path = Path(config.init)
+    if not path.is_file():
+        raise RecognizerError(f"{path}: no weights file to fine-tune from (--init); give an "
+                              "existing recognizer.safetensors, or leave --init out")
+    if config.init_sha256 and file_sha256(path) != config.init_sha256:
+        raise RecognizerError(f"{path}: not the weights this run started from (sha256 "
+                              f"{config.init_sha256[:12]}...); use another --out, or delete "
+                              "its checkpoint")
+    w = load_weights(path)
+    t = w.training
+    if (t.get("seed"), t.get("scenes")) != (config.seed, config.scenes):
+        raise RecognizerError(f"{path}: trained with --seed {t.get('seed')} --scenes "
+                              f"{t.get('scenes')}; fine-tune it with the same two, or the "
+                              "scenes this run holds out may be ones it was trained on")
+    return w
+
+
+def load_init(config: TrainConfig, net: RecognizerNet, data: CropSet) -> dict[str, Any]:
+    """Load ``config.init`` (:func:`read_init`) into ``net``; its training record. Weights
+    of another network shape or vocabulary are a :class:`RecognizerError`."""
+    w = read_init(config)
+    if w.net.config != net.config or w.classes != data.class_names or w.colours != data.colour_names:
+        raise RecognizerError(f"{config.init}: a network of another shape or vocabulary "
+                              f"({w.net.config}, {len(w.classes)} classes) than this run's "
+                              f"({net.config}, {len(data.class_names)} classes); fine-tune "
+                              "only weights of the same settings")
+    net.load_state_dict(w.net.state_dict())
+    return {"path": config.init, "sha256": file_sha256(Path(config.init)), **w.training}
 
 
 def split_scenes(scenes: np.ndarray, held_out: float, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -214,6 +262,7 @@ def train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None = 
     n_cls, n_col = len(data.class_names), len(data.colour_names)
     net = RecognizerNet(NetConfig(n_cls, n_col, tuple(config.channels), config.hidden,
                                   crop_size=data.images.shape[-1]))
+    init_training = load_init(config, net, data) if config.init else {}
     # channels-last memory: oneDNN's convolutions run faster on this CPU (as at inference)
     net = net.to(memory_format=torch.channels_last)
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
@@ -276,10 +325,13 @@ def train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None = 
     report.seconds = {"train": round(t_train, 1),
                       "total": round(spent + time.perf_counter() - t_start, 1)}
     report.command = command
+    report.init_training = init_training
     weights.training = {"command": command, "seed": config.seed, "scenes": config.scenes,
                         "crops": report.crops, "epochs": config.epochs,
                         "held_out_class_top1": report.class_top1,
                         "held_out_colour_top1": report.colour_top1}
+    if init_training:
+        weights.training["init"] = init_training
     if out_dir is not None:
         write_outputs(Path(out_dir), weights, report)
         remove_checkpoint(out_dir)
@@ -386,13 +438,15 @@ def model_card(r: TrainReport) -> str:
         f"- Command: `{r.command or 'freegrasp train recognizer'}`"
         + (" (calibration and report redone later with the same arguments and "
            "`--calibrate-only`)" if r.recalibrated else ""),
+        *([_init_line(r.init_training)] if r.init_training else []),
         f"- Seed {c.seed}; {c.scenes} generated scenes (4-20 objects, both camera presets, "
         "depth noise on), crops from the oracle points with watershed regions, the depth "
         "localizer's segments and the true visible masks",
         f"- Crops: {r.crops['total']} ({r.crops['train']} train from {r.crops['train_scenes']} "
         f"scenes; {r.crops['calibration']} calibration and {r.crops['test']} test from "
         f"{r.crops['held_out_scenes']} held-out scenes)",
-        f"- {c.epochs} epochs, batch {c.batch}, AdamW lr {c.lr}, {c.threads} CPU threads",
+        f"- {c.epochs} epochs" + (" of fine-tuning" if r.init_training else "")
+        + f", batch {c.batch}, AdamW lr {c.lr} (one-cycle), {c.threads} CPU threads",
         f"- Time on this machine (2 CPU cores): rendering the crops "
         f"{r.seconds.get('render', r.seconds.get('data', 0)):.0f} s"
         + (" (by an earlier run of the same command; this one read them from its cache in "
@@ -417,6 +471,18 @@ def model_card(r: TrainReport) -> str:
     return "\n".join(lines)
 
 
+def _init_line(t: dict[str, Any]) -> str:
+    """The model card's line on the weights a fine-tuning run started from."""
+    def before(key: str) -> str:
+        v = t.get(key)
+        return f"{v:.3f}" if isinstance(v, float) else "?"
+
+    return (f"- Fine-tuned from `{t.get('path')}` (sha256 {str(t.get('sha256', ''))[:12]}), "
+            f"weights made by `{t.get('command', '?')}` ({t.get('epochs', '?')} epochs; their "
+            f"held-out top-1 {before('held_out_class_top1')} on classes, "
+            f"{before('held_out_colour_top1')} on colours, on the crops they were trained with)")
+
+
 def crop_cache(data_dir: Path, config: TrainConfig) -> Path:
     """Where the rendered crops of ``config``'s scenes and seed are cached."""
     return data_dir / f"crops-{config.scenes}-seed{config.seed}.npz"
@@ -426,6 +492,8 @@ def train_command(out: Path, config: TrainConfig, data_dir: Path,
                   progress_scenes: Progress | None = None,
                   progress_epochs: Progress | None = None, command: str = "") -> TrainReport:
     """Render (or reuse) the crops, train, write everything to ``out``."""
+    if config.init:
+        read_init(config)  # a bad --init fails now, not after an hour of rendering
     data_dir.mkdir(parents=True, exist_ok=True)
     cache = crop_cache(data_dir, config)
     rendered = cache.with_suffix(".json")  # how long the cached crops took to render

@@ -51,3 +51,18 @@ def test_console_refuses_remote_bind_without_flag() -> None:
     with pytest.warns(UserWarning, match="anyone who can reach it"):
         check_bind("0.0.0.0", allow_remote=True)
     check_bind("127.0.0.1", allow_remote=False)
+
+
+def test_a_bad_fine_tuning_start_fails_before_any_rendering(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``train recognizer --init`` checks the file first: no crop cache is written."""
+    data = tmp_path / "data"
+    args = ["train", "recognizer", "--out", str(tmp_path / "w"), "--scenes", "4",
+            "--data", str(data), "--init", str(tmp_path / "missing.safetensors")]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "missing.safetensors: no weights file to fine-tune from (--init)" in err
+    assert not list(data.glob("crops-*"))
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["train", "recognizer", "--out", "w", "--lr", "0"])
+    assert "must be a number > 0" in capsys.readouterr().err

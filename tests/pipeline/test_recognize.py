@@ -157,6 +157,40 @@ def test_a_stopped_training_resumes_to_the_same_weights(tiny_crops: CropSet, tin
     assert not (tmp_path / CHECKPOINT).exists() and (tmp_path / "recognizer.safetensors").exists()
 
 
+def test_fine_tuning_starts_from_the_given_weights(tiny_crops: CropSet, tiny_trained,
+                                                  tmp_path: Path) -> None:
+    """--init: at a learning rate too small to move them, the weights stay those of the
+    file (a run from a random start stays random); the card names where they came from;
+    a file of other seeds, other bytes, another shape or none at all is refused."""
+    from dataclasses import replace
+
+    from pipeline.recognize.train import file_sha256, model_card
+
+    w0, r0 = tiny_trained
+    init = save_weights(tmp_path / "init.safetensors", w0)
+    still = dict(TINY, epochs=1, lr=1e-9)
+    config = TrainConfig(scenes=30, seed=3, init=str(init), init_sha256=file_sha256(init), **still)
+    w, report = train_recognizer(tiny_crops, config)
+    scratch, r_scratch = train_recognizer(tiny_crops, TrainConfig(scenes=30, seed=3, **still))
+    s0, s1, s2 = w0.net.state_dict(), w.net.state_dict(), scratch.net.state_dict()
+    learned = [k for k in s0 if k.endswith("weight") and s0[k].dim() > 1]
+    assert learned and all(torch.allclose(s0[k], s1[k], atol=1e-6) for k in learned)
+    assert not any(torch.allclose(s0[k], s2[k], atol=1e-2) for k in learned)
+    assert report.class_top1 >= r0.class_top1 - 0.1 > r_scratch.class_top1
+    assert report.init_training["sha256"] == file_sha256(init)
+    assert w.training["init"]["epochs"] == TINY["epochs"]
+    assert "- Fine-tuned from `" + str(init) + "`" in model_card(report)
+
+    with pytest.raises(RecognizerError, match="not the weights this run started from"):
+        train_recognizer(tiny_crops, replace(config, init_sha256="0" * 64))
+    with pytest.raises(RecognizerError, match="--seed 3 --scenes 30; fine-tune it with the same"):
+        train_recognizer(tiny_crops, replace(config, seed=4, init_sha256=""))
+    with pytest.raises(RecognizerError, match="another shape"):
+        train_recognizer(tiny_crops, replace(config, hidden=16, init_sha256=""))
+    with pytest.raises(RecognizerError, match="no weights file to fine-tune from"):
+        train_recognizer(tiny_crops, replace(config, init=str(tmp_path / "none.safetensors")))
+
+
 def test_a_damaged_checkpoint_is_a_clear_error(tiny_crops: CropSet, tmp_path: Path) -> None:
     from pipeline.recognize.checkpoint import CHECKPOINT
 
