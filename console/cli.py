@@ -331,7 +331,7 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
                    help="rendering processes (default 2)")
     r.add_argument("--data", type=Path, default=Path("out/recognizer-data"),
                    help="cache of rendered crops, reused by a rerun (default out/recognizer-data)")
-    r.add_argument("--lr", type=arg.positive_float, default=3e-3,
+    r.add_argument("--lr", type=arg.positive_float, default=None,
                    help="peak learning rate of the one-cycle schedule (default 0.003)")
     r.add_argument("--init", type=Path, default=None,
                    help="fine-tune: start from this recognizer.safetensors (trained with the same "
@@ -491,7 +491,8 @@ def _cmd_train_recognizer(a: argparse.Namespace) -> None:
     from pipeline.recognize.train import file_sha256
 
     config = TrainConfig(scenes=a.scenes, seed=a.seed, epochs=a.epochs, workers=a.workers,
-                         lr=a.lr, init=str(a.init) if a.init else "",
+                         **({"lr": a.lr} if a.lr is not None else {}),
+                         init=str(a.init) if a.init else "",
                          init_sha256=file_sha256(a.init) if a.init and a.init.is_file() else "")
     if a.calibrate_only:
         r = recalibrate_command(a.out, config, a.data)
@@ -500,7 +501,7 @@ def _cmd_train_recognizer(a: argparse.Namespace) -> None:
               f"{100 * r.unknown_rate_held_out:.1f} % of held-out crops")
         return
     command = (f"freegrasp train recognizer --out {a.out} --scenes {a.scenes} --seed {a.seed} "
-               f"--epochs {a.epochs}" + (f" --lr {a.lr:g}" if a.lr != 3e-3 else "")
+               f"--epochs {a.epochs}" + (f" --lr {a.lr:g}" if a.lr is not None else "")
                + (f" --init {a.init}" if a.init else ""))
     scenes_bar, epochs_bar = ProgressPrinter("rendering"), ProgressPrinter("training")
     r = train_command(a.out, config, a.data, scenes_bar, epochs_bar, command)

@@ -120,16 +120,17 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def read_init(config: TrainConfig) -> RecognizerWeights:
-    """The weights ``config.init`` names, checked before anything is rendered or trained:
-    a missing file, one of another digest, or one trained on another seed or scene count
-    (fine-tuning on another split would train on the scenes this run holds out) is a
-    :class:`RecognizerError`."""
+def read_init(config: TrainConfig) -> tuple[RecognizerWeights, str]:
+    """The weights ``config.init`` names and the file's sha256, checked before anything is
+    rendered or trained: a missing file, one of another digest, or one trained on another
+    seed or scene count (fine-tuning on another split would train on the scenes this run
+    holds out) is a :class:`RecognizerError`."""
     path = Path(config.init)
     if not path.is_file():
         raise RecognizerError(f"{path}: no weights file to fine-tune from (--init); give an "
                               "existing recognizer.safetensors, or leave --init out")
-    if config.init_sha256 and file_sha256(path) != config.init_sha256:
+    digest = file_sha256(path)
+    if config.init_sha256 and digest != config.init_sha256:
         raise RecognizerError(f"{path}: not the weights this run started from (sha256 "
                               f"{config.init_sha256[:12]}...); use another --out, or delete "
                               "its checkpoint")
@@ -139,20 +140,20 @@ def read_init(config: TrainConfig) -> RecognizerWeights:
         raise RecognizerError(f"{path}: trained with --seed {t.get('seed')} --scenes "
                               f"{t.get('scenes')}; fine-tune it with the same two, or the "
                               "scenes this run holds out may be ones it was trained on")
-    return w
+    return w, digest
 
 
 def load_init(config: TrainConfig, net: RecognizerNet, data: CropSet) -> dict[str, Any]:
     """Load ``config.init`` (:func:`read_init`) into ``net``; its training record. Weights
     of another network shape or vocabulary are a :class:`RecognizerError`."""
-    w = read_init(config)
+    w, digest = read_init(config)
     if w.net.config != net.config or w.classes != data.class_names or w.colours != data.colour_names:
         raise RecognizerError(f"{config.init}: a network of another shape or vocabulary "
                               f"({w.net.config}, {len(w.classes)} classes) than this run's "
                               f"({net.config}, {len(data.class_names)} classes); fine-tune "
                               "only weights of the same settings")
     net.load_state_dict(w.net.state_dict())
-    return {"path": config.init, "sha256": file_sha256(Path(config.init)), **w.training}
+    return {"path": config.init, "sha256": digest, **w.training}
 
 
 def split_scenes(scenes: np.ndarray, held_out: float, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
