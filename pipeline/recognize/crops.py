@@ -62,10 +62,8 @@ def make_crop(rgb: np.ndarray, depth: np.ndarray, region: np.ndarray, fx: float,
     vs, us = np.nonzero(region[box])
     if len(us) < MIN_REGION_PIXELS:
         return None
-    vs, us = vs + y, us + x
-    u0, u1, v0, v1 = int(us.min()), int(us.max()) + 1, int(vs.min()), int(vs.max()) + 1
-    cu, cv = 0.5 * (u0 + u1), 0.5 * (v0 + v1)
-    side = max(u1 - u0, v1 - v0) * (1 + 2 * MARGIN) + 4
+    cu, cv = x + 0.5 * w, y + 0.5 * h  # the bounding box is that of the region's pixels
+    side = max(w, h) * (1 + 2 * MARGIN) + 4
     if jitter is not None:
         side *= float(jitter.uniform(0.9, 1.15))
         cu += float(jitter.uniform(-0.06, 0.06)) * side
@@ -101,22 +99,31 @@ def make_crop(rgb: np.ndarray, depth: np.ndarray, region: np.ndarray, fx: float,
 def region_scalars(depth: np.ndarray, region: np.ndarray, us: np.ndarray, vs: np.ndarray,
                    fx: float, floor_depth: float) -> np.ndarray:
     """Physical size of a region: log of its long and short extents [m] (principal axes of
-    its pixels ``us``, ``vs``), log of its area [m^2], and the height of its top above the
-    floor [m x 10]. ``depth`` and ``region`` may be any window holding the region."""
+    its pixels ``us``, ``vs``, in any frame shifted from the image's), log of its area
+    [m^2], and the height of its top above the floor [m x 10]. ``depth`` and ``region`` may
+    be any window holding the region.
+
+    The moments and extents are taken over the two coordinate vectors separately: a
+    reduction along the short axis of an (N, 2) array is several times slower in numpy."""
     z = depth[region]
     z = z[np.isfinite(z)]
-    zm = float(np.median(z)) if len(z) else floor_depth
-    m_per_px = max(zm, 1e-3) / fx
-    pts = np.stack([us, vs], 1).astype(np.float64)
-    pts -= pts.mean(0)
-    if len(pts) > 2:
-        _, evecs = np.linalg.eigh(np.cov(pts.T))  # ascending: short axis first
-        proj = pts @ evecs
-        ext = proj.max(0) - proj.min(0) + 1
-        short, long_ = float(ext[0]), float(ext[1])
+    if len(z):
+        top_z, zm = np.percentile(z, (5, 50))  # one partial sort for both
+    else:
+        top_z = zm = floor_depth
+    m_per_px = max(float(zm), 1e-3) / fx
+    if len(us) > 2:
+        du = us - us.mean()
+        dv = vs - vs.mean()
+        uv = float((du * dv).sum())  # (not BLAS dot products: their threads wait on each other)
+        cov = np.array([[(du * du).sum(), uv], [uv, (dv * dv).sum()]]) / (len(us) - 1)
+        _, evecs = np.linalg.eigh(cov)  # ascending: short axis first
+        ext = [float(p.max() - p.min()) + 1 for p in (du * evecs[0, k] + dv * evecs[1, k]
+                                                    for k in (0, 1))]
+        short, long_ = ext
     else:
         short = long_ = 1.0
-    top = float(floor_depth - np.percentile(z, 5)) if len(z) else 0.0
+    top = float(floor_depth - top_z) if len(z) else 0.0
     return np.array([np.log(long_ * m_per_px), np.log(short * m_per_px),
                      np.log(len(us) * m_per_px**2), 10 * max(top, 0.0)], dtype=np.float32)
 

@@ -51,6 +51,7 @@ class LearnedRecognizer:
         self._path = Path(weights) if weights is not None else None
         self._w: RecognizerWeights | None = None
         self._net: torch.nn.Module | None = None  # the weights' net, batch norms fused
+        self._nearest_mean: NearestMean | None = None
         self._lock = threading.Lock()
 
     @property
@@ -69,6 +70,9 @@ class LearnedRecognizer:
                         f"{len(COLOURS)}); retrain it with `{REBUILD}`")
                 # channels-last memory: oneDNN's convolutions run 2.5x faster on this CPU
                 self._net = fused_for_inference(w.net).to(memory_format=torch.channels_last)
+                cal = w.calibration
+                if cal.means is not None and cal.precision is not None:
+                    self._nearest_mean = NearestMean(cal.means, cal.precision)
                 self._w = w
             return self._w
 
@@ -109,27 +113,40 @@ class LearnedRecognizer:
             f = torch.nn.functional.normalize(feats, dim=1)
             d = 1.0 - (f * cal.centroids[lc.argmax(1)]).sum(1)
             unseen = (d > cal.threshold).numpy()
-        if cal.means is not None and cal.precision is not None:
-            dm = mahalanobis_to_nearest(feats.numpy(), cal.means.numpy(), cal.precision.numpy())
-            unseen |= dm > cal.mahalanobis_threshold
+        if self._nearest_mean is not None:
+            unseen |= (self._nearest_mean(feats) > cal.mahalanobis_threshold).numpy()
         for k, mid in enumerate(ids):
             out[mid] = Recognition(mid, _ranked(w.classes, p_cls[k]), _ranked(w.colours, p_col[k]),
                                    known=not unseen[k], reason=UNSEEN if unseen[k] else "")
         return out
 
 
+class NearestMean:
+    """Squared Mahalanobis distance of features to the nearest of the class ``means`` (C, F)
+    under the shared (symmetric) ``precision`` (F, F), expanded as f'Pf - 2 f'(Pm) + m'Pm
+    with the class terms computed once, so that no (N, C, F) difference array is formed.
+    In float64 torch: the same thread pool as the network (numpy's BLAS threads, started
+    right after a forward pass, wait on torch's spinning ones)."""
+
+    def __init__(self, means: torch.Tensor, precision: torch.Tensor) -> None:
+        self.precision = precision.double()
+        self.pm = means.double() @ self.precision  # (C, F)
+        self.mpm = (self.pm * means.double()).sum(dim=1)  # (C,)
+
+    def __call__(self, features: torch.Tensor) -> torch.Tensor:
+        """(N,) distances of ``features`` (N, F)."""
+        f = features.double()
+        d = ((f @ self.precision) * f).sum(dim=1)[:, None] - 2.0 * f @ self.pm.T + self.mpm
+        return d.clamp_min(0.0).min(dim=1).values
+
+
 def mahalanobis_to_nearest(features: np.ndarray, means: np.ndarray,
                            precision: np.ndarray) -> np.ndarray:
-    """Squared Mahalanobis distance (N,) of each feature (N, F) to the nearest of the class
-    means (C, F) under the shared (symmetric) ``precision`` (F, F), expanded as
-    f'Pf - 2 f'Pm + m'Pm so that no (N, C, F) difference array is formed."""
-    f = features.astype(np.float64)
-    m = means.astype(np.float64)
-    p = precision.astype(np.float64)
-    fp = f @ p
-    mp = m @ p
-    d = (fp * f).sum(axis=1)[:, None] - 2.0 * fp @ m.T + (mp * m).sum(axis=1)[None, :]
-    return np.maximum(d, 0.0).min(axis=1)
+    """:class:`NearestMean` on arrays: (N,) distances of ``features`` (N, F)."""
+    import torch
+
+    gate = NearestMean(torch.from_numpy(means), torch.from_numpy(precision))
+    return gate(torch.from_numpy(features)).numpy()
 
 
 def _ranked(names: Sequence[str], p: np.ndarray) -> tuple[tuple[str, float], ...]:

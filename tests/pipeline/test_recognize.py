@@ -53,6 +53,26 @@ def test_crop_sizes_match_the_geometry() -> None:
     assert crop.image[0][16, 16] > 150 and crop.image[1][16, 16] < 60
 
 
+def test_crop_sizes_follow_the_principal_axes_of_a_turned_region() -> None:
+    """The same 40 x 20 px rectangle turned by 30 degrees: its extents along its own axes
+    (not the image's, which span 45 x 37 px) and the unchanged area."""
+    H, W = 120, 160
+    v, u = np.mgrid[0:H, 0:W].astype(float)
+    a = math.radians(30)
+    along = (u - 80) * math.cos(a) + (v - 60) * math.sin(a)
+    across = -(u - 80) * math.sin(a) + (v - 60) * math.cos(a)
+    region = (np.abs(along) < 20) & (np.abs(across) < 10)
+    depth = np.where(region, 0.5, 0.55).astype(np.float32)
+    crop = make_crop(np.zeros((H, W, 3), np.uint8), depth, region, fx=500.0, floor_depth=0.55)
+    assert crop is not None
+    long_m, short_m = math.exp(crop.scalars[0]), math.exp(crop.scalars[1])
+    assert long_m == pytest.approx(0.040, rel=0.05) and short_m == pytest.approx(0.020, rel=0.1)
+    assert math.exp(crop.scalars[2]) == pytest.approx(region.sum() * 0.001**2, rel=1e-6)
+    # the crop is centred on the region: its mask is symmetric under a half turn
+    mask = crop.image[3].astype(int)
+    assert np.abs(mask - mask[::-1, ::-1]).mean() < 8
+
+
 def test_nothing_to_crop_and_the_eight_symmetries() -> None:
     depth = np.full((50, 50), 0.5, np.float32)
     tiny = np.zeros((50, 50), bool)
