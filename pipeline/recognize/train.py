@@ -45,6 +45,8 @@ from pipeline.recognize.model import NetConfig, RecognizerNet
 from pipeline.recognize.recognizer import mahalanobis_to_nearest
 from pipeline.recognize.training_data import CropSet, build_crops
 from pipeline.recognize.weights import (
+    SHIPPED_DIR,
+    WEIGHTS_NAME,
     Calibration,
     RecognizerError,
     RecognizerWeights,
@@ -101,6 +103,9 @@ class TrainReport:
     ood_mahalanobis_threshold: float = float("inf")
     recalibrated: bool = False  # calibrated again later by --calibrate-only
     init_training: dict[str, Any] = field(default_factory=dict)  # the init weights' own record
+    # sha256 of the recognizer that joined the depth parts when the crops were rendered
+    # (`merge_parts.CROPS_MERGE` asks the shipped one), so the crops are those weights' too
+    crops_joined_by: str = ""
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -445,12 +450,15 @@ def model_card(r: TrainReport) -> str:
         "localizer's segments and the true visible masks",
         f"- Crops: {r.crops['total']} ({r.crops['train']} train from {r.crops['train_scenes']} "
         f"scenes; {r.crops['calibration']} calibration and {r.crops['test']} test from "
-        f"{r.crops['held_out_scenes']} held-out scenes)",
+        f"{r.crops['held_out_scenes']} held-out scenes); the depth segments' parts in them were "
+        "joined by the recognizer shipped when they were rendered, "
+        + (f"sha256 {r.crops_joined_by[:12]}" if r.crops_joined_by else "not recorded")
+        + " (the same command run with other shipped weights renders other crops)",
         f"- {c.epochs} epochs" + (" of fine-tuning" if r.init_training else "")
         + f", batch {c.batch}, AdamW lr {c.lr} (one-cycle), {c.threads} CPU threads",
         f"- Time on this machine (2 CPU cores): rendering the crops "
         f"{r.seconds.get('render', r.seconds.get('data', 0)):.0f} s"
-        + (" (by an earlier run of the same command; this one read them from its cache in "
+        + (" (once, into the crop cache of `--data`; this run read them from it in "
            f"{r.seconds.get('data', 0):.0f} s)"
            if r.seconds.get("render", 0) > r.seconds.get("data", 0) + 1 else "")
         + f", training {r.seconds.get('train', 0):.0f} s "
@@ -497,11 +505,13 @@ def train_command(out: Path, config: TrainConfig, data_dir: Path,
         read_init(config)  # a bad --init fails now, not after an hour of rendering
     data_dir.mkdir(parents=True, exist_ok=True)
     cache = crop_cache(data_dir, config)
-    rendered = cache.with_suffix(".json")  # how long the cached crops took to render
+    rendered = cache.with_suffix(".json")  # how long the crops took, which recognizer joined
     t0 = time.perf_counter()
     if cache.exists():
         data = CropSet.load(cache)
     else:
+        shipped = SHIPPED_DIR / WEIGHTS_NAME  # what CROPS_MERGE's recognizer loads
+        joining = file_sha256(shipped) if shipped.exists() else ""
         data = build_crops(config.scenes, config.seed, config.workers,
                            progress=(lambda d, t: progress_scenes(d, t, "scenes rendered"))
                            if progress_scenes else None)
@@ -510,13 +520,16 @@ def train_command(out: Path, config: TrainConfig, data_dir: Path,
         tmp.replace(cache)
         from scenes.files import atomic_write_json
 
-        atomic_write_json(rendered, {"render_s": round(time.perf_counter() - t0, 1)})
+        atomic_write_json(rendered, {"render_s": round(time.perf_counter() - t0, 1),
+                                     "joined_by_sha256": joining})
     t_data = time.perf_counter() - t0
     _, report = train_recognizer(data, config, out, progress_epochs, command)
     report.seconds["data"] = round(t_data, 1)
     try:
-        report.seconds["render"] = float(json.loads(rendered.read_bytes())["render_s"])
-    except (OSError, ValueError, KeyError, TypeError):
+        record = json.loads(rendered.read_bytes())
+        report.seconds["render"] = float(record["render_s"])
+        report.crops_joined_by = str(record.get("joined_by_sha256", ""))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
         report.seconds["render"] = report.seconds["data"]
     from scenes.files import atomic_write_json, atomic_write_text
 
@@ -547,6 +560,7 @@ def recalibrate_command(out: Path, config: TrainConfig, data_dir: Path) -> Train
                                             test_mask, config, old.get("history", []))
     report.seconds = dict(old.get("seconds", {}))
     report.command = old.get("command", "")
+    report.crops_joined_by = str(old.get("crops_joined_by", ""))
     report.recalibrated = True
     weights.training = {**w.training, "held_out_class_top1": report.class_top1,
                         "held_out_colour_top1": report.colour_top1, "recalibrated": True}

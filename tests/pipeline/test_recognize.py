@@ -219,6 +219,35 @@ def test_a_damaged_checkpoint_is_a_clear_error(tiny_crops: CropSet, tmp_path: Pa
         train_recognizer(tiny_crops, TrainConfig(scenes=30, seed=3, **TINY), tmp_path)
 
 
+def test_the_crop_cache_records_the_recognizer_that_joined_its_parts(
+        tiny_crops: CropSet, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The depth parts in training crops are joined by the shipped recognizer, so the cache
+    names those weights' sha256 (computed here by hashlib), and a later run that reads the
+    cache reports the weights of the render, not the ones shipped by then."""
+    import hashlib
+
+    from pipeline.recognize import train as train_module
+    from pipeline.recognize.weights import WEIGHTS_NAME
+
+    shipped = tmp_path / "shipped"
+    shipped.mkdir()
+    (shipped / WEIGHTS_NAME).write_bytes(b"the weights shipped at render time")
+    monkeypatch.setattr(train_module, "SHIPPED_DIR", shipped)
+    monkeypatch.setattr(train_module, "build_crops", lambda *a, **k: tiny_crops)
+    config = TrainConfig(scenes=30, seed=3, **{**TINY, "epochs": 1})
+    first = train_module.train_command(tmp_path / "w1", config, tmp_path / "data")
+    digest = hashlib.sha256(b"the weights shipped at render time").hexdigest()
+    assert first.crops_joined_by == digest
+    assert f"sha256 {digest[:12]}" in (tmp_path / "w1" / "MODEL_CARD.md").read_text()
+
+    (shipped / WEIGHTS_NAME).write_bytes(b"newer weights")
+    monkeypatch.setattr(train_module, "build_crops",
+                        lambda *a, **k: pytest.fail("the cached crops were rendered again"))
+    second = train_module.train_command(tmp_path / "w2", config, tmp_path / "data")
+    assert second.crops_joined_by == digest
+    assert f"sha256 {digest[:12]}" in (tmp_path / "w2" / "MODEL_CARD.md").read_text()
+
+
 def test_held_out_scenes_are_never_trained_on() -> None:
     scenes = np.repeat(np.arange(20), 5)
     train, cal, test = split_scenes(scenes, 0.2, seed=0)
