@@ -123,7 +123,7 @@ def region_scalars(depth: np.ndarray, region: np.ndarray, us: np.ndarray, vs: np
         short, long_ = ext
     else:
         short = long_ = 1.0
-    top = float(floor_depth - top_z) if len(z) else 0.0
+    top = float(floor_depth - top_z)  # 0 without depth
     return np.array([np.log(long_ * m_per_px), np.log(short * m_per_px),
                      np.log(len(us) * m_per_px**2), 10 * max(top, 0.0)], dtype=np.float32)
 
