@@ -16,3 +16,5 @@ Modules (imported on demand; this package imports nothing heavy):
 * :mod:`console.bench` — ``freegrasp bench console``;
 * :mod:`console.run_episode` — ``freegrasp run``, one headless episode.
 """
+
+import pipeline.threads  # noqa: F401 (OpenBLAS's spin, before numpy loads)
