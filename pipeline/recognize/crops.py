@@ -118,9 +118,8 @@ def region_scalars(depth: np.ndarray, region: np.ndarray, us: np.ndarray, vs: np
         uv = float((du * dv).sum())  # (not BLAS dot products: their threads wait on each other)
         cov = np.array([[(du * du).sum(), uv], [uv, (dv * dv).sum()]]) / (len(us) - 1)
         _, evecs = np.linalg.eigh(cov)  # ascending: short axis first
-        ext = [float(p.max() - p.min()) + 1 for p in (du * evecs[0, k] + dv * evecs[1, k]
-                                                    for k in (0, 1))]
-        short, long_ = ext
+        short, long_ = (float(p.max() - p.min()) + 1
+                        for p in (du * evecs[0, k] + dv * evecs[1, k] for k in (0, 1)))
     else:
         short = long_ = 1.0
     top = float(floor_depth - top_z)  # 0 without depth

@@ -125,8 +125,7 @@ class NearestMean:
     """Squared Mahalanobis distance of features to the nearest of the class ``means`` (C, F)
     under the shared (symmetric) ``precision`` (F, F), expanded as f'Pf - 2 f'(Pm) + m'Pm
     with the class terms computed once, so that no (N, C, F) difference array is formed.
-    In float64 torch: the same thread pool as the network (numpy's BLAS threads, started
-    right after a forward pass, wait on torch's spinning ones)."""
+    In float64 torch, on the network's thread pool rather than numpy's BLAS threads."""
 
     def __init__(self, means: torch.Tensor, precision: torch.Tensor) -> None:
         self.precision = precision.double()

@@ -45,13 +45,12 @@ from pipeline.recognize.model import NetConfig, RecognizerNet
 from pipeline.recognize.recognizer import mahalanobis_to_nearest
 from pipeline.recognize.training_data import CropSet, build_crops
 from pipeline.recognize.weights import (
-    SHIPPED_DIR,
-    WEIGHTS_NAME,
     Calibration,
     RecognizerError,
     RecognizerWeights,
     load_weights,
     save_weights,
+    weights_file,
 )
 
 Progress = Callable[[int, int, str], None]
@@ -510,7 +509,7 @@ def train_command(out: Path, config: TrainConfig, data_dir: Path,
     if cache.exists():
         data = CropSet.load(cache)
     else:
-        shipped = SHIPPED_DIR / WEIGHTS_NAME  # what CROPS_MERGE's recognizer loads
+        shipped = weights_file()  # what CROPS_MERGE's recognizer loads
         joining = file_sha256(shipped) if shipped.exists() else ""
         data = build_crops(config.scenes, config.seed, config.workers,
                            progress=(lambda d, t: progress_scenes(d, t, "scenes rendered"))
@@ -529,7 +528,7 @@ def train_command(out: Path, config: TrainConfig, data_dir: Path,
         record = json.loads(rendered.read_bytes())
         report.seconds["render"] = float(record["render_s"])
         report.crops_joined_by = str(record.get("joined_by_sha256", ""))
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+    except (OSError, ValueError, KeyError, TypeError):
         report.seconds["render"] = report.seconds["data"]
     from scenes.files import atomic_write_json, atomic_write_text
 

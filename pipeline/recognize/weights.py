@@ -83,14 +83,19 @@ def save_weights(path: Path, w: RecognizerWeights) -> Path:
     return path
 
 
+def weights_file(path: Path | None = None) -> Path:
+    """The weights file ``path`` names: itself, ``recognizer.safetensors`` in it if it is a
+    folder, or the shipped one if None (what :class:`LearnedRecognizer` loads by default)."""
+    path = Path(path) if path is not None else SHIPPED_DIR / WEIGHTS_NAME
+    return path / WEIGHTS_NAME if path.is_dir() else path
+
+
 def load_weights(path: Path | None = None) -> RecognizerWeights:
     """Read a weights file (default: the shipped one); a missing or damaged file is a
     :class:`RecognizerError` naming it and the command that rebuilds it."""
     from safetensors import safe_open
 
-    path = Path(path) if path is not None else SHIPPED_DIR / WEIGHTS_NAME
-    if path.is_dir():
-        path = path / WEIGHTS_NAME
+    path = weights_file(path)
     if not path.is_file():
         raise RecognizerError(f"{path}: the recognizer's weights file is missing; rebuild it "
                               f"with `{REBUILD}` (about an hour on 2 cores), or choose "

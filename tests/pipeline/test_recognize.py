@@ -227,12 +227,13 @@ def test_the_crop_cache_records_the_recognizer_that_joined_its_parts(
     import hashlib
 
     from pipeline.recognize import train as train_module
+    from pipeline.recognize import weights as weights_module
     from pipeline.recognize.weights import WEIGHTS_NAME
 
     shipped = tmp_path / "shipped"
     shipped.mkdir()
     (shipped / WEIGHTS_NAME).write_bytes(b"the weights shipped at render time")
-    monkeypatch.setattr(train_module, "SHIPPED_DIR", shipped)
+    monkeypatch.setattr(weights_module, "SHIPPED_DIR", shipped)
     monkeypatch.setattr(train_module, "build_crops", lambda *a, **k: tiny_crops)
     config = TrainConfig(scenes=30, seed=3, **{**TINY, "epochs": 1})
     first = train_module.train_command(tmp_path / "w1", config, tmp_path / "data")
