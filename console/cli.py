@@ -337,10 +337,15 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
                    help="fine-tune: start from this recognizer.safetensors (trained with the same "
                         "--scenes and --seed, so the same scenes stay held out) instead of a "
                         "random initialisation")
+    r.add_argument("--views", type=int, choices=(1, 2, 4), default=2,
+                   help="test-time views the recognizer averages its outputs over: 1 the crop, "
+                        "2 it and its half turn, 4 its quarter turns; calibration and the "
+                        "held-out report use the same (default 2)")
     r.add_argument("--calibrate-only", action="store_true",
                    help="do not train: calibrate the weights already in --out again on the "
                         "cached crops of --scenes/--seed (temperature, unseen-object tests, "
-                        "held-out report)")
+                        "held-out report), with --views; the other settings are read from "
+                        "--out/report.json")
     r.set_defaults(func=_cmd_train_recognizer)
 
 
@@ -491,18 +496,21 @@ def _cmd_train_recognizer(a: argparse.Namespace) -> None:
     from pipeline.recognize.train import file_sha256
 
     config = TrainConfig(scenes=a.scenes, seed=a.seed, epochs=a.epochs, workers=a.workers,
+                         views=a.views,
                          **({"lr": a.lr} if a.lr is not None else {}),
                          init=str(a.init) if a.init else "",
                          init_sha256=file_sha256(a.init) if a.init and a.init.is_file() else "")
     if a.calibrate_only:
         r = recalibrate_command(a.out, config, a.data)
-        print(f"recalibrated {a.out}: held-out top-1 classes {r.class_top1:.3f}, colours "
+        print(f"recalibrated {a.out} with {r.config.views} view(s): held-out top-1 classes "
+              f"{r.class_top1:.3f}, colours "
               f"{r.colour_top1:.3f}; unseen-object tests flag "
               f"{100 * r.unknown_rate_held_out:.1f} % of held-out crops")
         return
     command = (f"freegrasp train recognizer --out {a.out} --scenes {a.scenes} --seed {a.seed} "
                f"--epochs {a.epochs}" + (f" --lr {a.lr:g}" if a.lr is not None else "")
-               + (f" --init {a.init}" if a.init else ""))
+               + (f" --init {a.init}" if a.init else "")
+               + (f" --views {a.views}" if a.views != TrainConfig.views else ""))
     scenes_bar, epochs_bar = ProgressPrinter("rendering"), ProgressPrinter("training")
     r = train_command(a.out, config, a.data, scenes_bar, epochs_bar, command)
     scenes_bar.close()

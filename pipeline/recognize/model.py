@@ -7,6 +7,10 @@ and their physical sizes (N, 4) to class logits (N, n_classes), colour logits
 2x2 max pool after the first three), global average pooling, the sizes concatenated,
 one hidden layer, two heads. About 0.36 M parameters (1.5 MB): the 20 marks of a full bin
 take about 13 ms on this machine's two CPU cores.
+
+:func:`forward_views` averages the outputs over turns of each crop (test-time views): a
+top-down view has no preferred orientation, so a crop and its half turn show the same
+object, and their mean is a steadier answer than either.
 """
 
 from __future__ import annotations
@@ -18,6 +22,9 @@ import torch
 from torch import nn
 
 from pipeline.recognize.crops import CHANNELS, CROP_SIZE, SCALAR_NAMES
+
+# the quarter turns averaged for each number of test-time views
+VIEW_TURNS: dict[int, tuple[int, ...]] = {1: (0,), 2: (0, 2), 4: (0, 1, 2, 3)}
 
 
 @dataclass(frozen=True)
@@ -72,6 +79,25 @@ class RecognizerNet(nn.Module):
         x = self.features(images).mean(dim=(2, 3))
         h = self.hidden(torch.cat([x, self.scalar_norm(scalars)], dim=1))
         return self.classes(h), self.colours(h), h
+
+
+def forward_views(net: RecognizerNet, images: torch.Tensor, scalars: torch.Tensor,
+                  views: int = 1) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``net``'s (class logits, colour logits, features) of a batch, each the mean over
+    ``views`` turns of every crop (:data:`VIEW_TURNS`: 1 the crop as it is, 2 it and its
+    half turn, 4 its quarter turns), in one forward pass of ``views`` x N crops. Images
+    (N, C, S, S) and scalars (N, n_scalars); for a net in eval mode."""
+    if views not in VIEW_TURNS:
+        raise ValueError(f"views must be one of {sorted(VIEW_TURNS)}, not {views}")
+    n = len(images)
+    if views > 1:
+        images = torch.cat([torch.rot90(images, k, dims=(2, 3)) for k in VIEW_TURNS[views]])
+        scalars = scalars.repeat(views, 1)
+    out = net(images.contiguous(memory_format=torch.channels_last), scalars)
+    if views == 1:
+        return out
+    lc, lk, h = (t.reshape(views, n, t.shape[1]).mean(dim=0) for t in out)
+    return lc, lk, h
 
 
 def fused_for_inference(net: RecognizerNet) -> RecognizerNet:

@@ -2,9 +2,10 @@
 
 It is the embedded stand-in for what a VLM does by looking: for every mark, the crop of
 its region (:mod:`pipeline.recognize.crops`) goes through the trained CNN
-(:mod:`pipeline.recognize.model`), and the answer is a calibrated distribution over the
-catalog's classes and the colour names (:class:`pipeline.records.Recognition`). It never
-reads simulator truth.
+(:mod:`pipeline.recognize.model`), its outputs averaged over the crop and its turns as
+the weights' calibration says (``views``), and the answer is a calibrated distribution
+over the catalog's classes and the colour names (:class:`pipeline.records.Recognition`).
+It never reads simulator truth.
 
 It says so when it cannot tell:
 
@@ -29,6 +30,7 @@ import numpy as np
 
 from pipeline.recognize.crops import floor_depth_of, make_crop, to_tensor
 from pipeline.recognize.labels import COLOURS, class_list
+from pipeline.recognize.model import forward_views
 from pipeline.recognize.weights import REBUILD, RecognizerError, RecognizerWeights, load_weights
 from pipeline.records import Mark, Recognition
 from scenes.views import Observation
@@ -100,12 +102,11 @@ class LearnedRecognizer:
         if not crops:
             return out
         x = torch.from_numpy(to_tensor(np.stack([c.image for c in crops])))
-        x = x.contiguous(memory_format=torch.channels_last)
         s = torch.from_numpy(np.stack([c.scalars for c in crops]).astype(np.float32))
         assert self._net is not None
-        with torch.inference_mode():
-            lc, lk, feats = self._net(x, s)
         cal = w.calibration
+        with torch.inference_mode():
+            lc, lk, feats = forward_views(self._net, x, s, cal.views)
         p_cls = torch.softmax(lc / cal.temperature, dim=1).numpy()
         p_col = torch.softmax(lk, dim=1).numpy()
         unseen = np.zeros(len(ids), bool)

@@ -3,7 +3,8 @@
 1. Crops of ``scenes`` training scenes (:mod:`pipeline.recognize.training_data`), cached
    in ``data_dir`` so a second run with the same scenes and seed reuses them.
 2. A split by scene: ``held_out`` of the scenes never trained on, half of them to fit
-   the calibration (softmax temperature, unseen-object threshold), half to report.
+   the calibration (softmax temperature, unseen-object threshold), half to report; both
+   on the outputs averaged over ``views`` turns of each crop, as the recognizer uses them.
 3. AdamW with a one-cycle schedule, from a random initialisation or, fine-tuning, from the
    weights of an earlier run on the same scenes (``init``: same seed and scenes, so the
    same scenes stay held out), cross-entropy on classes plus ``colour_weight`` x
@@ -25,7 +26,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +42,7 @@ from pipeline.recognize.checkpoint import (
     save_checkpoint,
 )
 from pipeline.recognize.crops import dihedral, to_tensor
-from pipeline.recognize.model import NetConfig, RecognizerNet
+from pipeline.recognize.model import NetConfig, RecognizerNet, forward_views
 from pipeline.recognize.recognizer import mahalanobis_to_nearest
 from pipeline.recognize.training_data import CropSet, build_crops
 from pipeline.recognize.weights import (
@@ -62,7 +63,9 @@ class TrainConfig:
     the training crops in batches of ``batch``; ``lr`` peak learning rate; ``threads`` the
     torch CPU threads (fixed so a run is reproducible); ``init`` a weights file to start
     from (fine-tuning; empty: random initialisation) and ``init_sha256`` its digest, so a
-    run, and a resumed one, starts from exactly those weights."""
+    run, and a resumed one, starts from exactly those weights. ``views``: the test-time
+    views (:data:`~pipeline.recognize.model.VIEW_TURNS`) the held-out figures, calibration
+    and, through the weights, recognition average over."""
 
     scenes: int = 2000
     seed: int = 0
@@ -80,6 +83,7 @@ class TrainConfig:
     ood_quantile: float = 0.995
     init: str = ""
     init_sha256: str = ""
+    views: int = 2
 
 
 @dataclass
@@ -194,16 +198,16 @@ def _augment(images: np.ndarray, scalars: np.ndarray, rng: np.random.Generator
 
 
 @torch.no_grad()
-def predict(net: RecognizerNet, data: CropSet, batch: int = 512
+def predict(net: RecognizerNet, data: CropSet, views: int = 1, batch: int = 512
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(class logits, colour logits, features) of every crop, in eval mode."""
+    """(class logits, colour logits, features) of every crop, in eval mode, each averaged
+    over ``views`` turns of the crop (:func:`~pipeline.recognize.model.forward_views`)."""
     net.eval()
     outs: list[list[np.ndarray]] = [[], [], []]
     for k in range(0, len(data), batch):
         x = torch.from_numpy(to_tensor(data.images[k:k + batch]))
-        x = x.contiguous(memory_format=torch.channels_last)
         s = torch.from_numpy(data.scalars[k:k + batch].astype(np.float32))
-        for o, t in zip(outs, net(x, s)):
+        for o, t in zip(outs, forward_views(net, x, s, views)):
             o.append(t.numpy())
     return tuple(np.concatenate(o) if o else np.zeros((0, 0)) for o in outs)  # type: ignore[return-value]
 
@@ -313,7 +317,7 @@ def train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None = 
             seen += len(idx)
         row = {"epoch": epoch + 1, "loss": total / max(seen, 1), "train_top1": correct / max(seen, 1)}
         if len(held):
-            lc, lk, _ = predict(net, held)
+            lc, lk, _ = predict(net, held, config.views)
             row["held_out_class_top1"] = float((lc.argmax(1) == held.classes).mean())
             row["held_out_colour_top1"] = float((lk.argmax(1) == held.colours).mean())
         history.append(row)
@@ -349,9 +353,9 @@ def _calibrate_and_report(net: RecognizerNet, data: CropSet, tr: CropSet, cal_ma
     n_cls = len(data.class_names)
     cal = data.subset(cal_mask)
     test = data.subset(test_mask) if test_mask.any() else cal
-    _, _, f_tr = predict(net, tr)
+    _, _, f_tr = predict(net, tr, config.views)
     centroids = class_centroids(f_tr, tr.classes, n_cls)
-    lc_cal, _, f_cal = predict(net, cal)
+    lc_cal, _, f_cal = predict(net, cal, config.views)
     temperature = fit_temperature(lc_cal, cal.classes.astype(np.int64))
     means, precision = feature_density(f_tr, tr.classes, n_cls)
     if len(cal):
@@ -361,7 +365,7 @@ def _calibrate_and_report(net: RecognizerNet, data: CropSet, tr: CropSet, cal_ma
                                         config.ood_quantile))
     else:
         threshold, m_threshold = 1.0, float("inf")
-    lc, lk, f = predict(net, test)
+    lc, lk, f = predict(net, test, config.views)
     pc, pk = lc.argmax(1), lk.argmax(1)
     confusion = np.zeros((n_cls, n_cls), int)
     np.add.at(confusion, (test.classes.astype(int), pc), 1)
@@ -386,7 +390,8 @@ def _calibrate_and_report(net: RecognizerNet, data: CropSet, tr: CropSet, cal_ma
         ood_threshold=threshold, unknown_rate_held_out=unknown, history=history,
         ood_mahalanobis_threshold=m_threshold)
     cal_obj = Calibration(temperature, torch.from_numpy(centroids), threshold,
-                          torch.from_numpy(means), torch.from_numpy(precision), m_threshold)
+                          torch.from_numpy(means), torch.from_numpy(precision), m_threshold,
+                          config.views)
     return RecognizerWeights(net.eval(), data.class_names, data.colour_names, cal_obj), report
 
 
@@ -463,7 +468,9 @@ def model_card(r: TrainReport) -> str:
         + f", training {r.seconds.get('train', 0):.0f} s "
         f"({r.seconds.get('total', 0):.0f} s with calibration)", "",
         "## Held-out results (test scenes, never trained or calibrated on)", "",
-        f"- Class top-1: **{r.class_top1:.3f}**; colour top-1: **{r.colour_top1:.3f}**",
+        f"- Class top-1: **{r.class_top1:.3f}**; colour top-1: **{r.colour_top1:.3f}**"
+        + (f" (outputs averaged over {_view_words(c.views)}, as the recognizer does)"
+           if c.views > 1 else ""),
         f"- Softmax temperature {r.temperature:.2f}; unseen-object thresholds (the "
         f"{100 * c.ood_quantile:.1f} % quantile on the calibration crops): cosine distance to "
         f"the class centroid {r.ood_threshold:.3f}, squared Mahalanobis distance to the "
@@ -479,6 +486,11 @@ def model_card(r: TrainReport) -> str:
     return "\n".join(lines)
 
 
+def _view_words(views: int) -> str:
+    return {2: "each crop and its half turn",
+            4: "each crop's four quarter turns"}.get(views, f"{views} turns of each crop")
+
+
 def _init_line(t: dict[str, Any]) -> str:
     """The model card's line on the weights a fine-tuning run started from."""
     def before(key: str) -> str:
@@ -489,6 +501,15 @@ def _init_line(t: dict[str, Any]) -> str:
             f"weights made by `{t.get('command', '?')}` ({t.get('epochs', '?')} epochs; their "
             f"held-out top-1 {before('held_out_class_top1')} on classes, "
             f"{before('held_out_colour_top1')} on colours, on the crops they were trained with)")
+
+
+def _trained_config(d: dict[str, Any]) -> TrainConfig:
+    """The :class:`TrainConfig` a report's ``config`` records (settings added since it
+    was written take their defaults: ``views`` 1, as before test-time views)."""
+    names = {f.name for f in fields(TrainConfig)}
+    d = {"views": 1, **{k: v for k, v in d.items() if k in names}}
+    d["channels"] = tuple(int(c) for c in d.get("channels", TrainConfig.channels))
+    return TrainConfig(**d)
 
 
 def crop_cache(data_dir: Path, config: TrainConfig) -> Path:
@@ -538,28 +559,36 @@ def train_command(out: Path, config: TrainConfig, data_dir: Path,
 
 
 def recalibrate_command(out: Path, config: TrainConfig, data_dir: Path) -> TrainReport:
-    """Calibrate the weights already in ``out`` again on their cached crops (the same split
-    of scenes from ``config``'s seed), without training: the temperature, both unseen-object
-    tests and the held-out report are recomputed; the training history, times and command
-    are kept from ``out/report.json``."""
-    cache = crop_cache(data_dir, config)
+    """Calibrate the weights already in ``out`` again on their cached crops, without
+    training: the temperature, both unseen-object tests and the held-out report are
+    recomputed with ``config.views`` test-time views. The training settings (and so the
+    split of scenes), history, times, command and fine-tuning record are kept from
+    ``out/report.json``; ``config``'s scenes and seed must be the ones trained with."""
+    try:
+        old = json.loads((out / "report.json").read_bytes())
+        trained = _trained_config(old["config"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise RecognizerError(f"{out / 'report.json'}: missing or damaged ({err!r}); "
+                              "--calibrate-only needs the folder a training run wrote") from err
+    if (trained.scenes, trained.seed) != (config.scenes, config.seed):
+        raise RecognizerError(f"{out}: trained with --scenes {trained.scenes} --seed "
+                              f"{trained.seed}; calibrate it with the same two (given "
+                              f"--scenes {config.scenes} --seed {config.seed})")
+    settings = replace(trained, views=config.views)
+    cache = crop_cache(data_dir, settings)
     if not cache.exists():
         raise RecognizerError(f"{cache}: no cached crops for --scenes {config.scenes} "
                               f"--seed {config.seed}; train without --calibrate-only")
     w = load_weights(out / "recognizer.safetensors")
-    try:
-        old = json.loads((out / "report.json").read_bytes())
-    except (OSError, ValueError) as err:
-        raise RecognizerError(f"{out / 'report.json'}: missing or damaged ({err}); "
-                              "--calibrate-only needs the folder a training run wrote") from err
     data = CropSet.load(cache)
-    _seed_everything(config.seed, config.threads)
-    tr_mask, cal_mask, test_mask = split_scenes(data.scene, config.held_out, config.seed)
+    _seed_everything(settings.seed, settings.threads)
+    tr_mask, cal_mask, test_mask = split_scenes(data.scene, settings.held_out, settings.seed)
     weights, report = _calibrate_and_report(w.net, data, data.subset(tr_mask), cal_mask,
-                                            test_mask, config, old.get("history", []))
+                                            test_mask, settings, old.get("history", []))
     report.seconds = dict(old.get("seconds", {}))
     report.command = old.get("command", "")
     report.crops_joined_by = str(old.get("crops_joined_by", ""))
+    report.init_training = dict(old.get("init_training", {}))
     report.recalibrated = True
     weights.training = {**w.training, "held_out_class_top1": report.class_top1,
                         "held_out_colour_top1": report.colour_top1, "recalibrated": True}

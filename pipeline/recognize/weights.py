@@ -9,8 +9,10 @@ features and the inverse of their shared (Ledoit-Wolf shrunk) covariance. Metada
 lists), ``temperature`` (the softmax temperature fitted on held-out crops),
 ``ood_threshold`` (the cosine distance to the predicted class's centroid above which an
 object counts as one the network never saw), ``ood_mahalanobis_threshold`` (likewise for
-the squared Mahalanobis distance to the nearest class mean), ``format`` (:data:`FORMAT`) and ``training``
-(JSON: the command, seed and data that made it).
+the squared Mahalanobis distance to the nearest class mean), ``views`` (the test-time
+views the outputs are averaged over, :data:`~pipeline.recognize.model.VIEW_TURNS`; the
+temperature and thresholds were fitted on those averages; 1 when absent), ``format``
+(:data:`FORMAT`) and ``training`` (JSON: the command, seed and data that made it).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from typing import Any
 
 import torch
 
-from pipeline.recognize.model import NetConfig, RecognizerNet
+from pipeline.recognize.model import VIEW_TURNS, NetConfig, RecognizerNet
 from scenes.errors import FreeGraspError
 
 FORMAT = "freegrasp-recognizer-1"
@@ -39,7 +41,8 @@ class RecognizerError(FreeGraspError):
 class Calibration:
     """Softmax ``temperature`` and the two unseen-object tests: cosine distance to the
     predicted class's centroid above ``threshold``, squared Mahalanobis distance to the
-    nearest class mean (``means``, ``precision``) above ``mahalanobis_threshold``."""
+    nearest class mean (``means``, ``precision``) above ``mahalanobis_threshold``; all
+    fitted on the network's outputs averaged over ``views`` turns of each crop."""
 
     temperature: float = 1.0
     centroids: torch.Tensor | None = None
@@ -47,6 +50,7 @@ class Calibration:
     means: torch.Tensor | None = None
     precision: torch.Tensor | None = None
     mahalanobis_threshold: float = float("inf")
+    views: int = 1
 
 
 @dataclass
@@ -78,6 +82,7 @@ def save_weights(path: Path, w: RecognizerWeights) -> Path:
             "temperature": repr(float(w.calibration.temperature)),
             "ood_threshold": repr(float(w.calibration.threshold)),
             "ood_mahalanobis_threshold": repr(float(w.calibration.mahalanobis_threshold)),
+            "views": str(int(w.calibration.views)),
             "training": json.dumps(w.training, default=str)}
     atomic_write_bytes(path, save(tensors, metadata=meta))
     return path
@@ -112,7 +117,10 @@ def load_weights(path: Path | None = None) -> RecognizerWeights:
         cal = Calibration(float(meta["temperature"]), tensors.get("ood.centroids"),
                           float(meta["ood_threshold"]), tensors.get("ood.means"),
                           tensors.get("ood.precision"),
-                          float(meta.get("ood_mahalanobis_threshold", "inf")))
+                          float(meta.get("ood_mahalanobis_threshold", "inf")),
+                          int(meta.get("views", "1")))
+        if cal.views not in VIEW_TURNS:
+            raise ValueError(f"{cal.views} test-time views, expected one of {sorted(VIEW_TURNS)}")
         w = RecognizerWeights(net.eval(), tuple(json.loads(meta["classes"])),
                               tuple(json.loads(meta["colours"])), cal,
                               json.loads(meta.get("training", "{}")), path)

@@ -74,8 +74,10 @@ def test_console_refuses_a_public_address_without_the_flag() -> None:
 
 @pytest.mark.slow
 def test_bench_console_reports_its_figures() -> None:
-    # a small scene and no browser timing here (tests/e2e times a new tab)
-    r = subprocess.run([EXE, "bench", "console", "--repeats", "3", "--objects", "5",
+    # a small scene and no browser timing here (tests/e2e times a new tab); in seed 4's
+    # 5-object scene no free object is both named surely and graspable (its padlock reads as
+    # a stapler), so the bench would time no pick: 6 objects
+    r = subprocess.run([EXE, "bench", "console", "--repeats", "3", "--objects", "6",
                         "--no-browser"], capture_output=True, text=True, timeout=300,
                        env={**os.environ, "PYTHONUNBUFFERED": "1"})
     assert r.returncode == 0, r.stderr[-3000:]

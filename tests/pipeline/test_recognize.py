@@ -335,3 +335,90 @@ def test_mahalanobis_distance_to_the_nearest_mean_matches_a_brute_force_loop() -
     features, means = rng.normal(size=(9, 6)), rng.normal(size=(4, 6)) * 3
     brute = [min(float((f - m) @ precision @ (f - m)) for m in means) for f in features]
     assert np.allclose(mahalanobis_to_nearest(features, means, precision), brute, rtol=1e-9)
+
+
+# ----------------------------------------------------------------------------- test-time views
+
+
+def test_test_time_views_average_the_net_over_turned_crops() -> None:
+    """views=2 is the mean of the net on each crop and on its half turn (turned here by
+    numpy, not torch); with 4 views a crop and its quarter turn get the same answer."""
+    from pipeline.recognize.model import forward_views
+
+    net = load_weights().net
+    rng = np.random.default_rng(0)
+    images = rng.integers(0, 256, size=(3, CHANNELS, 48, 48), dtype=np.uint8)
+    images[:, :, :, ::4] = 255  # vertical stripes: a turn makes them horizontal
+    x, s = torch.from_numpy(to_tensor(images)), torch.randn(3, 4)
+    half = torch.from_numpy(to_tensor(np.ascontiguousarray(dihedral(images, 2))))
+    quarter = torch.from_numpy(to_tensor(np.ascontiguousarray(dihedral(images, 1))))
+    with torch.inference_mode():
+        by_hand = [(a + b) / 2 for a, b in zip(net(x, s), net(half, s))]
+        for a, b in zip(forward_views(net, x, s, 2), by_hand):
+            assert torch.allclose(a, b, atol=1e-4, rtol=1e-4)
+        for a, b in zip(forward_views(net, x, s, 1), net(x, s)):
+            assert torch.allclose(a, b, atol=1e-4, rtol=1e-4)
+        plain = net(x, s)[0]
+        assert not torch.allclose(plain, net(quarter, s)[0], atol=0.05)  # the net alone is not
+        assert torch.allclose(forward_views(net, x, s, 4)[0], forward_views(net, quarter, s, 4)[0],
+                              atol=1e-4, rtol=1e-4)
+    with pytest.raises(ValueError, match=r"views must be one of \[1, 2, 4\], not 3"):
+        forward_views(net, x, s, 3)
+
+
+def test_recalibrating_with_other_views_keeps_the_training_record(tiny_crops: CropSet, tiny_trained,
+                                                                  tmp_path: Path) -> None:
+    """--calibrate-only with the training run's views gives back its calibration; with
+    --views 4 the weights file says 4 views and its thresholds are fitted on other
+    outputs; the settings, command and fine-tuning record stay the training run's; other
+    scenes or seed, or a folder without a report, are refused."""
+    from dataclasses import replace
+
+    from pipeline.recognize.train import crop_cache, recalibrate_command, write_outputs
+
+    w0, r0 = tiny_trained
+    trained = replace(r0, command="freegrasp train recognizer --out w --scenes 30 --seed 3",
+                      init_training={"path": "earlier.safetensors", "sha256": "ab" * 32})
+    write_outputs(tmp_path / "w", w0, trained)
+    data = tmp_path / "data"
+    data.mkdir()
+    tiny_crops.save(crop_cache(data, r0.config))
+    assert w0.calibration.views == r0.config.views == TrainConfig.views == 2
+    again = recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3, views=2), data)
+    assert again.temperature == r0.temperature and again.class_top1 == r0.class_top1
+    assert again.ood_threshold == pytest.approx(r0.ood_threshold, abs=1e-5)
+    report = recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3, views=4), data)
+    assert report.ood_threshold != pytest.approx(r0.ood_threshold, abs=1e-3)
+    back = load_weights(tmp_path / "w")
+    assert back.calibration.views == report.config.views == 4
+    assert report.config == replace(r0.config, views=4) and report.recalibrated
+    assert report.command == trained.command and report.init_training == trained.init_training
+    assert "redone later with the same arguments and `--calibrate-only`" in (
+        tmp_path / "w" / "MODEL_CARD.md").read_text()
+    assert report.class_top1 >= 0.7
+
+    with pytest.raises(RecognizerError, match="trained with --scenes 30 --seed 3; calibrate it"):
+        recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=4), data)
+    with pytest.raises(RecognizerError, match=r"report\.json: missing or damaged"):
+        recalibrate_command(tmp_path / "data", TrainConfig(scenes=30, seed=3), data)
+
+
+def test_weights_without_a_views_record_use_one_view(tiny_trained, tmp_path: Path) -> None:
+    """A file written before test-time views has no ``views``: it is read as 1 (what its
+    calibration was fitted on); a number of views the recognizer cannot average is refused."""
+    from dataclasses import replace
+
+    from safetensors import safe_open
+    from safetensors.torch import save
+
+    w, _ = tiny_trained
+    path = save_weights(tmp_path / "w.safetensors", replace(w, calibration=replace(w.calibration, views=2)))
+    assert load_weights(path).calibration.views == 2
+    with safe_open(str(path), framework="pt") as f:
+        meta, tensors = dict(f.metadata()), {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118
+    assert meta.pop("views") == "2"
+    (tmp_path / "old.safetensors").write_bytes(save(tensors, metadata=meta))
+    assert load_weights(tmp_path / "old.safetensors").calibration.views == 1
+    (tmp_path / "odd.safetensors").write_bytes(save(tensors, metadata={**meta, "views": "3"}))
+    with pytest.raises(RecognizerError, match=r"odd.safetensors: not a readable .*3 test-time views"):
+        load_weights(tmp_path / "odd.safetensors")
