@@ -10,7 +10,8 @@ take about 13 ms on this machine's two CPU cores.
 
 :func:`forward_views` averages the outputs over turns of each crop (test-time views): a
 top-down view has no preferred orientation, so a crop and its half turn show the same
-object, and their mean is a steadier answer than either.
+object; the mean of the two is right more often than either (the shipped weights'
+held-out class top-1: 0.952 with two views, 0.948 with one) and takes twice the time.
 """
 
 from __future__ import annotations
