@@ -7,6 +7,7 @@ import json
 import os
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from console import cli_args as arg
@@ -164,6 +165,10 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     lo.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=20,
                     help="objects per bin (default 20: full bins)")
     lo.add_argument("--seed", type=arg.seed, default=9000, help="seed of the first bin (default 9000)")
+    lo.add_argument("--config", type=Path, default=None, metavar="TOML",
+                    help="backend settings from a TOML file (see README, 'Model backends'): "
+                    "its [localizer] table (e.g. [localizer.merge]) goes to the judged "
+                    "localizer, its other stages' backends and settings to both")
     lo.set_defaults(func=_cmd_bench_localize)
     fz = s.add_parser("fuzz", help="property-based fuzz: scene.json files and instructions",
                       description="Generate many scene.json documents (a valid scene with one "
@@ -498,15 +503,16 @@ def _cmd_train_recognizer(a: argparse.Namespace) -> None:
     config = TrainConfig(scenes=a.scenes, seed=a.seed, epochs=a.epochs, workers=a.workers,
                          views=a.views,
                          **({"lr": a.lr} if a.lr is not None else {}),
-                         init=str(a.init) if a.init else "",
-                         init_sha256=file_sha256(a.init) if a.init and a.init.is_file() else "")
-    if a.calibrate_only:
+                         init=str(a.init) if a.init else "")
+    if a.calibrate_only:  # keeps the trained run's settings (report.json): --init unread
         r = recalibrate_command(a.out, config, a.data)
         print(f"recalibrated {a.out} with {r.config.views} view(s): held-out top-1 classes "
               f"{r.class_top1:.3f}, colours "
               f"{r.colour_top1:.3f}; unseen-object tests flag "
               f"{100 * r.unknown_rate_held_out:.1f} % of held-out crops")
         return
+    if a.init and a.init.is_file():
+        config = replace(config, init_sha256=file_sha256(a.init))
     command = (f"freegrasp train recognizer --out {a.out} --scenes {a.scenes} --seed {a.seed} "
                f"--epochs {a.epochs}" + (f" --lr {a.lr:g}" if a.lr is not None else "")
                + (f" --init {a.init}" if a.init else "")
@@ -545,10 +551,12 @@ def _cmd_bench_grounding(a: argparse.Namespace) -> None:
 
 
 def _cmd_bench_localize(a: argparse.Namespace) -> None:
+    from pipeline.backend_config import load_backend_config
     from pipeline.evaluation.localization import localization_reports
 
+    base = load_backend_config(a.config) if a.config else None
     names = [a.localizer] + (["oracle"] if a.localizer != "oracle" else [])
-    reports = localization_reports(names, a.scenes, a.seed, a.objects)
+    reports = localization_reports(names, a.scenes, a.seed, a.objects, base)
     for r in reports.values():
         print(r.markdown(), end="\n\n")
     out = {"localizer": a.localizer, "seed": a.seed, **reports[a.localizer].summary()}

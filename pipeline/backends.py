@@ -39,14 +39,18 @@ def _no_recognizer(**kw: Any):
 
 def _depth_localizer(**kw: Any):
     from pipeline.localize import DepthLocalizer
+    from pipeline.settings import settings_from_options
 
-    return DepthLocalizer(**kw)
+    return settings_from_options(DepthLocalizer, kw, "localizer", "the depth localizer")
 
 
 def _geometric_reasoner(**kw: Any):
     from pipeline.reasoning import GeometricReasoner
+    from pipeline.reasoning.geometric import GeometricConfig
+    from pipeline.settings import settings_from_options
 
-    return GeometricReasoner(**kw)
+    return GeometricReasoner(settings_from_options(GeometricConfig, kw, "reasoner",
+                                                   "the geometric reasoner"))
 
 
 def _thinkgrasp_style_reasoner(**kw: Any):
@@ -146,7 +150,7 @@ REGISTRY: dict[str, dict[str, Callable[..., Any]]] = {
 }
 
 
-def make(stage: str, name: str, **kwargs: Any) -> Any:
+def make(stage: str, name: str, /, **kwargs: Any) -> Any:
     """The backend ``name`` of ``stage``; unknown names list the valid ones."""
     if stage not in REGISTRY:
         raise BackendError(f"unknown stage {stage!r}; stages: {', '.join(REGISTRY)}")

@@ -31,11 +31,12 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
+from pipeline.backends import BackendChoice
 from pipeline.records import Mark, Recognition
 from scenes.views import SceneView
 
@@ -188,17 +189,22 @@ class LocalizationReport:
 
 
 def localization_reports(localizers: Sequence[str] = ("depth", "oracle"), n_scenes: int = 20,
-                         seed: int = 9000, n_objects: int | None = 20
-                         ) -> dict[str, LocalizationReport]:
+                         seed: int = 9000, n_objects: int | None = 20,
+                         base: BackendChoice | None = None) -> dict[str, LocalizationReport]:
     """Perceive ``n_scenes`` generated bins (seeds ``seed``, ``seed + 1``, ...; ``n_objects``
-    each, None for the generator's 4-20) with each of ``localizers`` and the other default
-    backends, and judge every view. The scenes are generated once and shared."""
-    from pipeline.backends import BackendChoice
+    each, None for the generator's 4-20) with each of ``localizers`` and the other backends
+    of ``base`` (default: the defaults), and judge every view. ``base``'s localizer options
+    go to the first of ``localizers`` (the one judged); the others run with none. The
+    scenes are generated once and shared."""
     from pipeline.localize.oracle import OracleLocalizer
     from scenes.generate import generate_scene
     from scenes.views import Observation, observe
 
-    pipelines = {name: BackendChoice(localizer=name).build() for name in localizers}
+    base = base or BackendChoice()
+    others = {s: o for s, o in base.options.items() if s != "localizer"}
+    pipelines = {name: replace(base, localizer=name,
+                               options=base.options if k == 0 else others).build()
+                 for k, name in enumerate(localizers)}
     reports = {name: LocalizationReport(dict(p.backends)) for name, p in pipelines.items()}
     rule = OracleLocalizer()
     for k in range(n_scenes):
