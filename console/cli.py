@@ -165,6 +165,11 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     lo.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=20,
                     help="objects per bin (default 20: full bins)")
     lo.add_argument("--seed", type=arg.seed, default=9000, help="seed of the first bin (default 9000)")
+    lo.add_argument("--dataset", type=Path, default=None, metavar="DIR",
+                    help="judge the stored views of this build of ours (freegrasp scenes "
+                    "build), --scenes of them spread over its scenes, instead of generated "
+                    "bins (--seed and --objects are then unused): its ambiguous scenarios "
+                    "put objects of one class side by side")
     lo.add_argument("--config", type=Path, default=None, metavar="TOML",
                     help="backend settings from a TOML file (see README, 'Model backends'): "
                     "its [localizer] table (e.g. [localizer.merge]) goes to the judged "
@@ -556,10 +561,11 @@ def _cmd_bench_localize(a: argparse.Namespace) -> None:
 
     base = load_backend_config(a.config) if a.config else None
     names = [a.localizer] + (["oracle"] if a.localizer != "oracle" else [])
-    reports = localization_reports(names, a.scenes, a.seed, a.objects, base)
+    reports = localization_reports(names, a.scenes, a.seed, a.objects, base, a.dataset)
     for r in reports.values():
         print(r.markdown(), end="\n\n")
-    out = {"localizer": a.localizer, "seed": a.seed, **reports[a.localizer].summary()}
+    source = {"dataset": str(a.dataset)} if a.dataset else {"seed": a.seed}
+    out = {"localizer": a.localizer, **source, **reports[a.localizer].summary()}
     if a.localizer != "oracle":
         ps = reports["oracle"].summary()
         out["oracle_usable"] = ps["usable"]

@@ -5,8 +5,10 @@ Grounding can only be as good as the marks: an object with no mark cannot be cho
 with two marks is "ambiguous", and a mark whose region also covers a neighbour is
 recognised from a crop of two objects. This module counts those outcomes per object on
 generated bins, with the pipeline's own perception (marks, watershed regions, learned
-recognitions), so a change to the localizer is measured here, on scenes of its own seeds,
-and never tuned on the frozen hand-written instructions (:mod:`pipeline.handwritten`).
+recognitions), so a change to the localizer is measured here, on scenes of its own seeds
+or on the stored views of a dataset build (whose ambiguous scenarios put objects of one
+class side by side, which random bins rarely do), and never tuned on the frozen
+hand-written instructions (:mod:`pipeline.handwritten`).
 
 Truth is read only to judge, after perception ran behind the firewall.
 
@@ -30,14 +32,16 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from pipeline.backends import BackendChoice
 from pipeline.records import Mark, Recognition
+from scenes.errors import DatasetError
 from scenes.views import SceneView
 
 OUTCOMES = ("one", "split", "merged", "missed")
@@ -188,14 +192,34 @@ class LocalizationReport:
         return "\n".join(lines)
 
 
+def dataset_views(root: Path, n_scenes: int) -> Iterator[SceneView]:
+    """``n_scenes`` stored views of a dataset build of ours (``freegrasp scenes build``),
+    spread evenly over its scene ids (a build's scenes hold what its scenarios need: the
+    same-class neighbours of the ambiguous ones included)."""
+    from scenes.freegraspdata import FreeGraspDataset
+    from scenes.scene_store import load_view
+
+    root = Path(root)
+    if not (root / "scenes").is_dir():
+        raise DatasetError(f"{root}: no scenes/ folder; bench localize judges the stored "
+                           "views of a build of ours (freegrasp scenes build), whose depth, "
+                           "camera and truth the published FreeGraspData has not")
+    ids = FreeGraspDataset(root).scene_ids
+    step = max(1, len(ids) // n_scenes)
+    for sid in ids[::step][:n_scenes]:
+        yield load_view(root / "scenes" / f"scene{sid}")
+
+
 def localization_reports(localizers: Sequence[str] = ("depth", "oracle"), n_scenes: int = 20,
                          seed: int = 9000, n_objects: int | None = 20,
-                         base: BackendChoice | None = None) -> dict[str, LocalizationReport]:
-    """Perceive ``n_scenes`` generated bins (seeds ``seed``, ``seed + 1``, ...; ``n_objects``
-    each, None for the generator's 4-20) with each of ``localizers`` and the other backends
-    of ``base`` (default: the defaults), and judge every view. ``base``'s localizer options
-    go to the first of ``localizers`` (the one judged); the others run with none. The
-    scenes are generated once and shared."""
+                         base: BackendChoice | None = None, dataset: Path | None = None
+                         ) -> dict[str, LocalizationReport]:
+    """Perceive ``n_scenes`` bins with each of ``localizers`` and the other backends of
+    ``base`` (default: the defaults), and judge every view. The bins are generated (seeds
+    ``seed``, ``seed + 1``, ...; ``n_objects`` each, None for the generator's 4-20), or
+    with ``dataset`` the stored views of that build (:func:`dataset_views`). ``base``'s
+    localizer options go to the first of ``localizers`` (the one judged); the others run
+    with none. Each view is perceived by every localizer."""
     from pipeline.localize.oracle import OracleLocalizer
     from scenes.generate import generate_scene
     from scenes.views import Observation, observe
@@ -207,8 +231,9 @@ def localization_reports(localizers: Sequence[str] = ("depth", "oracle"), n_scen
                  for k, name in enumerate(localizers)}
     reports = {name: LocalizationReport(dict(p.backends)) for name, p in pipelines.items()}
     rule = OracleLocalizer()
-    for k in range(n_scenes):
-        view = observe(generate_scene(seed + k, n_objects=n_objects))
+    views = (dataset_views(dataset, n_scenes) if dataset is not None else
+             (observe(generate_scene(seed + k, n_objects=n_objects)) for k in range(n_scenes)))
+    for view in views:
         obs = Observation.from_view(view)
         for name, pipeline in pipelines.items():
             t0 = time.perf_counter()

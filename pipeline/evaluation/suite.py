@@ -33,11 +33,14 @@ from scenes.freegraspdata import FreeGraspDataset
 
 
 def variant_choice(base: BackendChoice, name: str) -> BackendChoice:
-    """``base`` with variant ``name``'s stages replaced (their options dropped)."""
+    """``base`` with variant ``name``'s stages replaced; a replaced stage keeps ``base``'s
+    options only where the variant names the same backend (e.g. depth-marks on a base whose
+    localizer is already ``depth``)."""
     if name not in VARIANTS:
         raise FreeGraspError(f"unknown variant {name!r}; variants: {', '.join(VARIANTS)}")
     changes = VARIANTS[name][1]
-    options = {s: o for s, o in base.options.items() if s not in changes}
+    options = {s: o for s, o in base.options.items()
+               if s not in changes or changes[s] == getattr(base, s)}
     return replace(base, options=options, **changes)
 
 

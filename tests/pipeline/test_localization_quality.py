@@ -70,3 +70,30 @@ def test_the_real_localizers_are_judged_on_shared_scenes() -> None:
         assert 0.0 <= s["usable"] <= s["one"]
     md = reports["depth"].markdown()
     assert "| all |" in md and "least usable classes" in md
+
+
+def test_a_builds_stored_views_are_judged_with_their_truth(small_dataset, tmp_path) -> None:
+    """On a dataset build the views come from its scenes/ folders, spread over its scene
+    ids; each object's judgement is the one judge_view gives on that stored view, and a
+    folder without scenes/ (the published FreeGraspData) is refused."""
+    from pipeline.evaluation.localization import dataset_views
+    from scenes.errors import DatasetError
+    from scenes.freegraspdata import FreeGraspDataset
+
+    root, _ = small_dataset
+    ids = FreeGraspDataset(root).scene_ids
+    views = list(dataset_views(root, 3))
+    step = max(1, len(ids) // 3)
+    assert [v.scene.seed for v in views] == [
+        v.scene.seed for v in dataset_views(root, len(ids))][::step][:3]
+    assert len(views) == min(3, len(ids))
+    reports = localization_reports(("oracle",), n_scenes=3, dataset=root)
+    judged = reports["oracle"].views
+    assert len(judged) == len(views)
+    for v, j in zip(views, judged, strict=True):
+        want = {i for i in v.object_ids.tolist()
+                if v.visible_fraction(i) >= 0.05 and (v.instances == i).sum() >= 60}
+        assert {o.instance for o in j.objects} == want  # the stored truth, by the oracle's rule
+        assert all(o.outcome == "one" for o in j.objects)  # oracle points: one mark each
+    with pytest.raises(DatasetError, match="no scenes/ folder"):
+        next(dataset_views(tmp_path, 1))

@@ -99,3 +99,15 @@ def test_bench_localize_gives_the_judged_localizer_its_settings() -> None:
     assert reports["oracle"].views[0].marks > 0
     joined = localization_reports(("depth",), n_scenes=1, seed=9000, n_objects=10)
     assert joined["depth"].views[0].marks < reports["depth"].views[0].marks  # it joins here
+
+
+def test_a_variant_keeps_the_settings_of_the_backend_it_names() -> None:
+    from pipeline.evaluation.suite import variant_choice
+
+    merge = {"merge": {"absorb_prior": 0.02}}
+    on_depth = BackendChoice(localizer="depth", options={"localizer": merge})
+    assert variant_choice(on_depth, "depth-marks").options == {"localizer": merge}
+    assert variant_choice(on_depth, "depth-marks").make("localizer").merge.absorb_prior == 0.02
+    on_oracle = BackendChoice(options={"localizer": {"min_visible": 0.1}})
+    assert variant_choice(on_oracle, "depth-marks").options == {}  # meant for the oracle
+    assert variant_choice(on_oracle, "ours").options == {"localizer": {"min_visible": 0.1}}
