@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -116,10 +117,22 @@ class TrainReport:
         return d
 
 
-def _seed_everything(seed: int, threads: int) -> None:
+@contextmanager
+def _seeded_torch(seed: int, threads: int) -> Iterator[None]:
+    """torch seeded, on ``threads`` threads and with deterministic algorithms for the
+    block; the thread count and the deterministic mode are put back after it, so a
+    training run does not change how the rest of the process computes (the console's
+    recognizer, a test that follows)."""
+    before = (torch.get_num_threads(), torch.are_deterministic_algorithms_enabled(),
+              torch.is_deterministic_algorithms_warn_only_enabled())
     torch.manual_seed(seed)
     torch.set_num_threads(threads)
     torch.use_deterministic_algorithms(True)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before[0])
+        torch.use_deterministic_algorithms(before[1], warn_only=before[2])
 
 
 def file_sha256(path: Path) -> str:
@@ -264,8 +277,14 @@ def train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None = 
                      progress: Progress | None = None, command: str = "") -> tuple[RecognizerWeights, TrainReport]:
     """Train on ``data``; write the weights, report and model card to ``out_dir`` (if
     given)."""
+    with _seeded_torch(config.seed, config.threads):
+        return _train_recognizer(data, config, out_dir, progress, command)
+
+
+def _train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None,
+                      progress: Progress | None, command: str
+                      ) -> tuple[RecognizerWeights, TrainReport]:
     t_start = time.perf_counter()
-    _seed_everything(config.seed, config.threads)
     train, cal, test = split_scenes(data.scene, config.held_out, config.seed)
     tr = data.subset(train)
     n_cls, n_col = len(data.class_names), len(data.colour_names)
@@ -581,10 +600,10 @@ def recalibrate_command(out: Path, config: TrainConfig, data_dir: Path) -> Train
                               f"--seed {config.seed}; train without --calibrate-only")
     w = load_weights(out / "recognizer.safetensors")
     data = CropSet.load(cache)
-    _seed_everything(settings.seed, settings.threads)
     tr_mask, cal_mask, test_mask = split_scenes(data.scene, settings.held_out, settings.seed)
-    weights, report = _calibrate_and_report(w.net, data, data.subset(tr_mask), cal_mask,
-                                            test_mask, settings, old.get("history", []))
+    with _seeded_torch(settings.seed, settings.threads):
+        weights, report = _calibrate_and_report(w.net, data, data.subset(tr_mask), cal_mask,
+                                                test_mask, settings, old.get("history", []))
     report.seconds = dict(old.get("seconds", {}))
     report.command = old.get("command", "")
     report.crops_joined_by = str(old.get("crops_joined_by", ""))

@@ -136,8 +136,31 @@ def test_training_is_reproducible_from_the_seed(tiny_crops: CropSet, tiny_traine
     assert r1.class_top1 == r2.class_top1 and r1.temperature == r2.temperature
 
 
+def test_training_leaves_the_process_torch_settings_as_it_found_them(tiny_crops: CropSet) -> None:
+    """Training runs on ``threads`` threads with deterministic algorithms; afterwards (and
+    after a failed run) the process computes as before: a Molmo2 image processor's output,
+    checked bit for bit against transformers', changed when training left them set."""
+    before = (torch.get_num_threads(), torch.are_deterministic_algorithms_enabled())
+    config = TrainConfig(scenes=30, seed=3, **{**TINY, "epochs": 1, "threads": 2})
+    torch.set_num_threads(1)
+    torch.use_deterministic_algorithms(False)
+    try:
+        train_recognizer(tiny_crops, config)
+        assert (torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()) == (1, False)
+        with pytest.raises(_Stop):
+            train_recognizer(tiny_crops, config, progress=_stop_at_once)
+        assert (torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()) == (1, False)
+    finally:
+        torch.set_num_threads(before[0])
+        torch.use_deterministic_algorithms(before[1])
+
+
 class _Stop(Exception):
     pass
+
+
+def _stop_at_once(done: int, total: int, text: str) -> None:
+    raise _Stop
 
 
 def test_a_stopped_training_resumes_to_the_same_weights(tiny_crops: CropSet, tiny_trained,
