@@ -201,9 +201,10 @@ def dataset_views(root: Path, n_scenes: int) -> Iterator[SceneView]:
 
     root = Path(root)
     if not (root / "scenes").is_dir():
-        raise DatasetError(f"{root}: no scenes/ folder; bench localize judges the stored "
-                           "views of a build of ours (freegrasp scenes build), whose depth, "
-                           "camera and truth the published FreeGraspData has not")
+        raise DatasetError(f"{root}: no scenes/ folder; bench localize --dataset needs a "
+                           "build of ours (freegrasp scenes build --out DIR), whose scenes "
+                           "hold depth, camera and truth (the published FreeGraspData has "
+                           "none of them)")
     ids = FreeGraspDataset(root).scene_ids
     step = max(1, len(ids) // n_scenes)
     for sid in ids[::step][:n_scenes]:

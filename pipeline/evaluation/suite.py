@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
+from pipeline.backend_config import with_flags
 from pipeline.backends import BackendChoice
 from pipeline.evaluation.results import StaticResults
 from pipeline.evaluation.runner import Progress
@@ -38,10 +39,7 @@ def variant_choice(base: BackendChoice, name: str) -> BackendChoice:
     localizer is already ``depth``)."""
     if name not in VARIANTS:
         raise FreeGraspError(f"unknown variant {name!r}; variants: {', '.join(VARIANTS)}")
-    changes = VARIANTS[name][1]
-    options = {s: o for s, o in base.options.items()
-               if s not in changes or changes[s] == getattr(base, s)}
-    return replace(base, options=options, **changes)
+    return with_flags(base, **VARIANTS[name][1])
 
 
 def evaluate_suite(root: Path, out: Path, base: BackendChoice | None = None,
