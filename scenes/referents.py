@@ -4,7 +4,8 @@ ordinals and spatial relations, with their thresholds.
 The one home of this geometry: the instruction generator (:mod:`scenes.instructions`)
 decides with it whether an instruction singles out its target, and the reasoner
 (:mod:`pipeline.reasoning.grounding`) resolves parsed instructions with the same
-functions and limits. Positions are normalised to the bin's floor in the image: x 0..1
+functions, and limits as strict or looser (``*_LOOSE``: the reasoner measures positions
+on perceived regions). Positions are normalised to the bin's floor in the image: x 0..1
 left to right, y 0..1 top to bottom.
 """
 
@@ -38,6 +39,13 @@ EXTREME_MARGIN = 0.15
 """Lead [normalised] the extreme object needs over the runner-up ("the leftmost mug")."""
 ORDINAL_GAP = 0.08
 """Gap [normalised] an ordinal's object needs to its neighbours in rank."""
+EXTREME_MARGIN_LOOSE = 0.10
+"""Lead [normalised] the extreme object needs over the runner-up when resolving: positions
+the reasoner measures on perceived regions move by a few hundredths of the bin from the
+true ones the generator describes with (:data:`EXTREME_MARGIN`)."""
+ORDINAL_GAP_LOOSE = 0.05
+"""Gap [normalised] an ordinal's object needs to its neighbours in rank when resolving
+(describing needs :data:`ORDINAL_GAP`)."""
 NEAR = 0.3
 """Centroid distance [normalised] at most for a target to be described next to an anchor."""
 NEAR_LOOSE = 0.35

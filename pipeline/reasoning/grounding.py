@@ -44,9 +44,9 @@ from pipeline.reasoning.parse import (
 from pipeline.records import Recognition
 from scenes.referents import (
     CONE_LOOSE,
-    EXTREME_MARGIN,
+    EXTREME_MARGIN_LOOSE,
     NEAR_LOOSE,
-    ORDINAL_GAP,
+    ORDINAL_GAP_LOOSE,
     REGION_MARGIN,
     direction_key,
     geometric_relation,
@@ -72,7 +72,11 @@ class GroundingConfig:
     many times better than the next; ``recognized_full``: the probability from which a
     recognised class fits a noun fully; ``recognized_tie_ratio``: a mark that many times
     likelier by the recognizer to be the named class settles a tie; ``recognized_colour``:
-    the weight of the recognizer's colour probabilities against the pixels' measure."""
+    the weight of the recognizer's colour probabilities against the pixels' measure;
+    ``extreme_margin`` and ``ordinal_gap`` [bin-normalised]: the lead an extreme's object
+    needs over the runner-up, and the gap an ordinal's object needs to its neighbours in
+    rank, below which they stay tied (looser than the instruction generator's, as
+    positions measured on perceived regions are: :mod:`scenes.referents`)."""
 
     min_noun: float = 0.6
     min_present: float = 0.55
@@ -87,6 +91,8 @@ class GroundingConfig:
     recognized_full: float = 0.3
     recognized_tie_ratio: float = 2.0
     recognized_colour: float = 0.5
+    extreme_margin: float = EXTREME_MARGIN_LOOSE
+    ordinal_gap: float = ORDINAL_GAP_LOOSE
 
 
 @dataclass
@@ -381,7 +387,7 @@ class Grounder:
         if ref.extreme is not None and len(res.ids) > 1:
             keys = {i: direction_key(self.facts[i].pos, ref.extreme) for i in res.ids}
             b = min(keys.values())
-            res.ids = sorted(i for i, k in keys.items() if k - b < EXTREME_MARGIN)
+            res.ids = sorted(i for i, k in keys.items() if k - b < self.cfg.extreme_margin)
             res.steps.append((f"extreme {ref.extreme}", list(res.ids)))
         if ref.ordinal is not None and ref.ordinal_from is not None:
             ranked = sorted(res.ids, key=lambda i: (
@@ -392,7 +398,7 @@ class Grounder:
                                        f"{self._names(ranked, with_ids=True)}")
             k = direction_key(self.facts[ranked[ref.ordinal - 1]].pos, ref.ordinal_from)
             res.ids = sorted(i for i in ranked if abs(
-                direction_key(self.facts[i].pos, ref.ordinal_from) - k) < ORDINAL_GAP)
+                direction_key(self.facts[i].pos, ref.ordinal_from) - k) < self.cfg.ordinal_gap)
             res.steps.append((f"#{ref.ordinal} from the {ref.ordinal_from}", list(res.ids)))
         # 6. size
         if ref.size is not None and len(res.ids) > 1:

@@ -21,6 +21,12 @@ from pipeline.records import Mark
 from pipeline.stages import ReasonContext, Reasoner
 from scenes.catalog import get_class
 from scenes.generate import ObjectSpec, Pose, Scene
+from scenes.referents import (
+    EXTREME_MARGIN,
+    EXTREME_MARGIN_LOOSE,
+    ORDINAL_GAP,
+    ORDINAL_GAP_LOOSE,
+)
 from scenes.views import Observation, SceneView, observe
 from scenes.workcell import Workcell
 
@@ -188,6 +194,34 @@ def test_region_nobody_is_in_is_not_found(reasoner, cubes: Case) -> None:
 def test_third_of_two_is_not_found(reasoner, cubes: Case) -> None:
     d = decide(reasoner, cubes, "the third rubik's cube from the left")
     assert d.status == "not_found"
+
+
+def _mark_x(d, mark_id: int) -> float:
+    """The bin-normalised x the reasoner measured for a mark (from its raw record)."""
+    return json.loads(d.raw)["marks"][str(mark_id)]["pos"][0]
+
+
+@pytest.mark.parametrize(("text", "dy", "loose", "strict"), [
+    ("the leftmost rubik's cube", 0.045, EXTREME_MARGIN_LOOSE, EXTREME_MARGIN),
+    ("the first rubik's cube from the left", 0.024, ORDINAL_GAP_LOOSE, ORDINAL_GAP),
+])
+def test_near_level_cubes_resolve_below_the_describing_margins(reasoner, text: str, dy: float,
+                                                              loose: float, strict: float) -> None:
+    """Two cubes one above the other, ``dy`` [m] apart sideways, the left one's lead
+    between the resolving and the describing margin (the generator would not describe it
+    so): the reasoner picks it. A third of that lead, under both margins, stays a tie that
+    it asks about."""
+    for gap, resolved in ((dy, True), (dy / 3, False)):
+        c = case([Put("rubik's cube", (0.08, gap / 2)), Put("rubik's cube", (-0.08, -gap / 2))])
+        left, right = c.mark_of[1], c.mark_of[2]
+        d = decide(reasoner, c, text)
+        lead = _mark_x(d, right) - _mark_x(d, left)
+        if resolved:
+            assert loose < lead < strict, lead
+            assert d.ok and d.mark_id == left, d.rationale
+        else:
+            assert 0 < lead < loose, lead
+            assert d.status == "ambiguous" and set(d.tied) == {left, right}, d.rationale
 
 
 # ----------------------------------------------------------------------------- relations
