@@ -89,6 +89,59 @@ def class_extents(name: str) -> tuple[float, float, float]:
     return e[0], e[1], e[2]
 
 
+def fits_one(obs: Observation, mask: np.ndarray, name: str,
+             config: MergeConfig | None = None) -> bool:
+    """Whether ``mask`` fits one object of class ``name`` on the floor: no longer than the
+    catalog's largest size and no wider than the class's second side, each with the
+    config's slack."""
+    from scenes.catalog import get_class
+
+    cfg = config or MergeConfig()
+    long_side, short_side = floor_extents(obs, mask)
+    return (long_side <= get_class(name).size_range[1] * cfg.size_slack
+            and short_side <= class_extents(name)[1] * cfg.width_slack)
+
+
+def touch_kernel(obs: Observation, config: MergeConfig | None = None) -> np.ndarray:
+    """The disc a segment is grown by to test whether it touches another (``touch_px`` at
+    640x480, scaled with the image height)."""
+    cfg = config or MergeConfig()
+    r = max(1, round(cfg.touch_px * obs.depth.shape[0] / 480))
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+
+def linked(obs: Observation, a: np.ndarray, b: np.ndarray, config: MergeConfig | None = None,
+           kernel: np.ndarray | None = None) -> bool:
+    """Whether masks ``a`` and ``b`` touch (within the touch radius) or something joins
+    them across the space between them (:func:`bridged`)."""
+    cfg = config or MergeConfig()
+    k = touch_kernel(obs, cfg) if kernel is None else kernel
+    return bool((_grow(a, k) & b).any()) or bridged(obs.depth, a, b, cfg.bridge_gap,
+                                                     cfg.bridge_cover)
+
+
+def parts_of_one(obs: Observation, masks: Sequence[np.ndarray], name: str,
+                 config: MergeConfig | None = None) -> bool:
+    """Whether ``masks`` (two or more) look like parts of one object of class ``name``:
+    each linked (:func:`linked`) to the rest through the others, and their union fitting
+    one object of the class (:func:`fits_one`). The same tests that join parts in
+    :func:`merge_parts`, without asking the recognizer (the caller knows the class)."""
+    if len(masks) < 2 or not all(m.any() for m in masks):
+        return False
+    cfg = config or MergeConfig()
+    if not fits_one(obs, np.logical_or.reduce(masks), name, cfg):
+        return False
+    kernel = touch_kernel(obs, cfg)
+    reached, frontier = {0}, [0]
+    while frontier:
+        a = frontier.pop()
+        for b in range(len(masks)):
+            if b not in reached and linked(obs, masks[a], masks[b], cfg, kernel):
+                reached.add(b)
+                frontier.append(b)
+    return len(reached) == len(masks)
+
+
 def bridged(depth: np.ndarray, a: np.ndarray, b: np.ndarray, gap: float = 0.005,
             cover: float = 0.5) -> bool:
     """Whether something joins segments ``a`` and ``b`` across the space between them:
@@ -210,26 +263,23 @@ def merge_parts(obs: Observation, segs: list[np.ndarray], recognizer,
                 config: MergeConfig | None = None) -> list[np.ndarray]:
     """``segs`` with the parts of one object joined (see the module docstring), largest
     first."""
-    from scenes.catalog import get_class
-
     cfg = config or MergeConfig()
     if len(segs) < 2:
         return segs
-    r = max(1, round(cfg.touch_px * obs.depth.shape[0] / 480))
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    kernel = touch_kernel(obs, cfg)
     parts = [_Part(k, s, _grow(s, kernel), rec)
              for k, (s, rec) in enumerate(zip(segs, _recognize(recognizer, obs, segs), strict=True))]
     serial = len(parts)
-    linked: dict[tuple[int, int], bool] = {}  # touching or bridged, by serial pair
+    links: dict[tuple[int, int], bool] = {}  # touching or bridged, by serial pair
     union_rec: dict[tuple[int, int], Recognition | None] = {}
     refused: set[tuple[int, int]] = set()  # pairs that do not fit one object
 
     def is_linked(a: _Part, b: _Part) -> bool:
         key = (a.serial, b.serial)
-        if key not in linked:
-            linked[key] = bool((a.grown & b.mask).any()) or bridged(
+        if key not in links:
+            links[key] = bool((a.grown & b.mask).any()) or bridged(
                 obs.depth, a.mask, b.mask, cfg.bridge_gap, cfg.bridge_cover)
-        return linked[key]
+        return links[key]
 
     while True:
         pairs = [(a, b, kind) for i, a in enumerate(parts) for b in parts[i + 1:]
@@ -253,9 +303,7 @@ def merge_parts(obs: Observation, segs: list[np.ndarray], recognizer,
             ranked.append((score, a.serial, b.serial, a, b, name))
         for _, _, _, a, b, name in sorted(ranked, key=lambda t: t[:3], reverse=True):
             union = a.mask | b.mask
-            long_side, short_side = floor_extents(obs, union)
-            if (long_side <= get_class(name).size_range[1] * cfg.size_slack
-                    and short_side <= class_extents(name)[1] * cfg.width_slack):
+            if fits_one(obs, union, name, cfg):
                 parts = [p for p in parts if p is not a and p is not b]
                 parts.append(_Part(serial, union, _grow(union, kernel),
                                    union_rec[(a.serial, b.serial)]))

@@ -29,6 +29,7 @@ from typing import Any
 import networkx as nx
 import numpy as np
 
+from pipeline.localize.merge_parts import parts_of_one
 from pipeline.reasoning.colour import colour_profile
 from pipeline.reasoning.embedding import CatalogMatcher, shared_matcher
 from pipeline.reasoning.grounding import (
@@ -110,7 +111,9 @@ class GeometricReasoner:
         t_graph = time.perf_counter()
         facts = self._facts(obs, marks, regions, frame, context.recognitions)
         grounder = Grounder(facts, graph, self.matcher, self.config.grounding,
-                            colours=lambda mid: colour_profile(rgb, regions[mid]))
+                            colours=lambda mid: colour_profile(rgb, regions[mid]),
+                            same_object=lambda ids, name: parts_of_one(obs, [regions[i] for i in ids],
+                                                                       name))
         memory = self.config.use_memory and context.remembered_target is not None
         res = grounder.resolve(ref, allow_drop_relation=bool(
             memory or context.step > 0 or context.removed))

@@ -24,7 +24,7 @@ several marks survive every step, they are tied.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -76,7 +76,9 @@ class GroundingConfig:
     ``extreme_margin`` and ``ordinal_gap`` [bin-normalised]: the lead an extreme's object
     needs over the runner-up, and the gap an ordinal's object needs to its neighbours in
     rank, below which they stay tied (looser than the instruction generator's, as
-    positions measured on perceived regions are: :mod:`scenes.referents`)."""
+    positions measured on perceived regions are: :mod:`scenes.referents`);
+    ``join_tied_parts``: marks still tied at the end that are parts of one object of the
+    named class (see :class:`Grounder`'s ``same_object``) settle on the largest of them."""
 
     min_noun: float = 0.6
     min_present: float = 0.55
@@ -93,6 +95,7 @@ class GroundingConfig:
     recognized_colour: float = 0.5
     extreme_margin: float = EXTREME_MARGIN_LOOSE
     ordinal_gap: float = ORDINAL_GAP_LOOSE
+    join_tied_parts: bool = True
 
 
 @dataclass
@@ -189,15 +192,22 @@ def label_class(label: str, matcher: CatalogMatcher | None) -> tuple[str | None,
 
 
 class Grounder:
-    """Resolves referents against the marks of one observation."""
+    """Resolves referents against the marks of one observation.
+
+    ``colours(mark_id)`` measures a mark's colour profile on demand; ``same_object(ids,
+    class_name)``, when given, says whether the marks ``ids`` look like parts of one object
+    of that class (their regions linked, their union the size of one): the localizer may
+    leave an object in two marks, and a tie between its parts is no ambiguity."""
 
     def __init__(self, facts: Sequence[MarkFacts], graph: nx.DiGraph, matcher: CatalogMatcher,
-                 config: GroundingConfig | None = None, colours=None) -> None:
+                 config: GroundingConfig | None = None, colours=None,
+                 same_object: Callable[[Sequence[int], str], bool] | None = None) -> None:
         self.facts = {f.id: f for f in facts}
         self.graph = graph
         self.matcher = matcher
         self.cfg = config or GroundingConfig()
         self._colours = colours  # callable(mark_id) -> profile, measured on demand
+        self._same_object = same_object
 
     # ------------------------------------------------------------------ helpers
 
@@ -421,6 +431,14 @@ class Grounder:
             if ps[0][0] >= self.cfg.recognized_tie_ratio * max(ps[1][0], 1e-6):
                 res.ids = [ps[0][1]]
                 res.steps.append(("likeliest by the recognizer", list(res.ids)))
+        # 9. marks left tied that are parts of one object: the largest stands for it
+        if len(res.ids) > 1 and self.cfg.join_tied_parts and self._same_object is not None:
+            name = res.noun_class or _common({self.facts[i].class_guess for i in res.ids})
+            if name is not None and self._same_object(res.ids, name):
+                res.notes.append(f"marks {self._names(res.ids, with_ids=True)} look like "
+                                 f"parts of one {name}: took the largest")
+                res.ids = [max(res.ids, key=lambda i: (self.facts[i].area, -i))]
+                res.steps.append((f"parts of one {name}", list(res.ids)))
         if len(res.ids) > 1:
             res.status = "ambiguous"
             res.reason = (f"{len(res.ids)} marks fit '{what}' equally: "
@@ -515,6 +533,11 @@ def _names(facts: dict[int, MarkFacts], ids: Sequence[int], with_ids: bool = Fal
         return ", ".join(f"{i} ({facts[i].name})" for i in ids)
     names = sorted({facts[i].name for i in ids})
     return " / ".join(names) if len(names) <= 3 else "object"
+
+
+def _common(names: set[str | None]) -> str | None:
+    """The one name in ``names``, if there is exactly one and it is not None."""
+    return next(iter(names)) if len(names) == 1 else None
 
 
 def _where(pos: tuple[float, float]) -> str:

@@ -7,7 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.localize.merge_parts import bridged, class_extents, floor_extents, merge_parts
+from pipeline.localize.merge_parts import (
+    bridged,
+    class_extents,
+    floor_extents,
+    merge_parts,
+    parts_of_one,
+)
 from pipeline.records import Recognition
 from scenes.camera import Camera, Intrinsics
 from scenes.views import Observation
@@ -204,3 +210,22 @@ def test_an_unsure_fragment_joins_its_sure_neighbour_when_the_union_is_that_clas
 
     assert len(merge_parts(obs, [head, handle], Unsure([(head, fragment), (handle, hammer)], hammer),
                            CROPS_MERGE)) == 2
+
+
+def test_parts_of_one_object_by_geometry_alone() -> None:
+    """The test the reasoner asks of marks left tied: linked through one another, and
+    together the size of one object of the class (a stapler is at most 0.18 m long and
+    0.06 m wide: the catalog's shape; 1 px = 0.83 mm)."""
+    top, mid, base = box(100, 100, 150, 130), box(152, 100, 200, 130), box(202, 100, 250, 130)
+    obs = observation((top | mid | base, TOP))
+    assert parts_of_one(obs, [top, mid, base], "stapler")  # 0.125 m, touching in a chain
+    assert parts_of_one(obs, [base, top, mid], "stapler")  # linked through the middle one
+    assert parts_of_one(obs, [top, base], "stapler")  # the middle part raised between them
+    assert not parts_of_one(observation((top | base, TOP)), [top, base], "stapler")  # floor
+    assert not parts_of_one(obs, [top], "stapler")  # one mark is no tie
+    wide = [box(100, 200, 250, 245), box(100, 247, 250, 292)]  # two staplers side by side:
+    assert all(parts_of_one(observation((m, TOP)), [m, m], "stapler") for m in wide)  # each fits
+
+    assert not parts_of_one(observation(*((m, TOP) for m in wide)), wide, "stapler")
+    long = [box(100, 300, 230, 330), box(232, 300, 362, 330)]  # 0.22 m: over 0.18 m + 15 %
+    assert not parts_of_one(observation(*((m, TOP) for m in long)), long, "stapler")

@@ -15,8 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from pipeline.localize.merge_parts import linked
 from pipeline.localize.points import interior_point
 from pipeline.reasoning import GeometricReasoner
+from pipeline.reasoning.geometric import GeometricConfig
+from pipeline.reasoning.grounding import GroundingConfig
 from pipeline.records import Mark
 from pipeline.stages import ReasonContext, Reasoner
 from scenes.catalog import get_class
@@ -222,6 +225,46 @@ def test_near_level_cubes_resolve_below_the_describing_margins(reasoner, text: s
         else:
             assert 0 < lead < loose, lead
             assert d.status == "ambiguous" and set(d.tied) == {left, right}, d.rationale
+
+
+def _split(c: Case, inst: int) -> Case:
+    """``c`` with object ``inst``'s mark and region cut in two at its middle column (as the
+    depth localizer leaves a part of an object it could not join): two marks, both labelled
+    with its class."""
+    mid = c.mark_of[inst]
+    region = c.regions[mid]
+    cols = np.nonzero(region.any(axis=0))[0]
+    cut = int(cols[len(cols) // 3])
+    left, right = region.copy(), region.copy()
+    left[:, cut:] = False
+    right[:, :cut] = False
+    label = next(m.label for m in c.marks if m.id == mid)
+    n = max(m.id for m in c.marks) + 1
+    marks = [m for m in c.marks if m.id != mid] + [Mark(mid, interior_point(left), label),
+                                                   Mark(n, interior_point(right), label)]
+    regions = {**c.regions, mid: left, n: right}
+    return Case(c.view, c.obs, marks, c.mark_of, regions), mid, n
+
+
+def test_a_tie_between_parts_of_one_object_is_no_ambiguity(reasoner) -> None:
+    c = case([Put("hammer", (0.0, 0.0), yaw=90.0), Put("banana", (0.1, 0.1))])
+    split, small, large = _split(c, 1)
+    assert split.regions[large].sum() > split.regions[small].sum()
+    d = decide(reasoner, split, "the hammer")
+    assert d.ok and d.mark_id == large, d.rationale
+    assert "parts of one hammer" in d.rationale
+    off = GeometricReasoner(GeometricConfig(grounding=GroundingConfig(join_tied_parts=False)),
+                            reasoner.matcher)
+    d = off.decide(split.obs, split.obs.rgb, split.marks, "the hammer", split.ctx())
+    assert d.status == "ambiguous" and set(d.tied) == {small, large}
+
+
+def test_two_touching_objects_of_one_class_stay_a_tie(reasoner) -> None:
+    """Two books end to end, touching: together longer than one book can be."""
+    c = case([Put("book", (0.0, 0.04)), Put("book", (0.0, -0.04))])
+    assert linked(c.obs, c.regions[c.mark_of[1]], c.regions[c.mark_of[2]])
+    d = decide(reasoner, c, "the book")
+    assert d.status == "ambiguous" and set(d.tied) == {c.mark_of[1], c.mark_of[2]}, d.rationale
 
 
 # ----------------------------------------------------------------------------- relations
