@@ -2,8 +2,9 @@
 
 Each constraint of the :class:`~pipeline.reasoning.parse.Referent` filters the candidate
 marks in turn, the way ``scenes.instructions.refers_to`` resolves a structured referent
-and with the same geometry and limits (:mod:`scenes.referents`), but on what the image
-shows instead of ground truth:
+and with the same geometry (:mod:`scenes.referents`; limits as strict or looser, since
+positions are measured on perceived regions), but on what the image shows instead of
+ground truth:
 
 1. noun: the mark's label (or, for an unlabelled mark, the recognizer's classes) against
    the noun phrase (catalog class scores from the embedding, exact names trusted); marks
@@ -15,7 +16,9 @@ shows instead of ground truth:
 4. relation: to the anchor's marks, by image geometry or the estimated occlusion graph;
 5. extreme / ordinal along an image axis; 6. size by region area; 7. a tie left after
    all that goes to a clearly better colour fit, then to a mark the recognizer thinks
-   ``recognized_tie_ratio`` times likelier to be the named class.
+   ``recognized_tie_ratio`` times likelier to be the named class, then, when the tied
+   marks look like parts of one object of the class (``join_tied_parts``), to the
+   largest of them.
 
 When a step leaves nothing, the answer is "not found" with that step's reason; when
 several marks survive every step, they are tied.
