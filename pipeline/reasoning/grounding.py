@@ -17,8 +17,8 @@ ground truth:
 5. extreme / ordinal along an image axis; 6. size by region area; 7. a tie left after
    all that goes to a clearly better colour fit, then to a mark the recognizer thinks
    ``recognized_tie_ratio`` times likelier to be the named class, then, when the tied
-   marks look like parts of one object of the class (``join_tied_parts``), to the
-   largest of them.
+   marks are all likeliest that class and look like parts of one object of it
+   (``join_tied_parts``), to the largest of them.
 
 When a step leaves nothing, the answer is "not found" with that step's reason; when
 several marks survive every step, they are tied.
@@ -80,8 +80,10 @@ class GroundingConfig:
     needs over the runner-up, and the gap an ordinal's object needs to its neighbours in
     rank, below which they stay tied (looser than the instruction generator's, as
     positions measured on perceived regions are: :mod:`scenes.referents`);
-    ``join_tied_parts``: marks still tied at the end that are parts of one object of the
-    named class (see :class:`Grounder`'s ``same_object``) settle on the largest of them."""
+    ``join_tied_parts``: marks still tied at the end, each likeliest the named class, that
+    look like parts of one object of it (see :class:`Grounder`'s ``same_object``) settle
+    on the largest of them (doubtful marks kept as candidates for want of a sure one are
+    no evidence of one object)."""
 
     min_noun: float = 0.6
     min_present: float = 0.55
@@ -436,8 +438,9 @@ class Grounder:
                 res.steps.append(("likeliest by the recognizer", list(res.ids)))
         # 9. marks left tied that are parts of one object: the largest stands for it
         if len(res.ids) > 1 and self.cfg.join_tied_parts and self._same_object is not None:
-            name = res.noun_class or _common({self.facts[i].class_guess for i in res.ids})
-            if name is not None and self._same_object(res.ids, name):
+            guesses = {self.facts[i].class_guess for i in res.ids}
+            name = res.noun_class or _common(guesses)
+            if name is not None and guesses == {name} and self._same_object(res.ids, name):
                 res.notes.append(f"marks {self._names(res.ids, with_ids=True)} look like "
                                  f"parts of one {name}: took the largest")
                 res.ids = [max(res.ids, key=lambda i: (self.facts[i].area, -i))]

@@ -20,7 +20,7 @@ from pipeline.localize.points import interior_point
 from pipeline.reasoning import GeometricReasoner
 from pipeline.reasoning.geometric import GeometricConfig
 from pipeline.reasoning.grounding import GroundingConfig
-from pipeline.records import Mark
+from pipeline.records import Mark, Recognition
 from pipeline.stages import ReasonContext, Reasoner
 from scenes.catalog import get_class
 from scenes.generate import ObjectSpec, Pose, Scene
@@ -257,6 +257,24 @@ def test_a_tie_between_parts_of_one_object_is_no_ambiguity(reasoner) -> None:
                             reasoner.matcher)
     d = off.decide(split.obs, split.obs.rgb, split.marks, "the hammer", split.ctx())
     assert d.status == "ambiguous" and set(d.tied) == {small, large}
+
+
+@pytest.mark.parametrize(("guesses", "joined"), [
+    (("hammer", "hammer"), True),  # both likeliest a hammer, neither sure
+    (("wrench", "pliers"), False),  # doubtful marks, kept only for want of a sure hammer
+])
+def test_unsure_parts_join_only_when_both_look_most_like_the_class(
+        reasoner, guesses: tuple[str, str], joined: bool) -> None:
+    c = case([Put("hammer", (0.0, 0.0), yaw=90.0), Put("banana", (0.1, 0.1))], labels=False)
+    split, small, large = _split(c, 1)
+    recs = {m.id: Recognition(m.id, (("banana", 0.99),), (("yellow", 0.9),)) for m in split.marks}
+    for mid, guess in zip((small, large), guesses, strict=True):
+        recs[mid] = Recognition(mid, ((guess, 0.45), ("hammer", 0.3)), (("blue", 0.9),))
+    d = decide(reasoner, split, "the hammer", recognitions=recs)
+    if joined:
+        assert d.ok and d.mark_id == large, d.rationale
+    else:
+        assert d.status == "ambiguous" and set(d.tied) == {small, large}, d.rationale
 
 
 def test_two_touching_objects_of_one_class_stay_a_tie(reasoner) -> None:
