@@ -111,13 +111,14 @@ def touch_kernel(obs: Observation, config: MergeConfig | None = None) -> np.ndar
 
 
 def linked(obs: Observation, a: np.ndarray, b: np.ndarray, config: MergeConfig | None = None,
-           kernel: np.ndarray | None = None) -> bool:
+           grown_a: np.ndarray | None = None) -> bool:
     """Whether masks ``a`` and ``b`` touch (within the touch radius) or something joins
-    them across the space between them (:func:`bridged`)."""
+    them across the space between them (:func:`bridged`). ``grown_a``: ``a`` already grown
+    by :func:`touch_kernel`, for callers that test it against several masks."""
     cfg = config or MergeConfig()
-    k = touch_kernel(obs, cfg) if kernel is None else kernel
-    return bool((_grow(a, k) & b).any()) or bridged(obs.depth, a, b, cfg.bridge_gap,
-                                                     cfg.bridge_cover)
+    grown = _grow(a, touch_kernel(obs, cfg)) if grown_a is None else grown_a
+    return bool((grown & b).any()) or bridged(obs.depth, a, b, cfg.bridge_gap,
+                                              cfg.bridge_cover)
 
 
 def parts_of_one(obs: Observation, masks: Sequence[np.ndarray], name: str,
@@ -132,11 +133,12 @@ def parts_of_one(obs: Observation, masks: Sequence[np.ndarray], name: str,
     if not fits_one(obs, np.logical_or.reduce(masks), name, cfg):
         return False
     kernel = touch_kernel(obs, cfg)
+    grown = [_grow(m, kernel) for m in masks]
     reached, frontier = {0}, [0]
     while frontier:
         a = frontier.pop()
         for b in range(len(masks)):
-            if b not in reached and linked(obs, masks[a], masks[b], cfg, kernel):
+            if b not in reached and linked(obs, masks[a], masks[b], cfg, grown[a]):
                 reached.add(b)
                 frontier.append(b)
     return len(reached) == len(masks)
@@ -277,8 +279,7 @@ def merge_parts(obs: Observation, segs: list[np.ndarray], recognizer,
     def is_linked(a: _Part, b: _Part) -> bool:
         key = (a.serial, b.serial)
         if key not in links:
-            links[key] = bool((a.grown & b.mask).any()) or bridged(
-                obs.depth, a.mask, b.mask, cfg.bridge_gap, cfg.bridge_cover)
+            links[key] = linked(obs, a.mask, b.mask, cfg, a.grown)
         return links[key]
 
     while True:

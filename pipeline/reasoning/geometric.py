@@ -110,10 +110,12 @@ class GeometricReasoner:
         graph = self.occlusion_graph(obs, marks, regions)
         t_graph = time.perf_counter()
         facts = self._facts(obs, marks, regions, frame, context.recognitions)
+        def same_object(ids: Sequence[int], name: str) -> bool:
+            return parts_of_one(obs, [regions[i] for i in ids], name)
+
         grounder = Grounder(facts, graph, self.matcher, self.config.grounding,
                             colours=lambda mid: colour_profile(rgb, regions[mid]),
-                            same_object=lambda ids, name: parts_of_one(obs, [regions[i] for i in ids],
-                                                                       name))
+                            same_object=same_object)
         memory = self.config.use_memory and context.remembered_target is not None
         res = grounder.resolve(ref, allow_drop_relation=bool(
             memory or context.step > 0 or context.removed))

@@ -438,9 +438,9 @@ class Grounder:
                 res.steps.append(("likeliest by the recognizer", list(res.ids)))
         # 9. marks left tied that are parts of one object: the largest stands for it
         if len(res.ids) > 1 and self.cfg.join_tied_parts and self._same_object is not None:
-            guesses = {self.facts[i].class_guess for i in res.ids}
-            name = res.noun_class or _common(guesses)
-            if name is not None and guesses == {name} and self._same_object(res.ids, name):
+            name = _common({self.facts[i].class_guess for i in res.ids})
+            if (name is not None and res.noun_class in (None, name)
+                    and self._same_object(res.ids, name)):
                 res.notes.append(f"marks {self._names(res.ids, with_ids=True)} look like "
                                  f"parts of one {name}: took the largest")
                 res.ids = [max(res.ids, key=lambda i: (self.facts[i].area, -i))]
