@@ -12,7 +12,9 @@ ground truth:
    ``recognized_full`` probability up, and a mark the recognizer cannot tell is left out
    with a note ("not sure what mark k is");
 2. colour: the fraction of the mark's region in that colour (measured, soft);
-3. region: the region's centroid in the bin's 3x3 grid (generous thirds);
+3. region: the region's centroid in the bin's 3x3 grid (generous thirds); when the
+   colour's cut against the whole bin leaves nothing there, the most of that colour in the
+   region (``colour_in_region``);
 4. relation: to the anchor's marks, by image geometry or the estimated occlusion graph;
 5. extreme / ordinal along an image axis; 6. size by region area; 7. a tie left after
    all that goes to a clearly better colour fit, then to a mark the recognizer thinks
@@ -83,7 +85,11 @@ class GroundingConfig:
     ``join_tied_parts``: marks still tied at the end, each likeliest the named class, that
     look like parts of one object of it (see :class:`Grounder`'s ``same_object``) settle
     on the largest of them (doubtful marks kept as candidates for want of a sure one are
-    no evidence of one object)."""
+    no evidence of one object); ``colour_in_region``: when no mark that passed the colour cut
+    (``colour_ratio`` of the bin's best fit) lies in the named region, the cut is made again
+    among the marks in the region that fit the colour at least ``min_colour`` ("the orange
+    thing at the bottom" is the most orange thing there, though something at the top is
+    more orange)."""
 
     min_noun: float = 0.6
     min_present: float = 0.55
@@ -101,6 +107,7 @@ class GroundingConfig:
     extreme_margin: float = EXTREME_MARGIN_LOOSE
     ordinal_gap: float = ORDINAL_GAP_LOOSE
     join_tied_parts: bool = True
+    colour_in_region: bool = True
 
 
 @dataclass
@@ -349,6 +356,7 @@ class Grounder:
             res.notes.append("marks carry no labels: grounded by colour, position and "
                              "relations only")
         # 2. colour
+        cs: dict[int, float] = {}
         if ref.colour is not None:
             cs = {i: colour_score(self.profile(i), ref.colour) for i in res.ids}
             for i, s in cs.items():
@@ -358,15 +366,23 @@ class Grounder:
                 seen = ", ".join(f"{i} {self.facts[i].colour or '?'}" for i in res.ids[:8])
                 return self._fail(res, f"nothing {ref.colour} among {self._names(res.ids)} "
                                        f"(colours seen: {seen})")
-            res.ids = [i for i, s in cs.items()
-                       if s >= max(self.cfg.min_colour, self.cfg.colour_ratio * best)]
+            res.ids = self._colour_cut(cs, res.ids)
             res.steps.append((f"colour {ref.colour}", list(res.ids)))
         # 3. region
         if ref.region is not None:
-            for margin in (REGION_MARGIN, 0.15):
-                keep = [i for i in res.ids if in_region(self.facts[i].pos, ref.region, margin)]
+            keep, margin = self._in_region(res.ids, ref.region)
+            if not keep and cs and self.cfg.colour_in_region:
+                # nothing there is as much that colour as the best elsewhere: the colour
+                # is measured and soft, the region is what was asked: the most of that
+                # colour in the region
+                keep, margin = self._in_region(self._colour_cut(cs, list(cs), False), ref.region)
+                keep = self._colour_cut(cs, keep)
                 if keep:
-                    break
+                    elsewhere = max(cs, key=lambda i: (cs[i], -i))
+                    res.notes.append(
+                        f"nothing in the {ref.region.replace('_', ' ')} is as {ref.colour} as "
+                        f"{self._names([elsewhere], with_ids=True)} ({cs[elsewhere]:.2f}); took "
+                        f"the most {ref.colour} there ({max(cs[i] for i in keep):.2f})")
             if not keep:
                 where = ", ".join(f"{i} at {_where(self.facts[i].pos)}" for i in res.ids[:6])
                 return self._fail(res, f"no {self._names(res.ids)} in the "
@@ -450,6 +466,23 @@ class Grounder:
             res.reason = (f"{len(res.ids)} marks fit '{what}' equally: "
                           f"{self._names(res.ids, with_ids=True)}")
         return res
+
+    def _colour_cut(self, fit: dict[int, float], ids: Sequence[int], relative: bool = True
+                    ) -> list[int]:
+        """The marks of ``ids`` whose colour ``fit`` reaches ``min_colour`` and, when
+        ``relative``, ``colour_ratio`` of the best fit among them."""
+        best = max((fit[i] for i in ids), default=0.0)
+        need = max(self.cfg.min_colour, self.cfg.colour_ratio * best if relative else 0.0)
+        return [i for i in ids if fit[i] >= need]
+
+    def _in_region(self, ids: Sequence[int], region: str) -> tuple[list[int], float]:
+        """The marks of ``ids`` in ``region`` with the strict margin, else with a generous
+        one, and the margin used."""
+        for margin in (REGION_MARGIN, 0.15):
+            keep = [i for i in ids if in_region(self.facts[i].pos, region, margin)]
+            if keep:
+                break
+        return keep, margin
 
     # ------------------------------------------------------------------ relations
 

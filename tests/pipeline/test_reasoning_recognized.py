@@ -5,10 +5,14 @@ recognitions are written by hand here, so the test does not depend on the traine
 
 from __future__ import annotations
 
+import json
+
 import pytest
 from test_reasoning_scenes import Case, Put, case
 
 from pipeline.reasoning import GeometricReasoner
+from pipeline.reasoning.geometric import GeometricConfig
+from pipeline.reasoning.grounding import GroundingConfig
 from pipeline.records import Recognition
 from pipeline.stages import ReasonContext
 
@@ -93,3 +97,34 @@ def test_the_recognizer_breaks_a_tie(reasoner) -> None:
     assert d.ok and d.target_id == a and "likeliest by the recognizer" in d.rationale
     recs[b] = Recognition(b, (("mug", 0.85), ("cup", 0.15)), (("blue", 0.9),))
     assert run(reasoner, two, "the mug", recs).status == "ambiguous"
+
+
+def test_a_colour_that_fits_better_elsewhere_does_not_empty_the_region(reasoner) -> None:
+    """"The orange thing at the bottom" when the bin's most orange thing is at the top and the
+    sponge at the bottom fits orange under 0.6 of it (the recognizer reads the sponge as
+    yellow): the colour cut against the whole bin leaves nothing at the bottom, so the region
+    is searched for the most orange thing there, and the rationale says why."""
+    c = case([Put("orange", (0.1, 0.0)), Put("sponge", (-0.1, 0.05), "orange"),
+              Put("mug", (-0.1, -0.08), "white")], labels=False)
+    fruit, sponge, mug = (c.mark_of[i] for i in (1, 2, 3))
+    recs = {fruit: Recognition(fruit, (("orange", 0.99),), (("orange", 0.99),)),
+            sponge: Recognition(sponge, (("sponge", 0.99),), (("yellow", 0.99),)),
+            mug: Recognition(mug, (("mug", 0.99),), (("white", 0.99),))}
+    d = run(reasoner, c, "the orange thing at the bottom", recs)
+    assert d.ok and d.target_id == sponge, d.rationale
+    fit = json.loads(d.raw)["grounding"]["scores"]
+    assert 0.15 <= fit[str(sponge)]["colour"] < 0.6 * fit[str(fruit)]["colour"]  # the case
+    assert f"nothing in the bottom is as orange as {fruit} (orange)" in d.rationale
+    # where the region holds something as orange as the best, the cut is the bin's, as before
+    d = run(reasoner, c, "the orange thing at the top", recs)
+    assert d.ok and d.target_id == fruit and "is as orange as" not in d.rationale
+    # without the relaxation the region is empty
+    off = GeometricReasoner(GeometricConfig(grounding=GroundingConfig(colour_in_region=False)),
+                            matcher=reasoner.matcher)
+    d = run(off, c, "the orange thing at the bottom", recs)
+    assert d.status == "not_found" and "in the bottom" in d.rationale
+    # the relaxation asks the colour's least fit (min_colour) of what it keeps there
+    strict = GeometricReasoner(GeometricConfig(grounding=GroundingConfig(min_colour=0.9)),
+                               matcher=reasoner.matcher)
+    d = run(strict, c, "the orange thing at the bottom", recs)
+    assert d.status == "not_found" and "in the bottom" in d.rationale
