@@ -110,6 +110,7 @@ class GeometricReasoner:
         graph = self.occlusion_graph(obs, marks, regions)
         t_graph = time.perf_counter()
         facts = self._facts(obs, marks, regions, frame, context.recognitions)
+
         def same_object(ids: Sequence[int], name: str) -> bool:
             return parts_of_one(obs, [regions[i] for i in ids], name)
 

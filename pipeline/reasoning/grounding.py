@@ -371,11 +371,12 @@ class Grounder:
         # 3. region
         if ref.region is not None:
             keep, margin = self._in_region(res.ids, ref.region)
-            if not keep and cs and self.cfg.colour_in_region:
+            if not keep and ref.colour is not None and self.cfg.colour_in_region:
                 # nothing there is as much that colour as the best elsewhere: the colour
                 # is measured and soft, the region is what was asked: the most of that
                 # colour in the region
-                keep, margin = self._in_region(self._colour_cut(cs, list(cs), False), ref.region)
+                coloured = self._colour_cut(cs, list(cs), relative=False)
+                keep, margin = self._in_region(coloured, ref.region)
                 keep = self._colour_cut(cs, keep)
                 if keep:
                     elsewhere = max(cs, key=lambda i: (cs[i], -i))
