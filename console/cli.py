@@ -344,9 +344,10 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--lr", type=arg.positive_float, default=None,
                    help="peak learning rate of the one-cycle schedule (default 0.003)")
     r.add_argument("--init", type=Path, default=None,
-                   help="fine-tune: start from this recognizer.safetensors (trained with the same "
-                        "--scenes and --seed, so the same scenes stay held out) instead of a "
-                        "random initialisation")
+                   help="fine-tune: start from this recognizer.safetensors instead of a random "
+                        "initialisation; it must have been trained with the same --scenes and "
+                        "--seed (so the same scenes stay held out) or with another --seed "
+                        "(whose scenes it never saw)")
     r.add_argument("--views", type=int, choices=(1, 2, 4), default=2,
                    help="test-time views the recognizer averages its outputs over: 1 the crop, "
                         "2 it and its half turn, 4 its quarter turns; calibration and the "

@@ -6,9 +6,9 @@
    the calibration (softmax temperature, unseen-object threshold), half to report; both
    on the outputs averaged over ``views`` turns of each crop, as the recognizer uses them.
 3. AdamW with a one-cycle schedule, from a random initialisation or, fine-tuning, from the
-   weights of an earlier run on the same scenes (``init``: same seed and scenes, so the
-   same scenes stay held out), cross-entropy on classes plus ``colour_weight`` x
-   cross-entropy on colours (label smoothing), each batch in one of the eight flips and
+   weights of an earlier run (``init``: on the same seed and scenes, so the same scenes
+   stay held out, or on another seed, whose scenes it never saw), cross-entropy on
+   classes plus ``colour_weight`` x cross-entropy on colours (label smoothing), each batch in one of the eight flips and
    quarter turns of a top-down view, brightness and size jitter.
 4. The report (top-1 per class and per colour, the class confusion matrix as JSON and
    PNG), the weights (:mod:`pipeline.recognize.weights`) and a model card.
@@ -156,12 +156,24 @@ def read_init(config: TrainConfig) -> tuple[RecognizerWeights, str]:
                               f"{config.init_sha256[:12]}...); use another --out, or delete "
                               "its checkpoint")
     w = load_weights(path)
-    t = w.training
-    if (t.get("seed"), t.get("scenes")) != (config.seed, config.scenes):
-        raise RecognizerError(f"{path}: trained with --seed {t.get('seed')} --scenes "
-                              f"{t.get('scenes')}; fine-tune it with the same two, or the "
-                              "scenes this run holds out may be ones it was trained on")
+    for seed, scenes in _lineage(w.training):
+        if seed == config.seed and scenes != config.scenes:
+            raise RecognizerError(f"{path}: trained (or fine-tuned from weights trained) with "
+                                  f"--seed {seed} --scenes {scenes}; fine-tune it with the "
+                                  "same two, or with another --seed (whose scenes it never "
+                                  "saw), or the scenes this run holds out may be ones it was "
+                                  "trained on")
     return w, digest
+
+
+def _lineage(training: dict[str, Any]) -> list[tuple[Any, Any]]:
+    """The (seed, scenes) of a weights file's training and of every run it was fine-tuned
+    from (``training["init"]``, nested), newest first."""
+    out = []
+    while training:
+        out.append((training.get("seed"), training.get("scenes")))
+        training = training.get("init") or {}
+    return out
 
 
 def load_init(config: TrainConfig, net: RecognizerNet, data: CropSet) -> dict[str, Any]:

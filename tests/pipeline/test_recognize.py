@@ -204,7 +204,9 @@ def test_fine_tuning_starts_from_the_given_weights(tiny_crops: CropSet, tiny_tra
                                                   tmp_path: Path) -> None:
     """--init: at a learning rate too small to move them, the weights stay those of the
     file (a run from a random start stays random); the card names where they came from;
-    a file of other seeds, other bytes, another shape or none at all is refused."""
+    a file trained on this seed with another scene count (itself or any run it was
+    fine-tuned from), other bytes, another shape or none at all is refused; one of another
+    seed is not."""
     from dataclasses import replace
 
     from pipeline.recognize.train import file_sha256, model_card
@@ -226,8 +228,18 @@ def test_fine_tuning_starts_from_the_given_weights(tiny_crops: CropSet, tiny_tra
 
     with pytest.raises(RecognizerError, match="not the weights this run started from"):
         train_recognizer(tiny_crops, replace(config, init_sha256="0" * 64))
+    # the same seed with another scene count would hold out other scenes, some trained on
     with pytest.raises(RecognizerError, match="--seed 3 --scenes 30; fine-tune it with the same"):
-        train_recognizer(tiny_crops, replace(config, seed=4, init_sha256=""))
+        train_recognizer(tiny_crops, replace(config, scenes=31, init_sha256=""))
+    # so would the seed of any run in the file's lineage, not only its last one
+    assert w.training["init"]["seed"] == 3
+    child = save_weights(tmp_path / "child.safetensors",
+                         replace(w, training={**w.training, "seed": 4}))
+    with pytest.raises(RecognizerError, match="--seed 3 --scenes 30"):
+        train_recognizer(tiny_crops, replace(config, init=str(child), scenes=31, init_sha256=""))
+    # another seed's scenes were never seen: fine-tuning on them is allowed
+    _, r_other = train_recognizer(tiny_crops, replace(config, seed=4, init_sha256=""))
+    assert r_other.init_training["seed"] == 3
     with pytest.raises(RecognizerError, match="another shape"):
         train_recognizer(tiny_crops, replace(config, hidden=16, init_sha256=""))
     with pytest.raises(RecognizerError, match="no weights file to fine-tune from"):
