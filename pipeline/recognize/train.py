@@ -8,8 +8,9 @@
 3. AdamW with a one-cycle schedule, from a random initialisation or, fine-tuning, from the
    weights of an earlier run (``init``: on the same seed and scenes, so the same scenes
    stay held out, or on another seed, whose scenes it never saw), cross-entropy on
-   classes plus ``colour_weight`` x cross-entropy on colours (label smoothing), each batch in one of the eight flips and
-   quarter turns of a top-down view, brightness and size jitter.
+   classes plus ``colour_weight`` x cross-entropy on colours (label smoothing), each
+   batch in one of the eight flips and quarter turns of a top-down view, brightness and
+   size jitter.
 4. The report (top-1 per class and per colour, the class confusion matrix as JSON and
    PNG), the weights (:mod:`pipeline.recognize.weights`) and a model card.
 
