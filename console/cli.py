@@ -356,7 +356,8 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
                    help="do not train: calibrate the weights already in --out again on the "
                         "cached crops of --scenes/--seed (temperature, unseen-object tests, "
                         "held-out report), with --views; the other settings are read from "
-                        "--out/report.json")
+                        "--out/report.json; with --init, the file they were fine-tuned from "
+                        "is scored on the same test crops")
     r.set_defaults(func=_cmd_train_recognizer)
 
 
@@ -510,12 +511,15 @@ def _cmd_train_recognizer(a: argparse.Namespace) -> None:
                          views=a.views,
                          **({"lr": a.lr} if a.lr is not None else {}),
                          init=str(a.init) if a.init else "")
-    if a.calibrate_only:  # keeps the trained run's settings (report.json): --init unread
+    if a.calibrate_only:  # keeps the trained run's settings (report.json); --init is scored
         r = recalibrate_command(a.out, config, a.data)
         print(f"recalibrated {a.out} with {r.config.views} view(s): held-out top-1 classes "
               f"{r.class_top1:.3f}, colours "
               f"{r.colour_top1:.3f}; unseen-object tests flag "
               f"{100 * r.unknown_rate_held_out:.1f} % of held-out crops")
+        if r.init_test:
+            print(f"the weights fine-tuned from, on the same test crops: classes "
+                  f"{r.init_test['class_top1']:.3f}, colours {r.init_test['colour_top1']:.3f}")
         return
     if a.init and a.init.is_file():
         config = replace(config, init_sha256=file_sha256(a.init))
@@ -528,7 +532,9 @@ def _cmd_train_recognizer(a: argparse.Namespace) -> None:
     scenes_bar.close()
     epochs_bar.close()
     print(f"held-out top-1: classes {r.class_top1:.3f}, colours {r.colour_top1:.3f} "
-          f"({r.crops['test']} test crops from {r.crops['held_out_scenes']} held-out scenes); "
+          f"({r.crops['test']} test crops from {r.crops['held_out_scenes']} held-out scenes)"
+          + (f"; before fine-tuning {r.init_test['class_top1']:.3f}, "
+             f"{r.init_test['colour_top1']:.3f}" if r.init_test else "") + "; "
           f"data {r.seconds.get('data', 0):.0f} s, training {r.seconds['train']:.0f} s")
     print(f"wrote {a.out}/recognizer.safetensors, report.json, confusion.png, MODEL_CARD.md")
 

@@ -108,6 +108,8 @@ class TrainReport:
     ood_mahalanobis_threshold: float = float("inf")
     recalibrated: bool = False  # calibrated again later by --calibrate-only
     init_training: dict[str, Any] = field(default_factory=dict)  # the init weights' own record
+    # the init weights on this run's test crops, before fine-tuning ({} if not measured)
+    init_test: dict[str, float] = field(default_factory=dict)
     # sha256 of the recognizer that joined the depth parts when the crops were rendered
     # (`merge_parts.CROPS_MERGE` asks the shipped one), so the crops are those weights' too
     crops_joined_by: str = ""
@@ -238,6 +240,14 @@ def predict(net: RecognizerNet, data: CropSet, views: int = 1, batch: int = 512
     return tuple(np.concatenate(o) if o else np.zeros((0, 0)) for o in outs)  # type: ignore[return-value]
 
 
+def top1(net: RecognizerNet, data: CropSet, views: int) -> dict[str, float]:
+    """Top-1 of ``net`` on ``data`` (classes and colours, ``views`` turns averaged) and
+    the number of crops."""
+    lc, lk, _ = predict(net, data, views)
+    return {"class_top1": float((lc.argmax(1) == data.classes).mean()),
+            "colour_top1": float((lk.argmax(1) == data.colours).mean()), "crops": len(data)}
+
+
 def fit_temperature(logits: np.ndarray, labels: np.ndarray) -> float:
     """The softmax temperature in [0.5, 5] that minimises the negative log-likelihood."""
     if not len(labels):
@@ -304,6 +314,8 @@ def _train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None,
     net = RecognizerNet(NetConfig(n_cls, n_col, tuple(config.channels), config.hidden,
                                   crop_size=data.images.shape[-1]))
     init_training = load_init(config, net, data) if config.init else {}
+    # the weights started from, on the crops this run reports on: what fine-tuning gained
+    init_test = top1(net, data.subset(test), config.views) if init_training and test.any() else {}
     # channels-last memory: oneDNN's convolutions run faster on this CPU (as at inference)
     net = net.to(memory_format=torch.channels_last)
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
@@ -367,6 +379,7 @@ def _train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None,
                       "total": round(spent + time.perf_counter() - t_start, 1)}
     report.command = command
     report.init_training = init_training
+    report.init_test = init_test
     weights.training = {"command": command, "seed": config.seed, "scenes": config.scenes,
                         "crops": report.crops, "epochs": config.epochs,
                         "held_out_class_top1": report.class_top1,
@@ -480,7 +493,7 @@ def model_card(r: TrainReport) -> str:
         f"- Command: `{r.command or 'freegrasp train recognizer'}`"
         + (" (calibration and report redone later with the same arguments and "
            "`--calibrate-only`)" if r.recalibrated else ""),
-        *([_init_line(r.init_training)] if r.init_training else []),
+        *([_init_line(r.init_training, r.init_test, c.seed)] if r.init_training else []),
         f"- Seed {c.seed}; {c.scenes} generated scenes (4-20 objects, both camera presets, "
         "depth noise on), crops from the oracle points with watershed regions, the depth "
         "localizer's segments and the true visible masks",
@@ -523,16 +536,24 @@ def _view_words(views: int) -> str:
             4: "each crop's four quarter turns"}.get(views, f"{views} turns of each crop")
 
 
-def _init_line(t: dict[str, Any]) -> str:
-    """The model card's line on the weights a fine-tuning run started from."""
-    def before(key: str) -> str:
-        v = t.get(key)
+def _init_line(t: dict[str, Any], on_test: dict[str, float], seed: int) -> str:
+    """The model card's line on the weights a fine-tuning run started from: their own
+    held-out figures (``t``, their training record: on their run's test crops, which for
+    another seed are other scenes) and, where measured, theirs on this run's test crops
+    (``on_test``), the figures this run's are comparable with."""
+    def f(d: dict[str, Any], key: str) -> str:
+        v = d.get(key)
         return f"{v:.3f}" if isinstance(v, float) else "?"
 
+    own = "the same seed" if t.get("seed") == seed else f"seed {t.get('seed', '?')}"
+    here = (f"on this run's test crops, before fine-tuning, {f(on_test, 'class_top1')} on "
+            f"classes and {f(on_test, 'colour_top1')} on colours" if on_test
+            else "not measured on this run's test crops")
     return (f"- Fine-tuned from `{t.get('path')}` (sha256 {str(t.get('sha256', ''))[:12]}), "
-            f"weights made by `{t.get('command', '?')}` ({t.get('epochs', '?')} epochs; their "
-            f"held-out top-1 {before('held_out_class_top1')} on classes, "
-            f"{before('held_out_colour_top1')} on colours, on the crops they were trained with)")
+            f"weights made by `{t.get('command', '?')}` ({t.get('epochs', '?')} epochs): "
+            f"held-out top-1 {f(t, 'held_out_class_top1')} on classes and "
+            f"{f(t, 'held_out_colour_top1')} on colours on their own run's test crops "
+            f"({own}); {here}")
 
 
 def _trained_config(d: dict[str, Any]) -> TrainConfig:
@@ -595,7 +616,10 @@ def recalibrate_command(out: Path, config: TrainConfig, data_dir: Path) -> Train
     training: the temperature, both unseen-object tests and the held-out report are
     recomputed with ``config.views`` test-time views. The training settings (and so the
     split of scenes), history, times, command and fine-tuning record are kept from
-    ``out/report.json``; ``config``'s scenes and seed must be the ones trained with."""
+    ``out/report.json``; ``config``'s scenes and seed must be the ones trained with.
+    ``config.init``, if given, must be the file the weights were fine-tuned from (its
+    sha256 is checked against the record): it is scored on the test crops again, as a
+    fine-tuning run does before it starts."""
     try:
         old = json.loads((out / "report.json").read_bytes())
         trained = _trained_config(old["config"])
@@ -611,6 +635,7 @@ def recalibrate_command(out: Path, config: TrainConfig, data_dir: Path) -> Train
     if not cache.exists():
         raise RecognizerError(f"{cache}: no cached crops for --scenes {config.scenes} "
                               f"--seed {config.seed}; train without --calibrate-only")
+    parent = _recorded_init(config.init, old.get("init_training", {})) if config.init else None
     w = load_weights(out / "recognizer.safetensors")
     data = CropSet.load(cache)
     tr_mask, cal_mask, test_mask = split_scenes(data.scene, settings.held_out, settings.seed)
@@ -621,8 +646,26 @@ def recalibrate_command(out: Path, config: TrainConfig, data_dir: Path) -> Train
     report.command = old.get("command", "")
     report.crops_joined_by = str(old.get("crops_joined_by", ""))
     report.init_training = dict(old.get("init_training", {}))
+    report.init_test = dict(old.get("init_test", {}))
+    if parent is not None and test_mask.any():
+        with _seeded_torch(settings.seed, settings.threads):
+            report.init_test = top1(parent.net, data.subset(test_mask), settings.views)
     report.recalibrated = True
     weights.training = {**w.training, "held_out_class_top1": report.class_top1,
                         "held_out_colour_top1": report.colour_top1, "recalibrated": True}
     write_outputs(out, weights, report)
     return report
+
+
+def _recorded_init(path: str, init_training: dict[str, Any]) -> RecognizerWeights:
+    """The weights at ``path``, which must be the file a run's record says it was
+    fine-tuned from (same sha256)."""
+    p = Path(path)
+    want = str(init_training.get("sha256", ""))
+    if not want:
+        raise RecognizerError(f"{p}: these weights were not fine-tuned (their report.json "
+                              "records no --init); leave --init out of --calibrate-only")
+    if not p.is_file() or file_sha256(p) != want:
+        raise RecognizerError(f"{p}: not the weights they were fine-tuned from (sha256 "
+                              f"{want[:12]}...); give that file to --init, or leave --init out")
+    return load_weights(p)

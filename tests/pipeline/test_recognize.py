@@ -206,10 +206,11 @@ def test_fine_tuning_starts_from_the_given_weights(tiny_crops: CropSet, tiny_tra
     file (a run from a random start stays random); the card names where they came from;
     a file trained on this seed with another scene count (itself or any run it was
     fine-tuned from), other bytes, another shape or none at all is refused; one of another
-    seed is not."""
+    seed is not. Before training, the file is scored on the run's test crops, and the card
+    gives that figure beside the file's own held-out ones."""
     from dataclasses import replace
 
-    from pipeline.recognize.train import file_sha256, model_card
+    from pipeline.recognize.train import file_sha256, model_card, predict, split_scenes
 
     w0, r0 = tiny_trained
     init = save_weights(tmp_path / "init.safetensors", w0)
@@ -224,7 +225,17 @@ def test_fine_tuning_starts_from_the_given_weights(tiny_crops: CropSet, tiny_tra
     assert report.class_top1 >= r0.class_top1 - 0.1 > r_scratch.class_top1
     assert report.init_training["sha256"] == file_sha256(init)
     assert w.training["init"]["epochs"] == TINY["epochs"]
-    assert "- Fine-tuned from `" + str(init) + "`" in model_card(report)
+    card = model_card(report)
+    assert "- Fine-tuned from `" + str(init) + "`" in card
+    # the start scored by hand on the test scenes of this run's split
+    _, _, test = split_scenes(tiny_crops.scene, config.held_out, config.seed)
+    lc, lk, _ = predict(w0.net, tiny_crops.subset(test), config.views)
+    by_hand = float((lc.argmax(1) == tiny_crops.classes[test]).mean())
+    assert report.init_test["crops"] == int(test.sum()) > 0
+    assert report.init_test["class_top1"] == pytest.approx(by_hand)
+    assert report.init_test["colour_top1"] == pytest.approx(float((lk.argmax(1) == tiny_crops.colours[test]).mean()))
+    assert (f"on their own run's test crops (the same seed); on this run's test crops, before "
+            f"fine-tuning, {by_hand:.3f} on classes") in card
 
     with pytest.raises(RecognizerError, match="not the weights this run started from"):
         train_recognizer(tiny_crops, replace(config, init_sha256="0" * 64))
@@ -240,6 +251,8 @@ def test_fine_tuning_starts_from_the_given_weights(tiny_crops: CropSet, tiny_tra
     # another seed's scenes were never seen: fine-tuning on them is allowed
     _, r_other = train_recognizer(tiny_crops, replace(config, seed=4, init_sha256=""))
     assert r_other.init_training["seed"] == 3
+    assert "on their own run's test crops (seed 3); on this run's" in model_card(r_other)
+    assert "not measured on this run's test crops" in model_card(replace(r_other, init_test={}))
     with pytest.raises(RecognizerError, match="another shape"):
         train_recognizer(tiny_crops, replace(config, hidden=16, init_sha256=""))
     with pytest.raises(RecognizerError, match="no weights file to fine-tune from"):
@@ -432,8 +445,30 @@ def test_recalibrating_with_other_views_keeps_the_training_record(tiny_crops: Cr
         tmp_path / "w" / "MODEL_CARD.md").read_text()
     assert report.class_top1 >= 0.7
 
+    assert report.init_test == {}  # the file fine-tuned from was not given
+
+    # with --init, the file fine-tuned from is scored on the test crops again (here the
+    # same weights, so the same figure as the report's own), once its digest matches
+    from pipeline.recognize.train import file_sha256
+
+    parent = save_weights(tmp_path / "parent.safetensors", w0)
+    write_outputs(tmp_path / "w", w0, replace(trained, init_training={
+        "path": str(parent), "sha256": file_sha256(parent)}))
+    scored = recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3, views=2,
+                                                             init=str(parent)), data)
+    assert scored.init_test["class_top1"] == pytest.approx(scored.class_top1)
+    assert scored.init_test["crops"] == scored.crops["test"]
+    assert f"before fine-tuning, {scored.class_top1:.3f} on classes" in (
+        tmp_path / "w" / "MODEL_CARD.md").read_text()
+    kept = recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3, views=2), data)
+    assert kept.init_test == scored.init_test  # a later run without --init keeps it
+    other = save_weights(tmp_path / "other.safetensors",
+                         replace(w0, training={**w0.training, "note": "other bytes"}))
+    with pytest.raises(RecognizerError, match="not the weights they were fine-tuned from"):
+        recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3, init=str(other)), data)
+
     with pytest.raises(RecognizerError, match="trained with --scenes 30 --seed 3; calibrate it"):
-        recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=4), data)
+        recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3 + 1), data)
     with pytest.raises(RecognizerError, match=r"report\.json: missing or damaged"):
         recalibrate_command(tmp_path / "data", TrainConfig(scenes=30, seed=3), data)
 
