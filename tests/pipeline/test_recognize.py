@@ -466,6 +466,9 @@ def test_recalibrating_with_other_views_keeps_the_training_record(tiny_crops: Cr
                          replace(w0, training={**w0.training, "note": "other bytes"}))
     with pytest.raises(RecognizerError, match="not the weights they were fine-tuned from"):
         recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3, init=str(other)), data)
+    write_outputs(tmp_path / "w", w0, replace(trained, init_training={}))
+    with pytest.raises(RecognizerError, match=r"records no --init\); leave --init out"):
+        recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3, init=str(parent)), data)
 
     with pytest.raises(RecognizerError, match="trained with --scenes 30 --seed 3; calibrate it"):
         recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3 + 1), data)
