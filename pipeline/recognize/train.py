@@ -642,14 +642,13 @@ def recalibrate_command(out: Path, config: TrainConfig, data_dir: Path) -> Train
     with _seeded_torch(settings.seed, settings.threads):
         weights, report = _calibrate_and_report(w.net, data, data.subset(tr_mask), cal_mask,
                                                 test_mask, settings, old.get("history", []))
+        scored = (top1(parent.net, data.subset(test_mask), settings.views)
+                  if parent is not None and test_mask.any() else None)
     report.seconds = dict(old.get("seconds", {}))
     report.command = old.get("command", "")
     report.crops_joined_by = str(old.get("crops_joined_by", ""))
     report.init_training = dict(old.get("init_training", {}))
-    report.init_test = dict(old.get("init_test", {}))
-    if parent is not None and test_mask.any():
-        with _seeded_torch(settings.seed, settings.threads):
-            report.init_test = top1(parent.net, data.subset(test_mask), settings.views)
+    report.init_test = scored if scored is not None else dict(old.get("init_test", {}))
     report.recalibrated = True
     weights.training = {**w.training, "held_out_class_top1": report.class_top1,
                         "held_out_colour_top1": report.colour_top1, "recalibrated": True}
@@ -665,7 +664,10 @@ def _recorded_init(path: str, init_training: dict[str, Any]) -> RecognizerWeight
     if not want:
         raise RecognizerError(f"{p}: these weights were not fine-tuned (their report.json "
                               "records no --init); leave --init out of --calibrate-only")
-    if not p.is_file() or file_sha256(p) != want:
+    if not p.is_file():
+        raise RecognizerError(f"{p}: no such weights file (--init); give the file they were "
+                              "fine-tuned from, or leave --init out")
+    if file_sha256(p) != want:
         raise RecognizerError(f"{p}: not the weights they were fine-tuned from (sha256 "
                               f"{want[:12]}...); give that file to --init, or leave --init out")
     return load_weights(p)

@@ -471,7 +471,7 @@ def test_recalibrating_with_other_views_keeps_the_training_record(tiny_crops: Cr
         recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3, init=str(parent)), data)
 
     with pytest.raises(RecognizerError, match="trained with --scenes 30 --seed 3; calibrate it"):
-        recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3 + 1), data)
+        recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=4), data)
     with pytest.raises(RecognizerError, match=r"report\.json: missing or damaged"):
         recalibrate_command(tmp_path / "data", TrainConfig(scenes=30, seed=3), data)
 
