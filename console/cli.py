@@ -348,6 +348,10 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
                         "initialisation; it must have been trained with the same --scenes and "
                         "--seed (so the same scenes stay held out) or with another --seed "
                         "(whose scenes it never saw)")
+    r.add_argument("--add-seed", type=arg.seed, action="append", default=[], metavar="SEED",
+                   help="also train on --scenes scenes of this seed (repeatable); each seed "
+                        "keeps the held-out scenes a run on it alone keeps, its crops cached "
+                        "in --data as that run's are")
     r.add_argument("--views", type=int, choices=(1, 2, 4), default=2,
                    help="test-time views the recognizer averages its outputs over: 1 the crop, "
                         "2 it and its half turn, 4 its quarter turns; calibration and the "
@@ -508,7 +512,7 @@ def _cmd_train_recognizer(a: argparse.Namespace) -> None:
     from pipeline.recognize.train import file_sha256
 
     config = TrainConfig(scenes=a.scenes, seed=a.seed, epochs=a.epochs, workers=a.workers,
-                         views=a.views,
+                         views=a.views, add_seeds=tuple(a.add_seed),
                          **({"lr": a.lr} if a.lr is not None else {}),
                          init=str(a.init) if a.init else "")
     if a.calibrate_only:  # keeps the trained run's settings (report.json); --init is scored
@@ -524,7 +528,8 @@ def _cmd_train_recognizer(a: argparse.Namespace) -> None:
     if a.init and a.init.is_file():
         config = replace(config, init_sha256=file_sha256(a.init))
     command = (f"freegrasp train recognizer --out {a.out} --scenes {a.scenes} --seed {a.seed} "
-               f"--epochs {a.epochs}" + (f" --lr {a.lr:g}" if a.lr is not None else "")
+               + "".join(f"--add-seed {s} " for s in a.add_seed)
+               + f"--epochs {a.epochs}" + (f" --lr {a.lr:g}" if a.lr is not None else "")
                + (f" --init {a.init}" if a.init else "")
                + (f" --views {a.views}" if a.views != TrainConfig.views else ""))
     scenes_bar, epochs_bar = ProgressPrinter("rendering"), ProgressPrinter("training")

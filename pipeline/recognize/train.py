@@ -1,10 +1,12 @@
 """Training the recognizer: ``freegrasp train recognizer``.
 
-1. Crops of ``scenes`` training scenes (:mod:`pipeline.recognize.training_data`), cached
-   in ``data_dir`` so a second run with the same scenes and seed reuses them.
-2. A split by scene: ``held_out`` of the scenes never trained on, half of them to fit
-   the calibration (softmax temperature, unseen-object threshold), half to report; both
-   on the outputs averaged over ``views`` turns of each crop, as the recognizer uses them.
+1. Crops of ``scenes`` training scenes (:mod:`pipeline.recognize.training_data`) of the
+   seed, and as many of each of ``add_seeds``, each seed's cached in ``data_dir`` so a
+   later run with the same scenes and seed reuses them (:mod:`pipeline.recognize.crop_store`).
+2. A split by scene, each seed's its own: ``held_out`` of the scenes never trained on,
+   half of them to fit the calibration (softmax temperature, unseen-object threshold),
+   half to report; both on the outputs averaged over ``views`` turns of each crop, as the
+   recognizer uses them.
 3. AdamW with a one-cycle schedule, from a random initialisation or, fine-tuning, from the
    weights of an earlier run (``init``: on the same seed and scenes, so the same scenes
    stay held out, or on another seed, whose scenes it never saw), cross-entropy on
@@ -43,17 +45,24 @@ from pipeline.recognize.checkpoint import (
     remove_checkpoint,
     save_checkpoint,
 )
+from pipeline.recognize.crop_store import (
+    RenderRecord,
+    crop_cache,
+    join_seeds,
+    load_or_render,
+    split_seeds,
+)
 from pipeline.recognize.crops import dihedral, to_tensor
 from pipeline.recognize.model import NetConfig, RecognizerNet, forward_views
 from pipeline.recognize.recognizer import mahalanobis_to_nearest
-from pipeline.recognize.training_data import CropSet, build_crops
+from pipeline.recognize.training_data import CropSet
 from pipeline.recognize.weights import (
     Calibration,
     RecognizerError,
     RecognizerWeights,
+    file_sha256,
     load_weights,
     save_weights,
-    weights_file,
 )
 
 Progress = Callable[[int, int, str], None]
@@ -65,7 +74,10 @@ class TrainConfig:
     the training crops in batches of ``batch``; ``lr`` peak learning rate; ``threads`` the
     torch CPU threads (fixed so a run is reproducible); ``init`` a weights file to start
     from (fine-tuning; empty: random initialisation) and ``init_sha256`` its digest, so a
-    run, and a resumed one, starts from exactly those weights. ``views``: the test-time
+    run, and a resumed one, starts from exactly those weights. ``add_seeds``: more seeds
+    whose ``scenes`` scenes each are trained on beside the seed's, each seed keeping the
+    held-out scenes a run on it alone keeps (:func:`~pipeline.recognize.crop_store.split_seeds`).
+    ``views``: the test-time
     views (:data:`~pipeline.recognize.model.VIEW_TURNS`) the held-out figures, calibration
     and, through the weights, recognition average over."""
 
@@ -86,6 +98,17 @@ class TrainConfig:
     init: str = ""
     init_sha256: str = ""
     views: int = 2
+    add_seeds: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        if len(set(self.seeds)) != len(self.seeds):
+            raise RecognizerError(f"seeds {list(self.seeds)}: each seed once (--add-seed "
+                                  "names seeds other than --seed and each other)")
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        """Every seed whose scenes the run trains on, ``seed`` first."""
+        return (self.seed, *self.add_seeds)
 
 
 @dataclass
@@ -113,6 +136,8 @@ class TrainReport:
     # sha256 of the recognizer that joined the depth parts when the crops were rendered
     # (`merge_parts.CROPS_MERGE` asks the shipped one), so the crops are those weights' too
     crops_joined_by: str = ""
+    # the same for each seed of a run on several ({str(seed): sha256})
+    crops_joined_by_seed: dict[str, str] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -138,12 +163,6 @@ def _seeded_torch(seed: int, threads: int) -> Iterator[None]:
         torch.use_deterministic_algorithms(before[1], warn_only=before[2])
 
 
-def file_sha256(path: Path) -> str:
-    import hashlib
-
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def read_init(config: TrainConfig) -> tuple[RecognizerWeights, str]:
     """The weights ``config.init`` names and the file's sha256, checked before anything is
     rendered or trained: a missing file, one of another digest, or one trained on another
@@ -160,7 +179,7 @@ def read_init(config: TrainConfig) -> tuple[RecognizerWeights, str]:
                               "its checkpoint")
     w = load_weights(path)
     for seed, scenes in _lineage(w.training):
-        if seed == config.seed and scenes != config.scenes:
+        if seed in config.seeds and scenes != config.scenes:
             raise RecognizerError(f"{path}: trained (or fine-tuned from weights trained) with "
                                   f"--seed {seed} --scenes {scenes}; fine-tune it with the "
                                   "same two, or with another --seed (whose scenes it never "
@@ -171,10 +190,12 @@ def read_init(config: TrainConfig) -> tuple[RecognizerWeights, str]:
 
 def _lineage(training: dict[str, Any]) -> list[tuple[Any, Any]]:
     """The (seed, scenes) of a weights file's training and of every run it was fine-tuned
-    from (``training["init"]``, nested), newest first."""
+    from (``training["init"]``, nested), newest first; a run on several seeds gives one
+    pair per seed."""
     out = []
     while training:
-        out.append((training.get("seed"), training.get("scenes")))
+        for seed in (training.get("seed"), *training.get("add_seeds", ())):
+            out.append((seed, training.get("scenes")))
         training = training.get("init") or {}
     return out
 
@@ -190,18 +211,6 @@ def load_init(config: TrainConfig, net: RecognizerNet, data: CropSet) -> dict[st
                               "only weights of the same settings")
     net.load_state_dict(w.net.state_dict())
     return {"path": config.init, "sha256": digest, **w.training}
-
-
-def split_scenes(scenes: np.ndarray, held_out: float, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Masks (train, calibration, test) over crops, by scene: a scene is in one only."""
-    ids = np.unique(scenes)
-    rng = np.random.default_rng([seed, 3])
-    order = rng.permutation(ids)
-    n_out = max(2, int(round(held_out * len(ids)))) if len(ids) >= 4 else 0
-    cal, test = set(order[: n_out // 2].tolist()), set(order[n_out // 2: n_out].tolist())
-    is_cal = np.isin(scenes, list(cal))
-    is_test = np.isin(scenes, list(test))
-    return ~(is_cal | is_test), is_cal, is_test
 
 
 def _batches(n: int, size: int, rng: np.random.Generator) -> list[np.ndarray]:
@@ -308,7 +317,7 @@ def _train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None,
                       progress: Progress | None, command: str
                       ) -> tuple[RecognizerWeights, TrainReport]:
     t_start = time.perf_counter()
-    train, cal, test = split_scenes(data.scene, config.held_out, config.seed)
+    train, cal, test = split_seeds(data.scene, config.scenes, config.seeds, config.held_out)
     tr = data.subset(train)
     n_cls, n_col = len(data.class_names), len(data.colour_names)
     net = RecognizerNet(NetConfig(n_cls, n_col, tuple(config.channels), config.hidden,
@@ -381,6 +390,7 @@ def _train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None,
     report.init_training = init_training
     report.init_test = init_test
     weights.training = {"command": command, "seed": config.seed, "scenes": config.scenes,
+                        **({"add_seeds": list(config.add_seeds)} if config.add_seeds else {}),
                         "crops": report.crops, "epochs": config.epochs,
                         "held_out_class_top1": report.class_top1,
                         "held_out_colour_top1": report.colour_top1}
@@ -494,15 +504,14 @@ def model_card(r: TrainReport) -> str:
         + (" (calibration and report redone later with the same arguments and "
            "`--calibrate-only`)" if r.recalibrated else ""),
         *([_init_line(r.init_training, r.init_test, c.seed)] if r.init_training else []),
-        f"- Seed {c.seed}; {c.scenes} generated scenes (4-20 objects, both camera presets, "
+        f"- {_seed_words(c)} (4-20 objects, both camera presets, "
         "depth noise on), crops from the oracle points with watershed regions, the depth "
         "localizer's segments and the true visible masks",
         f"- Crops: {r.crops['total']} ({r.crops['train']} train from {r.crops['train_scenes']} "
         f"scenes; {r.crops['calibration']} calibration and {r.crops['test']} test from "
         f"{r.crops['held_out_scenes']} held-out scenes); the depth segments' parts in them were "
-        "joined by the recognizer shipped when they were rendered, "
-        + (f"sha256 {r.crops_joined_by[:12]}" if r.crops_joined_by else "not recorded")
-        + " (the same command run with other shipped weights renders other crops)",
+        f"joined by the recognizer shipped when they were rendered, {_joined_words(r)} "
+        "(the same command run with other shipped weights renders other crops)",
         f"- {c.epochs} epochs" + (" of fine-tuning" if r.init_training else "")
         + f", batch {c.batch}, AdamW lr {c.lr} (one-cycle), {c.threads} CPU threads",
         f"- Time on this machine (2 CPU cores): rendering the crops "
@@ -529,6 +538,23 @@ def model_card(r: TrainReport) -> str:
         "", "`confusion.png` shows the class confusion matrix; `report.json` has every figure "
         "and the per-epoch history.", ""]
     return "\n".join(lines)
+
+
+def _seed_words(c: TrainConfig) -> str:
+    if not c.add_seeds:
+        return f"Seed {c.seed}; {c.scenes} generated scenes"
+    *first, last = c.seeds
+    return (f"Seeds {', '.join(map(str, first))} and {last}, each its own held-out scenes; "
+            f"{c.scenes} generated scenes each ({c.scenes * len(c.seeds)})")
+
+
+def _joined_words(r: TrainReport) -> str:
+    def sha(digest: str) -> str:
+        return f"sha256 {digest[:12]}" if digest else "not recorded"
+
+    if len(r.crops_joined_by_seed) > 1:
+        return ", ".join(f"seed {k}'s {sha(v)}" for k, v in r.crops_joined_by_seed.items())
+    return sha(r.crops_joined_by)
 
 
 def _view_words(views: int) -> str:
@@ -562,12 +588,23 @@ def _trained_config(d: dict[str, Any]) -> TrainConfig:
     names = {f.name for f in fields(TrainConfig)}
     d = {"views": 1, **{k: v for k, v in d.items() if k in names}}
     d["channels"] = tuple(int(c) for c in d.get("channels", TrainConfig.channels))
+    d["add_seeds"] = tuple(int(s) for s in d.get("add_seeds", ()))
     return TrainConfig(**d)
 
 
-def crop_cache(data_dir: Path, config: TrainConfig) -> Path:
-    """Where the rendered crops of ``config``'s scenes and seed are cached."""
-    return data_dir / f"crops-{config.scenes}-seed{config.seed}.npz"
+def load_crops(data_dir: Path, config: TrainConfig, progress_scenes: Progress | None = None
+               ) -> tuple[CropSet, list[RenderRecord]]:
+    """The crops of every seed of ``config`` (each rendered into ``data_dir`` first if not
+    cached there), joined (:func:`~pipeline.recognize.crop_store.join_seeds`), and how
+    each seed's were made."""
+    parts, records = [], []
+    for seed in config.seeds:
+        bar = ((lambda d, t, seed=seed: progress_scenes(d, t, f"scenes of seed {seed} rendered"))
+               if progress_scenes else None)
+        data, record = load_or_render(data_dir, config.scenes, seed, config.workers, bar)
+        parts.append(data)
+        records.append(record)
+    return join_seeds(parts, config.scenes), records
 
 
 def train_command(out: Path, config: TrainConfig, data_dir: Path,
@@ -577,33 +614,15 @@ def train_command(out: Path, config: TrainConfig, data_dir: Path,
     if config.init:
         read_init(config)  # a bad --init fails now, not after an hour of rendering
     data_dir.mkdir(parents=True, exist_ok=True)
-    cache = crop_cache(data_dir, config)
-    rendered = cache.with_suffix(".json")  # how long the crops took, which recognizer joined
     t0 = time.perf_counter()
-    if cache.exists():
-        data = CropSet.load(cache)
-    else:
-        shipped = weights_file()  # what CROPS_MERGE's recognizer loads
-        joining = file_sha256(shipped) if shipped.exists() else ""
-        data = build_crops(config.scenes, config.seed, config.workers,
-                           progress=(lambda d, t: progress_scenes(d, t, "scenes rendered"))
-                           if progress_scenes else None)
-        tmp = cache.with_name(cache.stem + ".partial.npz")
-        data.save(tmp)
-        tmp.replace(cache)
-        from scenes.files import atomic_write_json
-
-        atomic_write_json(rendered, {"render_s": round(time.perf_counter() - t0, 1),
-                                     "joined_by_sha256": joining})
+    data, records = load_crops(data_dir, config, progress_scenes)
     t_data = time.perf_counter() - t0
     _, report = train_recognizer(data, config, out, progress_epochs, command)
     report.seconds["data"] = round(t_data, 1)
-    try:
-        record = json.loads(rendered.read_bytes())
-        report.seconds["render"] = float(record["render_s"])
-        report.crops_joined_by = str(record.get("joined_by_sha256", ""))
-    except (OSError, ValueError, KeyError, TypeError):
-        report.seconds["render"] = report.seconds["data"]
+    report.seconds["render"] = (sum(r.render_s for r in records)
+                                if all(r.render_s for r in records) else report.seconds["data"])
+    report.crops_joined_by = records[0].joined_by
+    report.crops_joined_by_seed = {str(r.seed): r.joined_by for r in records}
     from scenes.files import atomic_write_json, atomic_write_text
 
     atomic_write_json(out / "report.json", report.to_json())
@@ -626,19 +645,20 @@ def recalibrate_command(out: Path, config: TrainConfig, data_dir: Path) -> Train
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise RecognizerError(f"{out / 'report.json'}: missing or damaged ({err!r}); "
                               "--calibrate-only needs the folder a training run wrote") from err
-    if (trained.scenes, trained.seed) != (config.scenes, config.seed):
-        raise RecognizerError(f"{out}: trained with --scenes {trained.scenes} --seed "
-                              f"{trained.seed}; calibrate it with the same two (given "
-                              f"--scenes {config.scenes} --seed {config.seed})")
+    if (trained.scenes, trained.seeds) != (config.scenes, config.seeds):
+        raise RecognizerError(f"{out}: trained with {_seed_args(trained)}; calibrate it with "
+                              f"the same (given {_seed_args(config)})")
     settings = replace(trained, views=config.views)
-    cache = crop_cache(data_dir, settings)
-    if not cache.exists():
-        raise RecognizerError(f"{cache}: no cached crops for --scenes {config.scenes} "
-                              f"--seed {config.seed}; train without --calibrate-only")
+    for seed in settings.seeds:
+        cache = crop_cache(data_dir, settings.scenes, seed)
+        if not cache.exists():
+            raise RecognizerError(f"{cache}: no cached crops for --scenes {config.scenes} "
+                                  f"--seed {seed}; train without --calibrate-only")
     parent = _recorded_init(config.init, old.get("init_training", {})) if config.init else None
     w = load_weights(out / "recognizer.safetensors")
-    data = CropSet.load(cache)
-    tr_mask, cal_mask, test_mask = split_scenes(data.scene, settings.held_out, settings.seed)
+    data, _ = load_crops(data_dir, settings)
+    tr_mask, cal_mask, test_mask = split_seeds(data.scene, settings.scenes, settings.seeds,
+                                               settings.held_out)
     with _seeded_torch(settings.seed, settings.threads):
         weights, report = _calibrate_and_report(w.net, data, data.subset(tr_mask), cal_mask,
                                                 test_mask, settings, old.get("history", []))
@@ -647,6 +667,7 @@ def recalibrate_command(out: Path, config: TrainConfig, data_dir: Path) -> Train
     report.seconds = dict(old.get("seconds", {}))
     report.command = old.get("command", "")
     report.crops_joined_by = str(old.get("crops_joined_by", ""))
+    report.crops_joined_by_seed = dict(old.get("crops_joined_by_seed", {}))
     report.init_training = dict(old.get("init_training", {}))
     report.init_test = scored if scored is not None else dict(old.get("init_test", {}))
     report.recalibrated = True
@@ -654,6 +675,10 @@ def recalibrate_command(out: Path, config: TrainConfig, data_dir: Path) -> Train
                         "held_out_colour_top1": report.colour_top1, "recalibrated": True}
     write_outputs(out, weights, report)
     return report
+
+
+def _seed_args(c: TrainConfig) -> str:
+    return f"--scenes {c.scenes} --seed {c.seed}" + "".join(f" --add-seed {s}" for s in c.add_seeds)
 
 
 def _recorded_init(path: str, init_training: dict[str, Any]) -> RecognizerWeights:

@@ -88,6 +88,13 @@ def save_weights(path: Path, w: RecognizerWeights) -> Path:
     return path
 
 
+def file_sha256(path: Path) -> str:
+    """The sha256 of a file's bytes, in hex: how training records name weights files."""
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def weights_file(path: Path | None = None) -> Path:
     """The weights file ``path`` names: itself, ``recognizer.safetensors`` in it if it is a
     folder, or the shipped one if None (what :class:`LearnedRecognizer` loads by default)."""

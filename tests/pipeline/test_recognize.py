@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 import torch
 
+from pipeline.recognize.crop_store import crop_cache, split_scenes
 from pipeline.recognize.crops import CHANNELS, dihedral, make_crop, to_tensor
 from pipeline.recognize.labels import COLOURS, class_list
 from pipeline.recognize.recognizer import TOO_SMALL, LearnedRecognizer
-from pipeline.recognize.train import TrainConfig, split_scenes, train_recognizer
+from pipeline.recognize.train import TrainConfig, train_recognizer
 from pipeline.recognize.training_data import CropSet, view_crops
 from pipeline.recognize.weights import RecognizerError, load_weights, save_weights
 from pipeline.records import Mark
@@ -210,7 +211,8 @@ def test_fine_tuning_starts_from_the_given_weights(tiny_crops: CropSet, tiny_tra
     gives that figure beside the file's own held-out ones."""
     from dataclasses import replace
 
-    from pipeline.recognize.train import file_sha256, model_card, predict, split_scenes
+    from pipeline.recognize.train import model_card, predict
+    from pipeline.recognize.weights import file_sha256
 
     w0, r0 = tiny_trained
     init = save_weights(tmp_path / "init.safetensors", w0)
@@ -274,6 +276,7 @@ def test_the_crop_cache_records_the_recognizer_that_joined_its_parts(
     cache reports the weights of the render, not the ones shipped by then."""
     import hashlib
 
+    from pipeline.recognize import crop_store
     from pipeline.recognize import train as train_module
     from pipeline.recognize import weights as weights_module
     from pipeline.recognize.weights import WEIGHTS_NAME
@@ -282,7 +285,7 @@ def test_the_crop_cache_records_the_recognizer_that_joined_its_parts(
     shipped.mkdir()
     (shipped / WEIGHTS_NAME).write_bytes(b"the weights shipped at render time")
     monkeypatch.setattr(weights_module, "SHIPPED_DIR", shipped)
-    monkeypatch.setattr(train_module, "build_crops", lambda *a, **k: tiny_crops)
+    monkeypatch.setattr(crop_store, "build_crops", lambda *a, **k: tiny_crops)
     config = TrainConfig(scenes=30, seed=3, **{**TINY, "epochs": 1})
     first = train_module.train_command(tmp_path / "w1", config, tmp_path / "data")
     digest = hashlib.sha256(b"the weights shipped at render time").hexdigest()
@@ -290,7 +293,7 @@ def test_the_crop_cache_records_the_recognizer_that_joined_its_parts(
     assert f"sha256 {digest[:12]}" in (tmp_path / "w1" / "MODEL_CARD.md").read_text()
 
     (shipped / WEIGHTS_NAME).write_bytes(b"newer weights")
-    monkeypatch.setattr(train_module, "build_crops",
+    monkeypatch.setattr(crop_store, "build_crops",
                         lambda *a, **k: pytest.fail("the cached crops were rendered again"))
     second = train_module.train_command(tmp_path / "w2", config, tmp_path / "data")
     assert second.crops_joined_by == digest
@@ -303,6 +306,85 @@ def test_held_out_scenes_are_never_trained_on() -> None:
     assert not (train & cal).any() and not (train & test).any() and not (cal & test).any()
     assert set(scenes[cal | test]).isdisjoint(set(scenes[train]))
     assert len(set(scenes[cal | test])) == 4
+
+
+def test_several_seeds_keep_their_own_held_out_scenes() -> None:
+    """Joined, the second seed's scene ids move up by the scene count, and each seed's
+    crops split exactly as that seed's alone do (checked against ``split_scenes`` per
+    seed), so a seed's test scenes stay out whichever seeds it is trained beside."""
+    from pipeline.recognize.crop_store import join_seeds, split_seeds
+
+    def crops(scene: np.ndarray) -> CropSet:
+        n = len(scene)
+        return CropSet(np.zeros((n, 1, 2, 2), np.uint8), np.zeros((n, 4), np.float32),
+                       np.zeros(n, np.int16), np.zeros(n, np.int8), scene.astype(np.int32),
+                       np.zeros(n, np.int8), np.ones(n, np.float32), ("a",), ("red",))
+
+    a, b = np.repeat(np.arange(20), 3), np.repeat(np.arange(20), 2)
+    joined = join_seeds([crops(a), crops(b)], scenes=20)
+    assert joined.scene.tolist() == a.tolist() + (b + 20).tolist()
+    masks = split_seeds(joined.scene, 20, (7, 9), 0.3)
+    for got, alone_a, alone_b in zip(masks, split_scenes(a, 0.3, 7), split_scenes(b, 0.3, 9)):
+        assert got.tolist() == alone_a.tolist() + alone_b.tolist()
+    train, cal, test = masks
+    assert set(joined.scene[train]).isdisjoint(joined.scene[cal | test])
+    # one seed is the split it always was
+    assert all((m == n).all() for m, n in zip(split_seeds(a, 20, (7,), 0.3), split_scenes(a, 0.3, 7)))
+    with pytest.raises(ValueError, match="scene 20 in a set of 20"):
+        join_seeds([crops(a), crops(b + 1)], scenes=20)
+    with pytest.raises(RecognizerError, match=r"seeds \[7, 9, 7\]: each seed once"):
+        TrainConfig(seed=7, add_seeds=(9, 7))
+
+
+def test_a_run_on_two_seeds_reads_both_caches_and_records_both(
+        tiny_crops: CropSet, tiny_trained, tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--add-seed``: the crops of both seeds' caches, each seed's held-out scenes kept
+    out; the record and card name both seeds and who joined each one's parts; weights so
+    made are refused for fine-tuning with either seed at another scene count, and
+    ``--calibrate-only`` asks for both seeds."""
+    import json
+    from dataclasses import replace
+
+    from pipeline.recognize import crop_store
+    from pipeline.recognize.train import read_init, recalibrate_command, train_command
+
+    data = tmp_path / "data"
+    data.mkdir()
+    for seed, sha in ((3, "a" * 64), (5, "b" * 64)):
+        tiny_crops.save(crop_cache(data, 30, seed))
+        crop_cache(data, 30, seed).with_suffix(".json").write_text(
+            json.dumps({"render_s": 10.0 * seed, "joined_by_sha256": sha}))
+    monkeypatch.setattr(crop_store, "build_crops",
+                        lambda *a, **k: pytest.fail("the cached crops were rendered again"))
+    config = TrainConfig(scenes=30, seed=3, add_seeds=(5,), **{**TINY, "epochs": 2})
+    report = train_command(tmp_path / "w", config, data)
+    _, alone = tiny_trained
+    assert report.crops["total"] == 2 * len(tiny_crops)
+    # seed 3's test crops are those of the run on seed 3 alone; seed 5 adds its own
+    _, _, test5 = split_scenes(tiny_crops.scene, config.held_out, 5)
+    assert report.crops["test"] == alone.crops["test"] + int(test5.sum())
+    assert report.crops["held_out_scenes"] == 2 * alone.crops["held_out_scenes"]
+    assert report.seconds["render"] == 80.0
+    assert report.crops_joined_by_seed == {"3": "a" * 64, "5": "b" * 64}
+    card = (tmp_path / "w" / "MODEL_CARD.md").read_text()
+    assert "Seeds 3 and 5, each its own held-out scenes; 30 generated scenes each (60)" in card
+    assert "seed 3's sha256 aaaaaaaaaaaa, seed 5's sha256 bbbbbbbbbbbb" in card
+    weights = load_weights(tmp_path / "w")
+    assert weights.training["seed"] == 3 and weights.training["add_seeds"] == [5]
+    init = str(tmp_path / "w" / "recognizer.safetensors")
+    with pytest.raises(RecognizerError, match="--seed 5 --scenes 30"):
+        read_init(TrainConfig(scenes=31, seed=5, init=init))
+    read_init(TrainConfig(scenes=31, seed=6, init=init))  # another seed: never seen
+
+    again = recalibrate_command(tmp_path / "w", replace(config, epochs=1), data)
+    assert again.class_top1 == report.class_top1 and again.config.add_seeds == (5,)
+    assert again.crops_joined_by_seed == report.crops_joined_by_seed
+    with pytest.raises(RecognizerError, match=r"trained with --scenes 30 --seed 3 --add-seed 5"):
+        recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3), data)
+    crop_cache(data, 30, 5).unlink()
+    with pytest.raises(RecognizerError, match=r"crops-30-seed5\.npz: no cached crops"):
+        recalibrate_command(tmp_path / "w", config, data)
 
 
 # ----------------------------------------------------------------------------- the file
@@ -422,7 +504,7 @@ def test_recalibrating_with_other_views_keeps_the_training_record(tiny_crops: Cr
     scenes or seed, or a folder without a report, are refused."""
     from dataclasses import replace
 
-    from pipeline.recognize.train import crop_cache, recalibrate_command, write_outputs
+    from pipeline.recognize.train import recalibrate_command, write_outputs
 
     w0, r0 = tiny_trained
     trained = replace(r0, command="freegrasp train recognizer --out w --scenes 30 --seed 3",
@@ -430,7 +512,7 @@ def test_recalibrating_with_other_views_keeps_the_training_record(tiny_crops: Cr
     write_outputs(tmp_path / "w", w0, trained)
     data = tmp_path / "data"
     data.mkdir()
-    tiny_crops.save(crop_cache(data, r0.config))
+    tiny_crops.save(crop_cache(data, 30, 3))
     assert w0.calibration.views == r0.config.views == TrainConfig.views == 2
     again = recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3, views=2), data)
     assert again.temperature == r0.temperature and again.class_top1 == r0.class_top1
@@ -449,7 +531,7 @@ def test_recalibrating_with_other_views_keeps_the_training_record(tiny_crops: Cr
 
     # with --init, the file fine-tuned from is scored on the test crops again (here the
     # same weights, so the same figure as the report's own), once its digest matches
-    from pipeline.recognize.train import file_sha256
+    from pipeline.recognize.weights import file_sha256
 
     parent = save_weights(tmp_path / "parent.safetensors", w0)
     write_outputs(tmp_path / "w", w0, replace(trained, init_training={
@@ -470,7 +552,8 @@ def test_recalibrating_with_other_views_keeps_the_training_record(tiny_crops: Cr
     with pytest.raises(RecognizerError, match=r"records no --init\); leave --init out"):
         recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3, init=str(parent)), data)
 
-    with pytest.raises(RecognizerError, match="trained with --scenes 30 --seed 3; calibrate it"):
+    with pytest.raises(RecognizerError, match=r"trained with --scenes 30 --seed 3; calibrate it "
+                       r"with the same \(given --scenes 30 --seed 4\)"):
         recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=4), data)
     with pytest.raises(RecognizerError, match=r"report\.json: missing or damaged"):
         recalibrate_command(tmp_path / "data", TrainConfig(scenes=30, seed=3), data)
