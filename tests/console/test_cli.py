@@ -66,3 +66,8 @@ def test_a_bad_fine_tuning_start_fails_before_any_rendering(
     with pytest.raises(SystemExit):
         build_parser().parse_args(["train", "recognizer", "--out", "w", "--lr", "0"])
     assert "must be a number > 0" in capsys.readouterr().err
+    # a seed given twice (its scenes counted twice over) is refused before anything is written
+    assert main(["train", "recognizer", "--out", str(tmp_path / "w"), "--scenes", "4",
+                 "--data", str(data), "--seed", "1", "--add-seed", "2", "--add-seed", "1"]) == 2
+    assert "seeds [1, 2, 1]: each seed once" in capsys.readouterr().err
+    assert not list(data.glob("crops-*"))
