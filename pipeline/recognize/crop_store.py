@@ -57,7 +57,8 @@ def load_or_render(data_dir: Path, scenes: int, seed: int, workers: int,
         tmp.replace(cache)
         atomic_write_json(record_file, {"render_s": round(time.perf_counter() - t0, 1),
                                         "joined_by_sha256": joining})
-    data = CropSet.load(cache)
+    else:
+        data = CropSet.load(cache)
     try:
         rec = json.loads(record_file.read_bytes())
         record = RenderRecord(seed, float(rec["render_s"]), str(rec.get("joined_by_sha256", "")))

@@ -503,7 +503,7 @@ def model_card(r: TrainReport) -> str:
         f"- Command: `{r.command or 'freegrasp train recognizer'}`"
         + (" (calibration and report redone later with the same arguments and "
            "`--calibrate-only`)" if r.recalibrated else ""),
-        *([_init_line(r.init_training, r.init_test, c.seed)] if r.init_training else []),
+        *([_init_line(r.init_training, r.init_test, c.seeds)] if r.init_training else []),
         f"- {_seed_words(c)} (4-20 objects, both camera presets, "
         "depth noise on), crops from the oracle points with watershed regions, the depth "
         "localizer's segments and the true visible masks",
@@ -543,9 +543,14 @@ def model_card(r: TrainReport) -> str:
 def _seed_words(c: TrainConfig) -> str:
     if not c.add_seeds:
         return f"Seed {c.seed}; {c.scenes} generated scenes"
-    *first, last = c.seeds
-    return (f"Seeds {', '.join(map(str, first))} and {last}, each its own held-out scenes; "
+    return (f"Seeds {_and(c.seeds)}, each its own held-out scenes; "
             f"{c.scenes} generated scenes each ({c.scenes * len(c.seeds)})")
+
+
+def _and(items: tuple[Any, ...]) -> str:
+    """``1``, ``1 and 2``, ``1, 2 and 3``."""
+    words = [str(i) for i in items]
+    return words[0] if len(words) == 1 else f"{', '.join(words[:-1])} and {words[-1]}"
 
 
 def _joined_words(r: TrainReport) -> str:
@@ -562,7 +567,7 @@ def _view_words(views: int) -> str:
             4: "each crop's four quarter turns"}.get(views, f"{views} turns of each crop")
 
 
-def _init_line(t: dict[str, Any], on_test: dict[str, float], seed: int) -> str:
+def _init_line(t: dict[str, Any], on_test: dict[str, float], seeds: tuple[int, ...]) -> str:
     """The model card's line on the weights a fine-tuning run started from: their own
     held-out figures (``t``, their training record: on their run's test crops, which for
     another seed are other scenes) and, where measured, theirs on this run's test crops
@@ -571,7 +576,11 @@ def _init_line(t: dict[str, Any], on_test: dict[str, float], seed: int) -> str:
         v = d.get(key)
         return f"{v:.3f}" if isinstance(v, float) else "?"
 
-    own = "the same seed" if t.get("seed") == seed else f"seed {t.get('seed', '?')}"
+    theirs = (t.get("seed", "?"), *t.get("add_seeds", ()))
+    if theirs == seeds:
+        own = "the same seed" if len(seeds) == 1 else "the same seeds"
+    else:
+        own = f"seed {theirs[0]}" if len(theirs) == 1 else f"seeds {_and(theirs)}"
     here = (f"on this run's test crops, before fine-tuning, {f(on_test, 'class_top1')} on "
             f"classes and {f(on_test, 'colour_top1')} on colours" if on_test
             else "not measured on this run's test crops")

@@ -357,9 +357,11 @@ def test_a_run_on_two_seeds_reads_both_caches_and_records_both(
             json.dumps({"render_s": 10.0 * seed, "joined_by_sha256": sha}))
     monkeypatch.setattr(crop_store, "build_crops",
                         lambda *a, **k: pytest.fail("the cached crops were rendered again"))
-    config = TrainConfig(scenes=30, seed=3, add_seeds=(5,), **{**TINY, "epochs": 2})
+    w0, alone = tiny_trained  # trained on seed 3 alone: fine-tuned here on seeds 3 and 5
+    parent = save_weights(tmp_path / "parent.safetensors", w0)
+    config = TrainConfig(scenes=30, seed=3, add_seeds=(5,), init=str(parent),
+                         **{**TINY, "epochs": 2})
     report = train_command(tmp_path / "w", config, data)
-    _, alone = tiny_trained
     assert report.crops["total"] == 2 * len(tiny_crops)
     # seed 3's test crops are those of the run on seed 3 alone; seed 5 adds its own
     _, _, test5 = split_scenes(tiny_crops.scene, config.held_out, 5)
@@ -370,6 +372,9 @@ def test_a_run_on_two_seeds_reads_both_caches_and_records_both(
     card = (tmp_path / "w" / "MODEL_CARD.md").read_text()
     assert "Seeds 3 and 5, each its own held-out scenes; 30 generated scenes each (60)" in card
     assert "seed 3's sha256 aaaaaaaaaaaa, seed 5's sha256 bbbbbbbbbbbb" in card
+    # the parent is scored on both seeds' test crops, and the card says whose its own were
+    assert report.init_test["crops"] == report.crops["test"]
+    assert "on their own run's test crops (seed 3); on this run's test crops" in card
     weights = load_weights(tmp_path / "w")
     assert weights.training["seed"] == 3 and weights.training["add_seeds"] == [5]
     init = str(tmp_path / "w" / "recognizer.safetensors")
@@ -377,14 +382,14 @@ def test_a_run_on_two_seeds_reads_both_caches_and_records_both(
         read_init(TrainConfig(scenes=31, seed=5, init=init))
     read_init(TrainConfig(scenes=31, seed=6, init=init))  # another seed: never seen
 
-    again = recalibrate_command(tmp_path / "w", replace(config, epochs=1), data)
+    again = recalibrate_command(tmp_path / "w", replace(config, epochs=1, init=""), data)
     assert again.class_top1 == report.class_top1 and again.config.add_seeds == (5,)
     assert again.crops_joined_by_seed == report.crops_joined_by_seed
     with pytest.raises(RecognizerError, match=r"trained with --scenes 30 --seed 3 --add-seed 5"):
         recalibrate_command(tmp_path / "w", TrainConfig(scenes=30, seed=3), data)
     crop_cache(data, 30, 5).unlink()
     with pytest.raises(RecognizerError, match=r"crops-30-seed5\.npz: no cached crops"):
-        recalibrate_command(tmp_path / "w", config, data)
+        recalibrate_command(tmp_path / "w", replace(config, init=""), data)
 
 
 # ----------------------------------------------------------------------------- the file
