@@ -358,8 +358,8 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
                         "held-out report use the same (default 2)")
     r.add_argument("--calibrate-only", action="store_true",
                    help="do not train: calibrate the weights already in --out again on the "
-                        "cached crops of --scenes/--seed (temperature, unseen-object tests, "
-                        "held-out report), with --views; the other settings are read from "
+                        "cached crops of --scenes/--seed/--add-seed (temperature, unseen-object "
+                        "tests, held-out report), with --views; the other settings are read from "
                         "--out/report.json; with --init, the file they were fine-tuned from "
                         "is scored on the same test crops")
     r.set_defaults(func=_cmd_train_recognizer)
