@@ -509,7 +509,7 @@ def _cmd_train_recognizer(a: argparse.Namespace) -> None:
 
     arg.output_folder(a.out)
     arg.output_folder(a.data)
-    from pipeline.recognize.train import file_sha256
+    from pipeline.recognize.weights import file_sha256
 
     config = TrainConfig(scenes=a.scenes, seed=a.seed, epochs=a.epochs, workers=a.workers,
                          views=a.views, add_seeds=tuple(a.add_seed),

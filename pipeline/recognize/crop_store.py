@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.recognize.training_data import CropSet, build_crops
+from pipeline.recognize.weights import RecognizerError
 
 
 @dataclass(frozen=True)
@@ -69,13 +70,18 @@ def load_or_render(data_dir: Path, scenes: int, seed: int, workers: int,
 
 def join_seeds(parts: Sequence[CropSet], scenes: int) -> CropSet:
     """The crops of several seeds as one set, the ``i``-th seed's scene ids moved up by
-    ``i * scenes``; one seed's crops come back as they are."""
+    ``i * scenes``; one seed's crops come back as they are. A part holding a scene index
+    of ``scenes`` or more (a cache made for another scene count under this name) is a
+    :class:`~pipeline.recognize.weights.RecognizerError`."""
     if len(parts) == 1:
         return parts[0]
     moved = []
     for i, p in enumerate(parts):
         if len(p) and int(p.scene.max()) >= scenes:
-            raise ValueError(f"crops of scene {int(p.scene.max())} in a set of {scenes} scenes")
+            raise RecognizerError(f"crops of scene {int(p.scene.max())} in the cache of "
+                                  f"{scenes} scenes of the run's seed number {i + 1}: a cache "
+                                  "made with another --scenes under this name; delete it to "
+                                  "render it again")
         moved.append(CropSet(p.images, p.scalars, p.classes, p.colours,
                              (p.scene + i * scenes).astype(np.int32), p.source, p.visible,
                              p.class_names, p.colour_names))

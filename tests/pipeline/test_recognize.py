@@ -330,7 +330,7 @@ def test_several_seeds_keep_their_own_held_out_scenes() -> None:
     assert set(joined.scene[train]).isdisjoint(joined.scene[cal | test])
     # one seed is the split it always was
     assert all((m == n).all() for m, n in zip(split_seeds(a, 20, (7,), 0.3), split_scenes(a, 0.3, 7)))
-    with pytest.raises(ValueError, match="scene 20 in a set of 20"):
+    with pytest.raises(RecognizerError, match="scene 20 in the cache of 20 scenes of the run's seed number 2"):
         join_seeds([crops(a), crops(b + 1)], scenes=20)
     with pytest.raises(RecognizerError, match=r"seeds \[7, 9, 7\]: each seed once"):
         TrainConfig(seed=7, add_seeds=(9, 7))
