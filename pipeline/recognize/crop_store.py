@@ -14,13 +14,13 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from pipeline.recognize.training_data import CropSet, build_crops
-from pipeline.recognize.weights import RecognizerError
+from pipeline.recognize.weights import RecognizerError, file_sha256, weights_file
 
 
 @dataclass(frozen=True)
@@ -43,7 +43,6 @@ def load_or_render(data_dir: Path, scenes: int, seed: int, workers: int,
                    ) -> tuple[CropSet, RenderRecord]:
     """One seed's crops from its cache in ``data_dir``, rendered into it first if absent
     (``workers`` processes; ``progress(done, total)`` per scene)."""
-    from pipeline.recognize.weights import file_sha256, weights_file
     from scenes.files import atomic_write_json
 
     cache = crop_cache(data_dir, scenes, seed)
@@ -82,9 +81,7 @@ def join_seeds(parts: Sequence[CropSet], scenes: int) -> CropSet:
                                   f"{scenes} scenes of the run's seed number {i + 1}: a cache "
                                   "made with another --scenes under this name; delete it to "
                                   "render it again")
-        moved.append(CropSet(p.images, p.scalars, p.classes, p.colours,
-                             (p.scene + i * scenes).astype(np.int32), p.source, p.visible,
-                             p.class_names, p.colour_names))
+        moved.append(replace(p, scene=(p.scene + i * scenes).astype(np.int32)))
     return CropSet.concat(moved)
 
 
