@@ -63,6 +63,25 @@ def check_bind(host: str, allow_remote: bool) -> None:
                   stacklevel=2)
 
 
+def check_port_free(host: str, port: int) -> None:
+    """Refuse a ``port`` another program listens on at ``host`` (viser would move on to the
+    next one without a word, and the operator would open the other program); 0 (any free
+    port) always passes."""
+    if port == 0:
+        return
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(host or None, port,
+                                                             type=socket.SOCK_STREAM)[0]
+        with socket.socket(family, kind, proto) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as asyncio binds
+            probe.bind(address)
+    except OSError as err:
+        why = err.strerror or str(err)
+        raise AccessError(f"port {port} is in use on {host or 'every address'} ({why}; "
+                          "another console?): give another --port, or --port 0 for any free "
+                          "one") from None
+
+
 # ----------------------------------------------------------------------------- requests
 
 
@@ -113,6 +132,21 @@ class AccessPolicy:
         names.discard("")
         return cls(frozenset(names), token)
 
+    @staticmethod
+    def malformation(headers: Mapping[str, str], path: str) -> str | None:
+        """Why a request is malformed (answered ``400 Bad Request``): a ``Host``,
+        ``Origin`` or ``Cookie`` header given twice, or one of them, or the path, holding
+        other than printable ASCII (browsers send neither); None when it is well formed."""
+        for name in GUARDED_HEADERS:
+            values = _values(headers, name)
+            if len(values) > 1 and name != "Cookie":
+                return f"the request names {len(values)} {name} headers"
+            if any(not _printable_ascii(v) for v in values):
+                return f"its {name} header holds other than printable ASCII"
+        if not _printable_ascii(path):
+            return "its path holds other than printable ASCII"
+        return None
+
     def token_refusal(self, headers: Mapping[str, str], path: str) -> str | None:
         """Why a request without the right token is refused; None when it carries it (or
         no token is needed)."""
@@ -121,12 +155,12 @@ class AccessPolicy:
         import hmac
 
         given = [self.token_in_query(path)]
-        for part in (headers.get("Cookie") or "").split(";"):
+        for part in "; ".join(_values(headers, "Cookie")).split(";"):
             name, _, value = part.strip().partition("=")
             if name == TOKEN_COOKIE:
                 given.append(value)
-        if any(g is not None and hmac.compare_digest(g.encode(), self.token.encode())
-               for g in given):
+        if any(g is not None and hmac.compare_digest(g.encode("utf-8", "surrogateescape"),
+                                                     self.token.encode()) for g in given):
             return None
         return ("this console needs its access token: open the address it printed when it "
                 "started (http://HOST:PORT/?token=...), or ask its operator for it")
@@ -173,6 +207,24 @@ class AccessPolicy:
         return f"http://127.0.0.1:{port}"
 
 
+GUARDED_HEADERS = ("Host", "Origin", "Cookie")
+"""The headers the guard reads: each must be well formed (:meth:`AccessPolicy.malformation`)."""
+
+
+def _values(headers: Mapping[str, str], name: str) -> list[str]:
+    """Every value of header ``name`` (websockets' ``Headers`` may hold several; a plain
+    mapping, as the tests use, one)."""
+    get_all = getattr(headers, "get_all", None)
+    if get_all is not None:
+        return [str(v) for v in get_all(name)]
+    value = headers.get(name)
+    return [] if value is None else [str(value)]
+
+
+def _printable_ascii(text: str) -> bool:
+    return all(" " <= c <= "~" or c == "\t" for c in text)
+
+
 def page_url(host: str, port: int, policy: AccessPolicy) -> str:
     """The address a browser opens the console at (with its token, if it has one)."""
     name = f"[{host}]" if ":" in host else host
@@ -184,8 +236,11 @@ def _chain(policy: AccessPolicy, inner: Any) -> Any:
 
     def process_request(connection: Any, request: Any) -> Any:
         port = int(connection.local_address[1])
-        why = policy.refusal(request.headers, port)
-        status = http.HTTPStatus.FORBIDDEN
+        why = policy.malformation(request.headers, request.path)
+        status = http.HTTPStatus.BAD_REQUEST
+        if why is None:
+            why = policy.refusal(request.headers, port)
+            status = http.HTTPStatus.FORBIDDEN
         if why is None:
             why = policy.token_refusal(request.headers, request.path)
             status = http.HTTPStatus.UNAUTHORIZED
@@ -258,6 +313,10 @@ def guarded_viser_server(host: str, port: int, policy: AccessPolicy) -> viser.Vi
         raise AccessError(f"viser {viser.__version__} did not start its server through "
                           "websockets.asyncio.server.serve, so the console's Origin/Host "
                           "guard could not be installed; refusing to serve the robot unguarded")
+    if server.get_port() != port:  # viser moves on to the next free port by itself
+        server.stop()
+        raise AccessError(f"port {port} is in use on {host} (another console?); give "
+                          "another --port, or --port 0 for any free one")
     return server
 
 

@@ -45,21 +45,32 @@ class ExportReport:
     skipped: list[tuple[int, str]] = field(default_factory=list)
     lines: list[dict[str, Any]] = field(default_factory=list)  # the exported steps' lines
     sessions: list[Path] = field(default_factory=list)  # each exported step's session
+    files: list[dict[str, Path]] = field(default_factory=list)  # their checked images
+    warnings: list[str] = field(default_factory=list)  # damaged lines, unsafe files: skipped
 
 
 def session_rows(session: Path | str,
                  keep: Callable[[dict[str, Any]], bool] | None = None) -> ExportReport:
     """The FreeGraspData rows of a session folder (nothing written); ``keep(line)``
-    selects steps (default: all)."""
+    selects steps (default: all). The folder is untrusted: a damaged line is left out
+    with a warning, and so is a step whose files are not PNGs of its own inside the
+    folder (:func:`console.recording.recorded_files`)."""
+    from console.recording import recorded_files
+
     folder = Path(session)
     report = ExportReport()
-    for line in read_steps(folder):
+    for line in read_steps(folder, report.warnings):
         if keep is not None and not keep(line):
             continue
         sid = int(line["id"])
         try:
-            row = _row(folder, line)
-        except (KeyError, TypeError, ValueError) as err:
+            files = recorded_files(folder, line.get("files") or {}, line.get("camera"),
+                                   f"{folder / 'steps.jsonl'} step {sid}")
+            row = _row(line, files)
+        except DatasetError as err:
+            report.warnings.append(f"{err}; step skipped")
+            continue
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as err:
             report.skipped.append((sid, f"malformed line ({type(err).__name__}: {err})"))
             continue
         if isinstance(row, str):
@@ -68,6 +79,7 @@ def session_rows(session: Path | str,
             report.rows.append(row)
             report.step_ids.append(sid)
             report.lines.append(line)
+            report.files.append(files)
             report.sessions.append(folder)
     return report
 
@@ -106,22 +118,28 @@ def export_folder(sessions: Sequence[Path | str], out: Path | str,
     for session in sessions:
         part = session_rows(session, None if keep is None else
                             (lambda line, s=Path(session): keep(s, line)))
-        for field_name in ("rows", "step_ids", "skipped", "lines", "sessions"):
+        for field_name in ("rows", "step_ids", "skipped", "lines", "sessions", "files",
+                           "warnings"):
             getattr(report, field_name).extend(getattr(part, field_name))
     if not report.rows:
-        reasons = "; ".join(f"#{i}: {r}" for i, r in report.skipped[:5]) or "no steps"
         raise DatasetError(f"{', '.join(map(str, sessions))}: no selected step has a known "
-                           f"answer to export ({reasons})")
+                           f"answer to export ({_why_none(report)})")
     rows, sources = [], []
-    for k, (row, line, folder) in enumerate(zip(report.rows, report.lines, report.sessions)):
-        name = (line.get("files") or {}).get("instances")
-        if not name or not (folder / name).exists():
-            raise DatasetError(f"{folder}: step #{line['id']} has no instance map "
-                               f"({name or 'not recorded'}); export it as a .parquet instead")
-        inst = cv2.imread(str(folder / name), cv2.IMREAD_UNCHANGED)
-        if inst is None:
-            raise DatasetError(f"{folder / name}: not a readable PNG")
-        ids = (line.get("truth") or {}).get("ids") or sorted(set(np.unique(inst).tolist()) - {0})
+    for k, (row, line, folder, files) in enumerate(zip(report.rows, report.lines,
+                                                        report.sessions, report.files)):
+        path = files.get("instances")
+        if path is None:
+            raise DatasetError(f"{folder}: step #{line['id']} has no instance map (not "
+                               "recorded); export it as a .parquet instead")
+        inst = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if inst is None or inst.ndim != 2 or inst.dtype != np.uint16:
+            raise DatasetError(f"{path}: not a readable 16-bit instance map")
+        truth = line.get("truth") if isinstance(line.get("truth"), dict) else {}
+        ids = truth.get("ids") or sorted(set(np.unique(inst).tolist()) - {0})
+        if not (isinstance(ids, list) and all(isinstance(i, int) and 0 < i < 2**16
+                                               for i in ids)):
+            raise DatasetError(f"{folder}: step #{line['id']}'s truth ids are not instance "
+                               "ids; the file is damaged")
         buf = io.BytesIO()
         np.savez_compressed(buf, instances_objects=inst.astype(np.uint16),
                             object_ids=np.asarray(ids, np.int32))
@@ -139,13 +157,22 @@ def export_annotations(session: Path | str, out: Path | str) -> ExportReport:
     """Write the rows of ``session`` to the parquet ``out`` (atomically)."""
     report = session_rows(session)
     if not report.rows:
-        reasons = "; ".join(f"#{i}: {r}" for i, r in report.skipped[:5]) or "no steps"
-        raise DatasetError(f"{session}: no step has a known answer to export ({reasons})")
+        raise DatasetError(f"{session}: no step has a known answer to export "
+                           f"({_why_none(report)})")
     write_parquet(Path(out), report.rows)
     return report
 
 
-def _row(folder: Path, line: dict[str, Any]) -> Scenario | str:
+def _why_none(report: ExportReport) -> str:
+    """Why ``report`` has no row: the first skipped steps' reasons, else the first damaged
+    lines (which are then not printed as warnings too), else that there was no step."""
+    reasons = [f"#{i}: {r}" for i, r in report.skipped[:5]] + report.warnings[:2]
+    report.warnings.clear()
+    return "; ".join(reasons) or "no steps"
+
+
+def _row(line: dict[str, Any], files: dict[str, Path]) -> Scenario | str:
+    """The row of a session line whose ``files`` were checked, or why it has none."""
     rec = line["record"]
     ann = line.get("annotation") or {}
     truth = line.get("truth") or {}
@@ -186,10 +213,13 @@ def _row(folder: Path, line: dict[str, Any]) -> Scenario | str:
         classes = {int(k): v for k, v in truth.get("classes", {}).items()}
         difficulty = graph.difficulty(who).value
         ambiguous = who in classes and is_ambiguous(classes, who)
-    image = folder / line["files"]["rgb"]
-    if not image.exists():
-        return f"{image.name} is missing"
-    return Scenario(image_png=image.read_bytes(), scene_id=int(line["scene"]["scene_id"]),
+    image = files.get("rgb")
+    if image is None:
+        return "no camera image recorded"
+    png = image.read_bytes()
+    if cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR) is None:
+        return f"{image.name} is not a readable PNG"
+    return Scenario(image_png=png, scene_id=int(line["scene"]["scene_id"]),
                     target=target - 1 if target is not None else -1,
                     annotation=str(rec["instruction"]), ground_truth=(int(answer) - 1,),
                     difficulty=difficulty, ambiguous=bool(ambiguous), split="0")

@@ -17,6 +17,7 @@ from scenes.errors import FreeGraspError
 from scenes.limits import MAX_SCENE_OBJECTS as MAX_OBJECTS
 
 STOP_KEYS = ("SPM", "PM", "P")
+FUZZ_TARGETS = ("scene.json", "instruction", "recordings")  # pipeline.fuzz's, and ours
 CAMERA_PRESETS = ("640x480", "d415")
 FREEZE_WORDS = {"idle": "until something comes near or moves under them",
                 "away": "while the arm is out of the bin", "off": "never"}
@@ -175,17 +176,20 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                     "its [localizer] table (e.g. [localizer.merge]) goes to the judged "
                     "localizer, its other stages' backends and settings to both")
     lo.set_defaults(func=_cmd_bench_localize)
-    fz = s.add_parser("fuzz", help="property-based fuzz: scene.json files and instructions",
+    fz = s.add_parser("fuzz", help="property-based fuzz: scene.json files, instructions, "
+                      "recordings",
                       description="Generate many scene.json documents (a valid scene with one "
-                      "field damaged, or any JSON) and many instructions (any Unicode, escapes, "
-                      "phrases of catalog words) with hypothesis; each must give a result or a "
-                      "typed error, never a traceback. Prints the outcome counts and the time per "
-                      "input.")
+                      "field damaged, or any JSON), many instructions (any Unicode, escapes, "
+                      "phrases of catalog words) and many recordings (a real session or episode "
+                      "with damaged lines and hostile file names, a secret planted beside it) "
+                      "with hypothesis; each must give a result or a typed error, never a "
+                      "traceback, and a recording nothing from outside its folder. Prints the "
+                      "outcome counts and the time per input.")
     fz.add_argument("--examples", type=arg.positive_int, default=10_000,
                     help="inputs per target (default 10000)")
     fz.add_argument("--seed", type=arg.seed, default=0, help="hypothesis seed (default 0)")
-    fz.add_argument("--targets", nargs="+", choices=("scene.json", "instruction"),
-                    default=["scene.json", "instruction"], help="what to fuzz (default both)")
+    fz.add_argument("--targets", nargs="+", choices=FUZZ_TARGETS, default=list(FUZZ_TARGETS),
+                    help=f"what to fuzz (default all: {', '.join(FUZZ_TARGETS)})")
     fz.set_defaults(func=_cmd_bench_fuzz)
     c = s.add_parser("console", help="console latencies: decision shown, first motion, animation rate, memory",
                      description="Start the console on a free port with the embedded backends and "
@@ -243,10 +247,13 @@ def _add_console(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data-root", type=Path, action="append", default=None, metavar="DIR",
                    help="a folder the Dataset panel may open datasets from (repeatable; "
                    "default: the working directory)")
-    p.add_argument("--session", type=Path, default=None,
-                   help="session folder to record into (default out/sessions/YYYYmmdd-HHMMSS); "
-                   "a folder that already holds a session (steps.jsonl) opens read-only for "
-                   "review instead")
+    p.add_argument("--record", type=Path, default=None, metavar="DIR",
+                   help="a new folder to record the live session into (default "
+                   "out/sessions/YYYYmmdd-HHMMSS); a folder that already holds a session is "
+                   "refused")
+    p.add_argument("--session", type=Path, default=None, metavar="DIR",
+                   help="review a recorded console session (a folder with steps.jsonl) "
+                   "read-only: no robot controls; a path that is not one is an error")
     p.add_argument("--episode", type=Path, default=None, metavar="FILE",
                    help="review an evaluation episode read-only (OUT/episodes/rowK/episode.json "
                    "of `freegrasp eval episodes`, or its folder)")
@@ -393,10 +400,9 @@ def _add_doctor(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_doctor(a: argparse.Namespace) -> None:
-    from pipeline.backend_config import load_backend_config
     from pipeline.doctor import diagnose
 
-    statuses = diagnose(load_backend_config(a.config) if a.config else None)
+    statuses = diagnose(arg.backend_choice(a) if a.config else None)
     for st in statuses:
         print(printable(st.line()))
     print(json.dumps([{"stage": st.stage, "name": st.name, "usable": st.usable,
@@ -508,7 +514,7 @@ def _cmd_train_recognizer(a: argparse.Namespace) -> None:
     from pipeline.recognize.train import TrainConfig, recalibrate_command, train_command
 
     arg.output_folder(a.out)
-    arg.output_folder(a.data)
+    arg.output_folder(a.data, flag="--data")
     from pipeline.recognize.weights import file_sha256
 
     config = TrainConfig(scenes=a.scenes, seed=a.seed, epochs=a.epochs, workers=a.workers,
@@ -568,10 +574,12 @@ def _cmd_bench_grounding(a: argparse.Namespace) -> None:
 
 
 def _cmd_bench_localize(a: argparse.Namespace) -> None:
-    from pipeline.backend_config import load_backend_config
+    from pipeline.backend_config import check_choice, load_backend_config
     from pipeline.evaluation.localization import localization_reports
 
     base = load_backend_config(a.config) if a.config else None
+    if base is not None:  # the judged localizer takes the config's [localizer] options
+        check_choice(replace(base, localizer=a.localizer))
     names = [a.localizer] + (["oracle"] if a.localizer != "oracle" else [])
     reports = localization_reports(names, a.scenes, a.seed, a.objects, base, a.dataset)
     for r in reports.values():
@@ -588,9 +596,12 @@ def _cmd_bench_localize(a: argparse.Namespace) -> None:
 
 
 def _cmd_bench_fuzz(a: argparse.Namespace) -> None:
+    from console.fuzz_recordings import fuzz_recordings
     from pipeline.fuzz import bench_fuzz
 
-    reports = bench_fuzz(a.examples, a.seed, a.targets)
+    reports = bench_fuzz(a.examples, a.seed, [t for t in a.targets if t != "recordings"])
+    if "recordings" in a.targets:
+        reports.append(fuzz_recordings(a.examples, a.seed))
     for r in reports:
         counts = ", ".join(f"{k} {v}" for k, v in r.outcomes.most_common())
         print(f"{r.target}: {r.examples} inputs, no traceback ({counts}); "
@@ -649,10 +660,11 @@ def _review(a: argparse.Namespace, path: Path, t0: float) -> None:
 
     # a bad path fails before the server starts
     recording = open_sessions(path) if path == a.sessions else open_recording(path)
+    warn_skipped(recording.warnings)
     if a.export_viser is not None:
         from console.viser_export import export_viser
 
-        arg.output_file(a.export_viser)
+        arg.output_file(a.export_viser, flag="--export-viser")
         size = export_viser(recording, a.export_viser)
         print(f"wrote {a.export_viser}: {len(recording.steps)} steps of {recording.title}, "
               f"{size / 1e3:.0f} kB", flush=True)
@@ -673,28 +685,38 @@ def _review(a: argparse.Namespace, path: Path, t0: float) -> None:
 def _cmd_console(a: argparse.Namespace) -> None:
     import time
 
-    from console.access import DataRoots, check_bind
+    from console.access import DataRoots, check_bind, check_port_free
 
     t0 = time.perf_counter()
     _stop_on_interrupt_and_terminate()
     check_bind(a.host, a.allow_remote)  # before the heavy imports: a refusal is instant
+    if a.export_viser is None:
+        check_port_free(a.host, a.port)
     if a.public_name and not a.allow_remote:
         raise FreeGraspError("--public-name needs --allow-remote")
     from console.access import AccessPolicy, new_token
 
     a.policy = AccessPolicy.for_bind(a.host, a.public_name, a.token or (
         new_token() if a.allow_remote else None))
-    review = a.episode
-    if a.session is not None and (a.session / "steps.jsonl").exists():
+    given = [p for p in (a.episode, a.session, a.sessions) if p is not None]
+    if len(given) > 1:
+        raise FreeGraspError("give one recording to review: --episode, --session or "
+                             "--sessions")
+    review = given[0] if given else None
+    if a.session is not None and not (a.session / "steps.jsonl").is_file():
+        raise FreeGraspError(
+            f"--session {a.session}: " + ("no such folder" if not a.session.exists() else
+                                          "not a recorded console session (no steps.jsonl)")
+            + "; --session reviews a recording, read-only. To record a new session into a "
+            "folder of your choice, give --record DIR")
+    if a.record is not None:
         if review is not None:
-            raise FreeGraspError("give one recording to review: --episode, --session or "
-                                 "--sessions")
-        review = a.session
-    if a.sessions is not None:
-        if review is not None:
-            raise FreeGraspError("give one recording to review: --episode, --session or "
-                                 "--sessions")
-        review = a.sessions
+            raise FreeGraspError("--record DIR starts a live console; a review (--episode, "
+                                 "--session, --sessions) records nothing")
+        if (a.record / "steps.jsonl").exists():
+            raise FreeGraspError(f"--record {a.record}: already holds a recorded session; "
+                                 f"review it with --session {a.record}, or record into a new "
+                                 "folder")
     if a.export_viser is not None and review is None:
         raise FreeGraspError("--export-viser FILE needs a recording: --session DIR of a "
                              "recorded session, or --episode FILE")
@@ -713,8 +735,8 @@ def _cmd_console(a: argparse.Namespace) -> None:
     if a.dataset is not None:
         _check_row(a.dataset, a.row)
         roots = roots.with_folder(a.dataset)
-    if a.session is not None:
-        arg.output_folder(a.session)
+    if a.record is not None:
+        arg.output_folder(a.record, flag="--record")
 
     import logging
 
@@ -725,7 +747,7 @@ def _cmd_console(a: argparse.Namespace) -> None:
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     choice = arg.backend_choice(a)
-    recorder = SessionRecorder(a.session or new_session_folder(),
+    recorder = SessionRecorder(a.record or new_session_folder(),
                                {"backends": public_options(choice), "seed": a.seed})
     from pipeline.episode import STOP_SETTINGS
 
@@ -798,10 +820,17 @@ def _cmd_annotations_export(a: argparse.Namespace) -> None:
         arg.output_folder(a.out)
         r = export_folder(a.session, a.out, keep)
         where = f"{a.out} (freegraspdata.parquet, npz_file/, sources.json)"
+    warn_skipped(r.warnings)
     print(f"wrote {where}: {len(r.rows)} rows from steps {r.step_ids}; "
           f"{len(r.skipped)} steps skipped")
     for sid, why in r.skipped:
         print(f"  #{sid}: {printable(why)}")
+
+
+def warn_skipped(warnings: Sequence[str]) -> None:
+    """One ``freegrasp: warning:`` line on stderr per damaged line or file left out."""
+    for w in warnings:
+        print(f"freegrasp: warning: {printable(w)}", file=sys.stderr, flush=True)
 
 
 def _cmd_bench_console(a: argparse.Namespace) -> None:

@@ -78,13 +78,14 @@ def positive_float(text: str) -> float:
 # ----------------------------------------------------------------------------- output paths
 
 
-def output_folder(path: Path) -> Path:
+def output_folder(path: Path, flag: str = "--out") -> Path:
     """Check that ``path`` is, or can be made, a folder this process can write in: create
     it (and missing parents), write and remove a probe file. On failure remove the folders
-    made here and raise :class:`FreeGraspError` naming the path and the reason."""
+    made here and raise :class:`FreeGraspError` naming the path, the ``flag`` that gave it
+    and the reason."""
     path = Path(path)
     if path.exists() and not path.is_dir():
-        raise FreeGraspError(f"{path}: exists and is not a folder; give a folder for --out")
+        raise FreeGraspError(f"{path}: exists and is not a folder; give a folder for {flag}")
     for parent in path.parents:
         if parent.exists() and not parent.is_dir():
             raise FreeGraspError(f"{path}: {parent} is a file, not a folder")
@@ -103,16 +104,17 @@ def output_folder(path: Path) -> Path:
     return path
 
 
-def output_file(path: Path, suffixes: tuple[str, ...] = ()) -> Path:
-    """Check that the file ``path`` can be written: not a folder, its folder writable (see
-    :func:`output_folder`), and, when ``suffixes`` are given, one of those endings."""
+def output_file(path: Path, suffixes: tuple[str, ...] = (), flag: str = "--out") -> Path:
+    """Check that the file ``path`` (given by ``flag``) can be written: not a folder, its
+    folder writable (see :func:`output_folder`), and, when ``suffixes`` are given, one of
+    those endings."""
     path = Path(path)
     if path.is_dir():
-        raise FreeGraspError(f"{path}: is a folder; give a file name"
+        raise FreeGraspError(f"{path}: is a folder; give a file name for {flag}"
                              + (f" ending in {' or '.join(suffixes)}" if suffixes else ""))
     if suffixes and path.suffix.lower() not in suffixes:
-        raise FreeGraspError(f"{path}: must end in {' or '.join(suffixes)}")
-    output_folder(path.parent)
+        raise FreeGraspError(f"{path}: {flag} must end in {' or '.join(suffixes)}")
+    output_folder(path.parent, flag)
     return path
 
 
@@ -125,12 +127,14 @@ def os_error_text(err: OSError) -> str:
 
 
 def backend_choice(a: argparse.Namespace) -> BackendChoice:
-    """The backends a command was given: ``--config``'s, then the flags over it."""
-    from pipeline.backend_config import STAGES, load_backend_config, with_flags
+    """The backends a command was given: ``--config``'s, then the flags over it, each
+    stage's options checked against its backend
+    (:func:`pipeline.backend_config.check_choice`)."""
+    from pipeline.backend_config import STAGES, check_choice, load_backend_config, with_flags
     from pipeline.backends import BackendChoice
 
     base = load_backend_config(a.config) if getattr(a, "config", None) else BackendChoice()
-    return with_flags(base, **{s: getattr(a, s, None) for s in STAGES})
+    return check_choice(with_flags(base, **{s: getattr(a, s, None) for s in STAGES}))
 
 
 def add_backend_flags(p: argparse.ArgumentParser, grasper: bool = False) -> None:

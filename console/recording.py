@@ -33,6 +33,7 @@ from scenes.camera import Camera
 from scenes.errors import DatasetError
 from scenes.files import read_json_object
 from scenes.metagraspnet import atomic_write_bytes, decode_png
+from scenes.untrusted_files import check_png, member, read_json_lines
 from scenes.views import Observation
 
 REVIEW_FILE = "review.jsonl"
@@ -123,14 +124,27 @@ class RecordedStep:
         return Observation(rgb, depth, Camera.from_json(self.camera))
 
     def marks(self) -> list[Mark]:
-        return [Mark(int(m["id"]), (float(m["uv"][0]), float(m["uv"][1])), str(m["label"]))
-                for m in self.record["marks"]]
+        """The step's marks; a ValueError for a mark off the finite plane."""
+        out = [Mark(int(m["id"]), (float(m["uv"][0]), float(m["uv"][1])), str(m["label"]))
+               for m in self.record["marks"]]
+        if not all(np.isfinite(m.uv).all() for m in out):
+            raise ValueError("a mark's uv is not finite")
+        return out
 
     def grasps(self) -> list[GraspCandidate]:
-        return [GraspCandidate(np.asarray(g["T_world_grasp"], float),
-                               np.asarray(g["T_cam_grasp"], float), float(g["width"]),
-                               float(g["depth"]), float(g["score"]), float(g["height"]),
-                               int(g["object_id"])) for g in self.record["grasps"]]
+        """The step's grasp candidates; a ValueError for a pose that is not a finite 4 x 4
+        matrix."""
+        return [GraspCandidate(_pose(g["T_world_grasp"]), _pose(g["T_cam_grasp"]),
+                               float(g["width"]), float(g["depth"]), float(g["score"]),
+                               float(g["height"]), int(g["object_id"]))
+                for g in self.record["grasps"]]
+
+
+def _pose(value: Any) -> np.ndarray:
+    T = np.asarray(value, float)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise ValueError(f"a grasp pose of shape {T.shape}, not a finite 4 x 4 matrix")
+    return T
 
 
 @dataclass(frozen=True)
@@ -153,11 +167,13 @@ def beliefs(record: Mapping[str, Any]) -> Beliefs | None:
     its variants write them), or None when the reasoner wrote none (a VLM's answer)."""
     try:
         doc = json.loads(record["decision"].get("raw") or "")
-    except ValueError:
+    except (ValueError, TypeError):
         return None
     if not isinstance(doc, dict) or not isinstance(doc.get("occlusion"), list):
         return None
     plan = doc.get("plan") or {}
+    if not isinstance(plan, dict):
+        return None
     try:
         return Beliefs(tuple((int(e[0]), int(e[1])) for e in doc["occlusion"]),
                        tuple(int(x) for x in plan.get("chain", [])),
@@ -205,14 +221,17 @@ def true_mark_edges(t: Mapping[str, Any] | None) -> set[tuple[int, int]] | None:
 @dataclass(frozen=True)
 class Recording:
     """A recording opened for review: ``kind`` "session" or "episode", its ``folder``,
-    a ``title``, its ``meta`` (session.json, or the episode's meta and ending) and
-    ``steps`` in recorded order."""
+    a ``title``, its ``meta`` (session.json, or the episode's meta and ending), ``steps``
+    in recorded order and the ``warnings`` of what was skipped."""
 
     kind: str
     folder: Path
     title: str
     meta: dict[str, Any]
     steps: tuple[RecordedStep, ...]
+    warnings: tuple[str, ...] = ()
+    """One line per step (or file line) left out because it was damaged or named a file
+    it may not (:mod:`scenes.untrusted_files`)."""
 
     def filtered(self, kind: str, verdicts: Mapping[str, Sequence[str]] | None = None
                  ) -> list[RecordedStep]:
@@ -239,30 +258,81 @@ class Recording:
 RECORD_KEYS = ("index", "instruction", "marks", "decision", "grasps", "outcome")
 """What every recorded step holds (what the review reads)."""
 
+_DAMAGE = (KeyError, TypeError, ValueError, IndexError, AttributeError)
+"""What reading a damaged record raises (a list where an object was, a word for a number)."""
+
 
 def _checked(record: Any, where: str) -> dict[str, Any]:
     if not isinstance(record, dict):
-        raise DatasetError(f"{where}: a step record is {type(record).__name__}, not an object; "
-                           "the file is damaged")
+        raise DatasetError(f"{where}: a step record is {type(record).__name__}, not an object")
     missing = [k for k in RECORD_KEYS if k not in record]
     if missing:
-        raise DatasetError(f"{where}: step {record.get('index', '?')} lacks "
-                           f"{', '.join(missing)}; the file is damaged")
+        raise DatasetError(f"{where}: the step record lacks {', '.join(missing)}")
     return record
+
+
+def recorded_files(folder: Path, files: Any, camera: Any, where: str) -> dict[str, Path]:
+    """A step's role -> image name map, each checked (:mod:`scenes.untrusted_files`): a
+    PNG inside ``folder`` (symlinks followed), of its role's kind, every one of the size
+    the step was recorded at (its camera's, else its RGB's). :class:`DatasetError`
+    (:class:`~scenes.untrusted_files.UnsafeFile`) names the first file that is not."""
+    if not isinstance(files, dict):
+        raise DatasetError(f"{where}: its files are {type(files).__name__}, not an object")
+    paths = {str(role): member(folder, name, f"{where}'s {role}")
+             for role, name in files.items()}
+    size: tuple[int, int] | None = None
+    if isinstance(camera, dict):
+        try:
+            size = (int(camera["width"]), int(camera["height"]))
+        except (KeyError, TypeError, ValueError):
+            raise DatasetError(f"{where}: its camera has no whole width and height") from None
+    for role in sorted(paths, key=lambda r: r != "rgb"):  # the RGB first: it sets the size
+        header = check_png(paths[role], role, size)
+        size = size or (header.width, header.height)
+    return paths
+
+
+def _readable(step: RecordedStep, where: str) -> RecordedStep:
+    """``step`` when everything the review, the history panel and the exports read of it
+    is there and of the right type (each is read once here); else a DatasetError."""
+    try:
+        step.title()
+        step.marks()
+        step.grasps()
+        step_markdown(step)
+        true_mark_edges(step.truth)
+        if step.camera is not None:
+            Camera.from_json(step.camera)
+        chosen = step.record.get("chosen_grasp")
+        if chosen is not None and not (isinstance(chosen, int)
+                                       and 0 <= chosen < len(step.record["grasps"])):
+            raise ValueError(f"chosen_grasp {chosen!r} is not one of its grasps")
+        if not (step.record["decision"]["mark_id"] is None
+                or isinstance(step.record["decision"]["mark_id"], int)):
+            raise ValueError("its decision's mark_id is not a whole number")
+    except DatasetError:
+        raise
+    except _DAMAGE as err:
+        raise DatasetError(f"{where}: the step record is damaged ({type(err).__name__}: "
+                           f"{err})") from None
+    return step
 
 
 def open_recording(path: Path | str) -> Recording:
     """A session folder (with ``steps.jsonl``), an episode folder (with
-    ``episode.json``) or an ``episode.json`` file, read for review."""
+    ``episode.json``) or an ``episode.json`` file, read for review. Everything in it is
+    untrusted: a damaged step, or one naming a file outside the folder or of another kind
+    or size, is left out with a line in :attr:`Recording.warnings`; a recording with steps
+    of which none is left is a :class:`DatasetError`."""
     path = Path(path)
     if path.is_file() and path.name == "episode.json":
         return _episode(path.parent)
     if path.is_file():
         raise DatasetError(f"{path}: not an episode.json; give an evaluation episode "
                            "(OUT/episodes/rowK/episode.json) or a console session folder")
-    if (path / "steps.jsonl").exists():
+    if (path / "steps.jsonl").is_file():
         return _session(path)
-    if (path / "episode.json").exists():
+    if (path / "episode.json").is_file():
         return _episode(path)
     if not path.exists():
         raise DatasetError(f"{path}: no such file or folder")
@@ -273,22 +343,34 @@ def open_recording(path: Path | str) -> Recording:
 def open_sessions(root: Path | str) -> Recording:
     """Every console session under ``root`` (its sub-folders holding ``steps.jsonl``, oldest
     first) as one recording, for browsing and filtering across sessions: a step's ``key``
-    is ``"<session>/step0004"`` and its title starts with the session's name."""
+    is ``"<session>/step0004"`` and its title starts with the session's name. A session
+    with nothing readable left is skipped with a warning."""
     root = Path(root)
     if not root.is_dir():
         raise DatasetError(f"{root}: no such folder (give the folder that holds the "
                            "sessions, e.g. out/sessions)")
-    folders = sorted(p for p in root.iterdir() if (p / "steps.jsonl").exists())
+    folders = sorted(p for p in root.iterdir() if (p / "steps.jsonl").is_file())
     if not folders:
         raise DatasetError(f"{root}: holds no console session (no sub-folder with "
                            "steps.jsonl)")
     steps: list[RecordedStep] = []
+    warnings: list[str] = []
+    opened: list[str] = []
     for folder in folders:
-        for st in _session(folder).steps:
+        try:
+            one = _session(folder)
+        except DatasetError as err:
+            warnings.append(f"{err}; session skipped")
+            continue
+        opened.append(folder.name)
+        warnings.extend(one.warnings)
+        for st in one.steps:
             steps.append(replace(st, key=f"{folder.name}/{st.key}",
                                  label=f"{folder.name} {st.label}"))
-    return Recording("sessions", root, f"{len(folders)} console sessions under {root}",
-                     {"sessions": [f.name for f in folders]}, tuple(steps))
+    if not opened:
+        raise DatasetError(f"{root}: no session under it could be read ({warnings[0]})")
+    return Recording("sessions", root, f"{len(opened)} console sessions under {root}",
+                     {"sessions": opened}, tuple(steps), tuple(warnings))
 
 
 def step_source(rec: Recording, step: RecordedStep) -> tuple[Path, int] | None:
@@ -301,76 +383,111 @@ def step_source(rec: Recording, step: RecordedStep) -> tuple[Path, int] | None:
     return None
 
 
+def _nothing_left(warnings: list[str]) -> DatasetError:
+    """The error of a recording none of whose steps could be read: the first reason."""
+    more = f"; {len(warnings) - 1} more skipped" if len(warnings) > 1 else ""
+    return DatasetError(f"{warnings[0].removesuffix('; step skipped')}{more}; no step of the "
+                        "recording is readable")
+
+
 def _session(folder: Path) -> Recording:
-    from console.session import SESSION_FILE, read_steps
+    from console.session import SESSION_FILE, STEPS_FILE, read_steps
 
     meta_path = folder / SESSION_FILE
     meta = read_json_object(meta_path, "it is written when a console starts", DatasetError) \
         if meta_path.exists() else {}
+    warnings: list[str] = []
     steps = []
-    for ln in read_steps(folder):
+    for ln in read_steps(folder, warnings):
+        sid = int(ln["id"])
+        where = f"{folder / STEPS_FILE} step {sid}"
         try:
-            steps.append(RecordedStep(
-                f"step{int(ln['id']):04d}", ln.get("episode"),
-                _checked(ln["record"], str(folder / "steps.jsonl")),
-                {role: folder / name for role, name in (ln.get("files") or {}).items()},
-                ln.get("camera"), str(ln.get("status", "proposed")), ln.get("annotation"),
-                ln.get("truth"), f"#{int(ln['id'])}",
-                {k: str(ln[k]) for k in ("by", "approved_by", "executed_by") if ln.get(k)}))
-        except (KeyError, TypeError, ValueError) as err:
-            raise DatasetError(f"{folder / 'steps.jsonl'}: step {ln.get('id')!r} lacks "
-                               f"{err} ; the file is damaged") from None
-    return Recording("session", folder, f"console session {folder.name}", meta, tuple(steps))
+            tabs = {k: str(ln[k]) for k in ("by", "approved_by", "executed_by") if ln.get(k)}
+            annotation, truth = ln.get("annotation"), ln.get("truth")
+            for name, value in (("annotation", annotation), ("truth", truth)):
+                if value is not None and not isinstance(value, dict):
+                    raise DatasetError(f"{where}: its {name} is not an object")
+            episode = ln.get("episode")
+            if episode is not None and (not isinstance(episode, int) or isinstance(episode, bool)):
+                raise DatasetError(f"{where}: its episode {episode!r} is not a whole number")
+            steps.append(_readable(RecordedStep(
+                f"step{sid:04d}", episode, _checked(ln.get("record"), where),
+                recorded_files(folder, ln.get("files") or {}, ln.get("camera"), where),
+                ln.get("camera"), str(ln.get("status", "proposed")), annotation, truth,
+                f"#{sid}", tabs), where))
+        except DatasetError as err:
+            warnings.append(f"{err}; step skipped")
+    if warnings and not steps:
+        raise _nothing_left(warnings)
+    return Recording("session", folder, f"console session {folder.name}", meta, tuple(steps),
+                     tuple(warnings))
 
 
 def _episode(folder: Path) -> Recording:
     doc = read_json_object(folder / "episode.json", "rerun the evaluation that wrote it",
                            DatasetError)
+    listed = doc.get("steps", [])
+    if not isinstance(listed, list):
+        raise DatasetError(f"{folder / 'episode.json'}: its steps are not a list; rerun the "
+                           "evaluation that wrote it")
+    warnings: list[str] = []
     steps = []
-    for s in doc.get("steps", []):
+    for n, s in enumerate(listed):
+        where = f"{folder / 'episode.json'} step {n}"
         try:
+            if not isinstance(s, dict):
+                raise DatasetError(f"{where}: not an object")
             k = int(s["index"])
             files = s.get("files") or {"rgb": f"step{k}_rgb.png",
                                        "marked": f"step{k}_marked.png",
                                        **({"mask": s["mask"]["file"]} if s.get("mask") else {})}
             record = _checked({key: v for key, v in s.items() if key not in ("files", "camera")},
-                              str(folder / "episode.json"))
-            steps.append(RecordedStep(f"step{k}", None, record,
-                                      {r: folder / n for r, n in files.items()},
-                                      s.get("camera")))
-        except (KeyError, TypeError, ValueError) as err:
-            raise DatasetError(f"{folder / 'episode.json'}: a step lacks {err}; the file is "
-                               "damaged") from None
-    meta = dict(doc.get("meta") or {})
+                              where)
+            steps.append(_readable(RecordedStep(
+                f"step{k}", None, record, recorded_files(folder, files, s.get("camera"), where),
+                s.get("camera")), where))
+        except DatasetError as err:
+            warnings.append(f"{err}; step skipped")
+        except _DAMAGE as err:
+            warnings.append(f"{where}: damaged ({type(err).__name__}: {err}); step skipped")
+    if warnings and not steps:
+        raise _nothing_left(warnings)
+    meta = dict(doc.get("meta") or {}) if isinstance(doc.get("meta") or {}, dict) else {}
     meta.update({k: doc[k] for k in ("success", "stop_reason", "oracle_steps") if k in doc})
     if "success" not in doc:
         meta["stop_reason"] = "unfinished (the run stopped during this episode)"
     row = f"row {meta['row']}" if "row" in meta else folder.name
     title = f"evaluation episode {row}: {meta.get('instruction', doc.get('instruction', ''))}"
-    return Recording("episode", folder, title, meta, tuple(steps))
+    return Recording("episode", folder, title, meta, tuple(steps), tuple(warnings))
 
 
 @dataclass
 class ReviewNotes:
     """The reviewer's verdicts on a recording's steps, in ``folder/review.jsonl``: each
     save appends ``{"step", "failures", "note", "time", "by"}``; the last line per step
-    is its verdict. A torn last line (a crash while saving) is skipped."""
+    is its verdict. A torn last line (a crash while saving) or any other damaged line is
+    skipped, with a line in ``warnings``."""
 
     folder: Path
     notes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     @classmethod
     def load(cls, folder: Path | str) -> ReviewNotes:
         out = cls(Path(folder))
         path = out.folder / REVIEW_FILE
-        if path.exists():
-            for text in path.read_text(encoding="utf-8").splitlines():
-                try:
-                    d = json.loads(text)
-                    out.notes[str(d["step"])] = d
-                except (ValueError, KeyError, TypeError):
-                    continue
+        if path.is_file():
+            read = read_json_lines(path)
+            for n, d in read.objects:
+                failures = d.get("failures", [])
+                if isinstance(d.get("step"), str) and isinstance(failures, list) and all(
+                        isinstance(k, str) for k in failures):
+                    out.notes[d["step"]] = d
+                else:
+                    read.warnings.append(f"{path}:{n}: not a verdict (a step key and a list "
+                                         "of failure kinds); line skipped")
+            out.warnings = read.warnings
         return out
 
     def save(self, step: str, failures: Iterable[str], note: str,

@@ -54,6 +54,9 @@ def run_command(a: argparse.Namespace) -> int:
     from robots.world import SimWorld
     from scenes.freegraspdata import FreeGraspDataset
 
+    choice = backend_choice(a)  # a bad config or call file fails before the simulation starts
+    pipeline = choice.build()  # building loads no model
+    use_call_store(pipeline, a.record_calls, a.replay)
     target = a.target
     if a.dataset is not None:
         if a.row is None:
@@ -78,10 +81,7 @@ def run_command(a: argparse.Namespace) -> int:
         raise FreeGraspError(f"--target {target} is not an object of the scene; its objects "
                              f"are {ids}")
     print(f"instruction: {instruction!r}")
-    choice = backend_choice(a)
     print(f"labels: {choice.labels}")
-    pipeline = choice.build()
-    use_call_store(pipeline, a.record_calls, a.replay)
     writer = EpisodeWriter(a.out, {"instruction": instruction, "target": target,
                                    "backends": pipeline.backends}) if a.out else None
 

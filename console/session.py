@@ -41,6 +41,7 @@ from pipeline.step import Proposal
 from pipeline.storage import encode_gray_png, step_json, write_step_files
 from scenes.errors import DatasetError
 from scenes.metagraspnet import atomic_write_bytes, atomic_write_json
+from scenes.untrusted_files import read_json_lines
 
 STEPS_FILE = "steps.jsonl"
 SESSION_FILE = "session.json"
@@ -198,17 +199,27 @@ class SessionRecorder:
             return json.loads(json.dumps(self._line(step_id)))
 
 
-def read_steps(folder: Path | str) -> list[dict[str, Any]]:
-    """The lines of a session's ``steps.jsonl``."""
+def read_steps(folder: Path | str, skipped: list[str] | None = None) -> list[dict[str, Any]]:
+    """The lines of a session's ``steps.jsonl`` (a folder someone may have damaged or
+    tampered with: :func:`scenes.untrusted_files.read_json_lines`). With a ``skipped``
+    list, a line that is too long, not UTF-8, not JSON, not an object or without a whole
+    ``id`` is left out and its warning appended there; without one (the recorder, which
+    rewrites the file whole and must lose nothing) such a line is a :class:`DatasetError`."""
     path = Path(folder) / STEPS_FILE
     if not path.exists():
         raise DatasetError(f"{path}: file is missing; is {folder} a console session folder?")
-    out = []
-    for k, text in enumerate(path.read_text().splitlines()):
-        if not text.strip():
-            continue
-        try:
-            out.append(json.loads(text))
-        except ValueError as err:
-            raise DatasetError(f"{path}: line {k + 1} is not valid JSON ({err})") from err
+    read = read_json_lines(path)
+    out: list[dict[str, Any]] = []
+    for n, line in read.objects:
+        sid = line.get("id")
+        if isinstance(sid, int) and not isinstance(sid, bool) and 0 <= sid < 10**6:
+            out.append(line)
+        else:
+            read.warnings.append(f"{path}:{n}: step id {sid!r} is not a whole number from 0; "
+                                 "line skipped")
+    if read.warnings and skipped is None:
+        raise DatasetError(f"{read.warnings[0]}: the file is damaged, and a recorder "
+                           "continues only an intact session; record into a new folder")
+    if skipped is not None:
+        skipped.extend(read.warnings)
     return out

@@ -23,6 +23,7 @@ it is never printed or written into a record (:func:`public_options`).
 
 from __future__ import annotations
 
+import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import fields, replace
@@ -77,8 +78,32 @@ def choice_from_mapping(data: Mapping[str, Any], where: str = "config") -> Backe
             continue
         if not isinstance(table, Mapping):
             raise BackendError(f"{where}: [{stage}] must be a table of options")
+        _finite(table, stage, where)
         options[stage] = dict(table)
     return BackendChoice(**chosen, options=options)
+
+
+def _finite(table: Mapping[str, Any], name: str, where: str) -> None:
+    """Refuse ``nan`` and ``inf`` (TOML allows both) anywhere in a stage's table: no
+    threshold, weight or temperature means anything at either."""
+    for key, value in table.items():
+        if isinstance(value, Mapping):
+            _finite(value, f"{name}.{key}", where)
+        elif isinstance(value, list):
+            _finite(dict(enumerate(value)), f"{name}.{key}", where)
+        elif isinstance(value, float) and not math.isfinite(value):
+            raise BackendError(f"{where}: [{name}] {key} = {value}: give a finite number")
+
+
+def check_choice(choice: BackendChoice) -> BackendChoice:
+    """``choice`` once every stage's options are known to its chosen backend: each stage
+    given options is built with them (building loads no model), so an option the backend
+    does not take, or a value of the wrong type, is a :class:`BackendError` before
+    anything runs. ``doctor`` and every command that takes ``--config`` check the same way."""
+    for stage in STAGES:
+        if choice.options.get(stage):
+            choice.make(stage)
+    return choice
 
 
 def with_flags(choice: BackendChoice, **names: str | None) -> BackendChoice:

@@ -15,8 +15,10 @@ if TYPE_CHECKING:  # the registry itself stays light: the CLI reads its names fo
 
 def _oracle_localizer(**kw: Any):
     from pipeline.localize import OracleLocalizer
+    from pipeline.settings import settings_from_options
 
-    return OracleLocalizer(**kw)
+    return settings_from_options(OracleLocalizer, kw, "localizer",
+                                 "the oracle localizer")
 
 
 def _oracle_labelled_localizer(**kw: Any):
@@ -73,20 +75,25 @@ def _oracle_graph_reasoner(**kw: Any):
 
 def _oracle_reasoner(**kw: Any):
     from pipeline.reason_oracle import OracleReasoner
+    from pipeline.settings import settings_from_options
 
-    return OracleReasoner(**kw)
+    return settings_from_options(OracleReasoner, kw, "reasoner", "the oracle reasoner")
 
 
 def _oracle_segmenter(**kw: Any):
     from pipeline.segment import OracleSegmenter
+    from pipeline.settings import settings_from_options
 
-    return OracleSegmenter(**kw)
+    return settings_from_options(OracleSegmenter, kw, "segmenter",
+                                 "the oracle segmenter")
 
 
 def _watershed_segmenter(**kw: Any):
     from pipeline.segment import WatershedSegmenter
+    from pipeline.settings import settings_from_options
 
-    return WatershedSegmenter(**kw)
+    return settings_from_options(WatershedSegmenter, kw, "segmenter",
+                                 "the watershed segmenter")
 
 
 def _molmo_api_localizer(**kw: Any):
@@ -157,7 +164,13 @@ def make(stage: str, name: str, /, **kwargs: Any) -> Any:
     options = REGISTRY[stage]
     if name not in options:
         raise BackendError(f"unknown {stage} {name!r}; valid: {', '.join(options)}")
-    return options[name](**kwargs)
+    try:
+        return options[name](**kwargs)
+    except TypeError as err:
+        if "unexpected keyword argument" not in str(err):
+            raise
+        raise BackendError(f"[{stage}] of the {name} {stage}: {err} (another backend's "
+                           "options go with a [backends] line that chooses it)") from None
 
 
 @dataclass(frozen=True)

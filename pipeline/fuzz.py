@@ -27,7 +27,7 @@ from typing import Any
 from scenes.errors import FreeGraspError
 
 
-def _hypothesis() -> Any:
+def hypothesis_module() -> Any:
     try:
         import hypothesis
     except ImportError as err:  # pragma: no cover - the dev extra has it
@@ -51,11 +51,11 @@ class FuzzReport:
                 "ms_per_input": round(1000 * self.seconds / max(self.examples, 1), 3)}
 
 
-def _run(target: str, strategy: Any, check: Callable[[Any], str], examples: int,
+def run_fuzz(target: str, strategy: Any, check: Callable[[Any], str], examples: int,
          seed: int) -> FuzzReport:
     """Draw ``examples`` inputs from ``strategy`` (seeded) and ``check`` each; an exception
     that is not a FreeGraspError propagates (hypothesis shrinks it to a minimal input)."""
-    hyp = _hypothesis()
+    hyp = hypothesis_module()
     report = FuzzReport(target)
 
     @hyp.seed(seed)
@@ -77,7 +77,7 @@ def _run(target: str, strategy: Any, check: Callable[[Any], str], examples: int,
 
 def json_values(max_leaves: int = 30) -> Any:
     """Any JSON value, NaN and infinities included (Python's json writes them)."""
-    st = _hypothesis().strategies
+    st = hypothesis_module().strategies
     scalars = (st.none() | st.booleans() | st.integers() | st.floats()
                | st.text(max_size=20) | st.sampled_from(["", "NaN", "1e309", "-0", "id"]))
     return st.recursive(scalars, lambda inner: st.lists(inner, max_size=6)
@@ -101,7 +101,7 @@ def damaged_documents(doc: dict[str, Any]) -> Any:
     repeated many times."""
     import copy
 
-    st = _hypothesis().strategies
+    st = hypothesis_module().strategies
     paths = _paths(doc)
 
     @st.composite
@@ -126,7 +126,7 @@ def damaged_documents(doc: dict[str, Any]) -> Any:
 def scene_json_strategy(doc: dict[str, Any]) -> Any:
     """Inputs for :func:`fuzz_scene_json`: mostly damaged copies of ``doc``, some
     arbitrary JSON."""
-    st = _hypothesis().strategies
+    st = hypothesis_module().strategies
     return st.one_of(damaged_documents(doc), damaged_documents(doc), damaged_documents(doc),
                      json_values())
 
@@ -145,7 +145,7 @@ def check_scene_json(value: Any) -> str:
 
 def fuzz_scene_json(doc: dict[str, Any], examples: int = 300, seed: int = 0) -> FuzzReport:
     """Fuzz :func:`scenes.scene_store.scene_from_json` around the valid ``doc``."""
-    return _run("scene.json", scene_json_strategy(doc), check_scene_json, examples, seed)
+    return run_fuzz("scene.json", scene_json_strategy(doc), check_scene_json, examples, seed)
 
 
 # ----------------------------------------------------------------------------- instructions
@@ -155,7 +155,7 @@ def instruction_strategy(class_names: Sequence[str]) -> Any:
     """Free text of every kind, and phrases built from FreeGrasp's own vocabulary."""
     from pipeline.reasoning.parse import COLOUR_WORDS, SIZE_WORDS
 
-    st = _hypothesis().strategies
+    st = hypothesis_module().strategies
     words = [*class_names, *COLOUR_WORDS, *SIZE_WORDS, "the", "a", "one", "thing", "left",
              "right", "top", "bottom", "middle", "corner", "under", "on top of", "next to",
              "behind", "between", "second", "last", "from the", "leftmost", "please", "grab",
@@ -196,7 +196,7 @@ def fuzz_instructions(examples: int = 300, seed: int = 0, scene_seed: int = 11,
             raise AssertionError("the decision has no rationale")
         return d.status
 
-    return _run("instruction", instruction_strategy(class_names()), check, examples, seed)
+    return run_fuzz("instruction", instruction_strategy(class_names()), check, examples, seed)
 
 
 # ----------------------------------------------------------------------------- benchmark

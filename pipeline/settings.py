@@ -13,13 +13,15 @@ builds one from plain values, so that ``freegrasp.toml`` can change a single thr
     recognized_full = 0.2
 
 Each key is checked against the dataclass's fields, and each value against the field's
-type (numbers, booleans, strings, nested tables for nested settings); anything else is a
-:class:`~pipeline.backend_errors.BackendError` that names the key and the valid ones.
+type (finite numbers, booleans, strings, nested tables for nested settings); anything
+else is a :class:`~pipeline.backend_errors.BackendError` that names the key and the valid
+ones.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from collections.abc import Mapping
 from typing import Any, TypeVar
@@ -47,7 +49,8 @@ def settings_from_options(cls: type[T], options: Mapping[str, Any], table: str, 
     for key, value in options.items():
         if key not in settable:
             raise BackendError(f"[{table}] of {owner}: unknown option {key!r}; valid: "
-                               f"{', '.join(settable)}")
+                               f"{', '.join(settable) or 'none'} (another backend's options "
+                               "go with a [backends] line that chooses it)")
         tp = hints[key]
         if dataclasses.is_dataclass(tp):
             if not isinstance(value, Mapping):
@@ -56,6 +59,9 @@ def settings_from_options(cls: type[T], options: Mapping[str, Any], table: str, 
             changes[key] = settings_from_options(tp, value, f"{table}.{key}", owner,
                                                  getattr(current, key))
         elif tp is float and isinstance(value, int | float) and not isinstance(value, bool):
+            if not math.isfinite(value):
+                raise BackendError(f"[{table}] of {owner}: {key} = {value}: give a finite "
+                                   "number")
             changes[key] = float(value)
         elif isinstance(value, tp) and (tp is bool or not isinstance(value, bool)):
             changes[key] = value

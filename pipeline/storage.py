@@ -31,6 +31,7 @@ from pipeline.records import EpisodeRecord, StepRecord, to_jsonable
 from pipeline.step import Proposal
 from scenes.errors import DatasetError
 from scenes.metagraspnet import atomic_write_bytes, atomic_write_json, decode_png, encode_png
+from scenes.untrusted_files import member
 
 DEPTH_UNIT = 1e-4
 """[m] per count of a step's 16-bit depth PNG (0.1 mm; up to 6.55 m)."""
@@ -112,7 +113,8 @@ class EpisodeWriter:
 
 def read_episode(folder: Path) -> dict[str, Any]:
     """``episode.json`` with each step's images and mask loaded (arrays under ``"rgb"``,
-    ``"marked"``, ``"mask_array"``)."""
+    ``"marked"``, ``"mask_array"``); a file it names outside ``folder`` is an
+    :class:`~scenes.untrusted_files.UnsafeFile`."""
     folder = Path(folder)
     path = folder / "episode.json"
     if not path.exists():
@@ -122,11 +124,13 @@ def read_episode(folder: Path) -> dict[str, Any]:
     except ValueError as err:
         raise DatasetError(f"{path}: not valid JSON ({err})") from err
     for s in doc.get("steps", []):
-        k = s["index"]
+        k = int(s["index"])
         for key in ("rgb", "marked"):
-            f = folder / f"step{k}_{key}.png"
-            s[key] = decode_png(f.read_bytes(), str(f)) if f.exists() else None
+            name = f"step{k}_{key}.png"
+            f = member(folder, name, f"{path} step {k}'s {key}") if (folder / name).exists() else None
+            s[key] = decode_png(f.read_bytes(), str(f)) if f is not None else None
         m = s.get("mask")
         if m and m.get("file"):
-            s["mask_array"] = cv2.imread(str(folder / m["file"]), cv2.IMREAD_GRAYSCALE) > 0
+            f = member(folder, m["file"], f"{path} step {k}'s mask")
+            s["mask_array"] = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) > 0
     return doc

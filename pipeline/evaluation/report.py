@@ -10,7 +10,9 @@ recomputed: the report says exactly what the files say.
 
 from __future__ import annotations
 
+import contextlib
 import os
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -33,9 +35,27 @@ def _load(path: Path) -> dict[str, Any]:
     return read_json_object(path, "rerun the eval command that wrote it", DatasetError)
 
 
+_DAMAGE = (KeyError, TypeError, ValueError, IndexError, AttributeError)
+
+
+@contextlib.contextmanager
+def _reading(path: Path) -> Iterator[None]:
+    """Inside it, what a file of another shape than the one an eval command writes (a
+    damaged or foreign file) raises becomes a DatasetError naming ``path``."""
+    try:
+        yield
+    except _DAMAGE as err:
+        raise DatasetError(f"{path}: not the {path.name} an eval command writes "
+                           f"({type(err).__name__}: {err}); rerun the eval command that wrote "
+                           "it") from None
+
+
 def read_static(doc: dict[str, Any]) -> list[StaticResults]:
     """The runs of a ``results.json``."""
-    return [StaticResults.from_json(r) for r in doc.get("runs", [])]
+    runs = doc.get("runs", [])
+    if not isinstance(runs, list):
+        raise TypeError(f"runs is {type(runs).__name__}, not a list")
+    return [StaticResults.from_json(r) for r in runs]
 
 
 def _provenance(doc: dict[str, Any], spec: dict[str, Any]) -> list[str]:
@@ -78,38 +98,46 @@ def build_report(folder: Path) -> str:
                            "wrote into")
     parts = ["# FreeGrasp evaluation report", ""]
     found = 0
-    static = [(path, doc, read_static(doc)) for path in _found(folder, "results.json")
-              for doc in [_load(path)]]
+    static = []
+    for path in _found(folder, "results.json"):
+        doc = _load(path)
+        with _reading(path):
+            runs = read_static(doc)
+            static.append((path, doc, runs, _provenance(doc, runs[0].spec) if runs else [],
+                           markdown_tables(runs) if runs else []))
     # single runs (the static table) before side-by-side ones (baselines)
-    for path, doc, runs in sorted(static, key=lambda t: (len(t[2]) > 1, str(t[0]))):
+    for path, _doc, runs, provenance, tables in sorted(static, key=lambda t: (len(t[2]) > 1,
+                                                                                str(t[0]))):
         if not runs:
             continue
         found += 1
         rel = os.path.relpath(path.parent, folder)
         title = "Baselines and ablations" if len(runs) > 1 else "Static evaluation"
-        parts += [f"## {title} (`{rel}`)", "", *_provenance(doc, runs[0].spec), "",
-                  *markdown_tables(runs), f"![RSR]({rel}/rsr.png) ![SSR]({rel}/ssr.png)", ""]
+        parts += [f"## {title} (`{rel}`)", "", *provenance, "",
+                  *tables, f"![RSR]({rel}/rsr.png) ![SSR]({rel}/ssr.png)", ""]
     for path in _found(folder, "episodes.json"):
         doc = _load(path)
         found += 1
         rel = os.path.relpath(path.parent, folder)
-        res = EpisodeResults(doc.get("per_episode", []), doc.get("spec", {}),
-                             doc.get("name", ""))
-        md = res.markdown().split("\n", 2)[2]  # without its own title
-        parts += [f"## Simulated episodes (`{rel}`)", "", *_provenance(doc, res.spec), "",
-                  f"Median episode {doc.get('median_episode_s', 0):.1f} s.", "", md,
-                  f"![episode SR]({rel}/episodes_sr.png)", "",
-                  f"Contact sheets of failed episodes: `{rel}/episodes/row*/contact_sheet.png`",
-                  ""]
+        with _reading(path):
+            res = EpisodeResults(doc.get("per_episode", []), doc.get("spec", {}),
+                                 doc.get("name", ""))
+            md = res.markdown().split("\n", 2)[2]  # without its own title
+            parts += [f"## Simulated episodes (`{rel}`)", "", *_provenance(doc, res.spec), "",
+                      f"Median episode {float(doc.get('median_episode_s', 0)):.1f} s.", "",
+                      md, f"![episode SR]({rel}/episodes_sr.png)", "",
+                      f"Contact sheets of failed episodes: "
+                      f"`{rel}/episodes/row*/contact_sheet.png`", ""]
     for path in _found(folder, "stats.json"):
         doc = _load(path)
         found += 1
         rel = os.path.relpath(path.parent, folder)
         md = str(doc.get("markdown", "")).split("\n", 2)[-1]
-        meta = doc.get("meta", {})
-        parts += [f"## {doc.get('title', 'Instruction statistics')} (`{rel}`)", ""]
-        if meta.get("command"):
-            parts += [f"- command: `{meta['command']}`", ""]
+        with _reading(path):
+            meta = doc.get("meta", {})
+            parts += [f"## {doc.get('title', 'Instruction statistics')} (`{rel}`)", ""]
+            if meta.get("command"):
+                parts += [f"- command: `{meta['command']}`", ""]
         parts += [md, f"![embedding]({rel}/embedding_hist.png) ![Rouge-L]({rel}/rouge_hist.png)",
                   ""]
     if not found:
@@ -129,29 +157,35 @@ def build_summary(folder: Path) -> str:
     SSR tables of the side-by-side runs (else the static run) with the paper's rows, the
     episode table and the instruction statistics."""
     folder = Path(folder)
-    static = [(doc, read_static(doc)) for path in _found(folder, "results.json")
-              for doc in [_load(path)]]
-    static = [t for t in static if t[1]]
+    static = []
+    for path in _found(folder, "results.json"):
+        doc = _load(path)
+        with _reading(path):
+            runs = read_static(doc)
+        if runs:
+            static.append((path, doc, runs))
     if not static:
         raise DatasetError(f"{folder}: no results.json here or below; run `freegrasp eval "
                            "all --out` into it first")
-    doc, runs = max(static, key=lambda t: len(t[1]))
-    meta, spec = doc.get("meta", {}), runs[0].spec
-    ds = spec.get("dataset_id", {})
-    parts = [f"Generated by `freegrasp eval report {folder} --readme README.md` from "
-             f"`{meta.get('command', '?')}` (commit {meta.get('commit', '?')}, "
-             f"{meta.get('machine', '?')}; dataset build seed {ds.get('seed', '?')}, "
-             f"{ds.get('scenarios', '?')} scenarios, {spec.get('rows', '?')} rows, parquet "
-             f"sha256 {ds.get('parquet_sha256', '?')}).", "",
-             *([f"Packages: {', '.join(f'{k} {v}' for k, v in meta['packages'].items())}.",
-                ""] if meta.get("packages") else []),
-             *markdown_tables(runs)]
+    path, doc, runs = max(static, key=lambda t: len(t[2]))
+    with _reading(path):
+        meta, spec = doc.get("meta", {}), runs[0].spec
+        ds = spec.get("dataset_id", {})
+        parts = [f"Generated by `freegrasp eval report {folder} --readme README.md` from "
+                 f"`{meta.get('command', '?')}` (commit {meta.get('commit', '?')}, "
+                 f"{meta.get('machine', '?')}; dataset build seed {ds.get('seed', '?')}, "
+                 f"{ds.get('scenarios', '?')} scenarios, {spec.get('rows', '?')} rows, parquet "
+                 f"sha256 {ds.get('parquet_sha256', '?')}).", "",
+                 *([f"Packages: {', '.join(f'{k} {v}' for k, v in meta['packages'].items())}.",
+                    ""] if meta.get("packages") else []),
+                 *markdown_tables(runs)]
     for path in _found(folder, "episodes.json"):
         edoc = _load(path)
-        res = EpisodeResults(edoc.get("per_episode", []), edoc.get("spec", {}), "")
-        body = res.markdown().split("\n", 2)[2]
-        parts += [f"Simulated episodes (median {edoc.get('median_episode_s', 0):.1f} s "
-                  "each):", "", body]
+        with _reading(path):
+            res = EpisodeResults(edoc.get("per_episode", []), edoc.get("spec", {}), "")
+            body = res.markdown().split("\n", 2)[2]
+            parts += [f"Simulated episodes (median {float(edoc.get('median_episode_s', 0)):.1f}"
+                      " s each):", "", body]
     for path in _found(folder, "stats.json"):
         sdoc = _load(path)
         parts += [str(sdoc.get("markdown", "")).split("\n", 2)[-1]]

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from scenes.errors import FreeGraspError
+from scenes.untrusted_files import read_json_lines
 
 RUN_FILE = "run.json"
 UNITS_FILE = "units.jsonl"
@@ -90,12 +91,9 @@ def finished_units(out: Path) -> dict[str, dict[str, Any]]:
     done: dict[str, dict[str, Any]] = {}
     if not path.exists():
         return done
-    for line in path.read_text(encoding="utf-8").splitlines():
-        try:
-            entry = json.loads(line)
+    for _, entry in read_json_lines(path).objects:  # damaged lines are redone
+        if "key" in entry and isinstance(entry.get("result"), dict):
             done[str(entry["key"])] = entry["result"]
-        except (ValueError, KeyError, TypeError):
-            continue
     return done
 
 

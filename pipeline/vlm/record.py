@@ -53,12 +53,28 @@ class ModelRequest:
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> ModelRequest:
+        """The request of :meth:`to_json`; a value of another type (a damaged or foreign
+        record) is a TypeError naming it."""
+        _typed(d, {"system": (str,), "image_sha256": (str,), "seed": (int,),
+                   "schema_name": (str,)})
         size = d.get("image_size")
         return cls(str(d["model"]), str(d["base_url"]), d.get("system"), str(d["user"]),
                    tuple((str(r), str(t)) for r, t in d.get("followups", [])),  # type: ignore[misc]
                    d.get("image_sha256"), (int(size[0]), int(size[1])) if size else None,
                    float(d.get("temperature", 0.0)), d.get("seed"),
                    int(d.get("max_tokens", 713)), d.get("schema_name"))
+
+
+def _typed(d: Any, kinds: dict[str, tuple[type, ...]]) -> None:
+    """Check that ``d`` is an object whose keys in ``kinds`` hold None or one of the types
+    given (a bool is not a number)."""
+    if not isinstance(d, dict):
+        raise TypeError(f"a {type(d).__name__}, not an object")
+    for key, types in kinds.items():
+        v = d.get(key)
+        if v is not None and (not isinstance(v, types) or (isinstance(v, bool)
+                                                            and bool not in types)):
+            raise TypeError(f"{key} is {type(v).__name__}, not {types[0].__name__}")
 
 
 @dataclass(frozen=True)
@@ -101,6 +117,11 @@ class ModelCall:
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> ModelCall:
+        """The call of :meth:`to_json`; a value of another type is a TypeError naming it."""
+        _typed(d, {"text": (str,), "refusal": (str,), "finish_reason": (str,),
+                   "prompt_tokens": (int,), "completion_tokens": (int,),
+                   "latency_s": (float, int), "retries": (int,), "schema_dropped": (bool,),
+                   "error": (str,), "error_kind": (str,), "served_model": (str,)})
         fields = {k: d[k] for k in cls.__dataclass_fields__ if k != "request" and k in d}
         return cls(ModelRequest.from_json(d["request"]), **fields)
 

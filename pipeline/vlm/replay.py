@@ -25,6 +25,7 @@ from pipeline.vlm.client import ChatModel, ResponseSchema, make_request
 from pipeline.vlm.errors import ModelCallError
 from pipeline.vlm.record import ModelCall, Turn
 from pipeline.vlm.settings import VlmSettings
+from scenes.untrusted_files import read_json_lines
 
 CALLS_FILE = "model_calls.jsonl"
 
@@ -47,16 +48,24 @@ class CallStore:
         return sum(len(v) for v in self._calls.values())
 
     def _load(self) -> None:
-        for n, line in enumerate(self.path.read_text(encoding="utf-8").splitlines(), 1):
-            if not line.strip():
-                continue
+        """Every line, or a :class:`ModelCallError` naming the first damaged one (a replay
+        that skipped a call would answer a later request with another recorded answer)."""
+        read = read_json_lines(self.path)
+        first_bad = read.skipped_lines[0] if read.skipped_lines else None
+        for n, line in read.objects:
+            if first_bad is not None and first_bad < n:
+                break
             try:
-                call = ModelCall.from_json(json.loads(line))
-            except (ValueError, KeyError, TypeError) as err:
-                raise ModelCallError(f"{self.path}:{n}: not a recorded model call ({err}); "
-                                     "record the run again with --record-calls",
-                                     "replay") from None
+                call = ModelCall.from_json(line)
+            except (ValueError, KeyError, TypeError, AttributeError, IndexError) as err:
+                raise ModelCallError(f"{self.path}:{n}: not a recorded model call "
+                                     f"({type(err).__name__}: {err}); record the run again "
+                                     "with --record-calls", "replay") from None
             self._calls[call.request.fingerprint()].append(call)
+        if read.warnings:
+            raise ModelCallError(f"{read.warnings[0].removesuffix('; line skipped')}: not a "
+                                 "recorded model call; record the run again with "
+                                 "--record-calls", "replay")
 
     def add(self, call: ModelCall) -> None:
         """Store ``call`` (appended to the file at once, so an interrupted run keeps it)."""

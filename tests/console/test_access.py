@@ -224,3 +224,70 @@ def test_remote_mode_makes_and_prints_a_token(tmp_path: Path) -> None:
     finally:
         proc.terminate()
         proc.wait(30)
+
+
+def _raw(port: int, request: bytes) -> bytes:
+    """The status line of the answer to a hand-written HTTP request."""
+    import socket
+
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+        s.sendall(request)
+        answer = b""
+        while b"\r\n" not in answer:
+            chunk = s.recv(4096)
+            if not chunk:
+                break
+            answer += chunk
+    return answer.split(b"\r\n", 1)[0]
+
+
+@pytest.mark.parametrize(("extra", "why"), [
+    (b"Host: evil.example\r\n", "2 Host headers"),
+    (b"Cookie: freegrasp_token=\xe9t\xe9-1234\r\n", "Cookie header holds other than printable"),
+    (b"Cookie: freegrasp_token=\xc3\xa9t\xc3\xa9\r\n", "Cookie header holds other than printable"),
+    (b"Origin: http://127.0.0.1:PORT\r\nOrigin: http://evil.example\r\n", "2 Origin headers"),
+])
+def test_a_malformed_request_is_a_400_with_a_reason_in_the_log(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture, extra: bytes, why: str) -> None:
+    """Two Host headers, or a non-ASCII cookie: 400 Bad Request and a log line saying why
+    (they were HTTP 500s from an exception in the guard)."""
+    from console.app import ConsoleApp
+    from console.controller import Controller
+    from console.session import SessionRecorder
+
+    app = ConsoleApp(Controller(recorder=SessionRecorder(tmp_path / "s")), port=0, robot=False,
+                     policy=AccessPolicy.for_bind("127.0.0.1", token="tok-1234567"))
+    try:
+        head = f"GET /?token=tok-1234567 HTTP/1.1\r\nHost: 127.0.0.1:{app.port}\r\n".encode()
+        with caplog.at_level(logging.WARNING, logger="freegrasp.console.access"):
+            status = _raw(app.port, head + extra.replace(b"PORT", str(app.port).encode())
+                          + b"\r\n")
+        assert status == b"HTTP/1.1 400 Bad Request", status
+        assert any(why in r.getMessage() for r in caplog.records), caplog.text
+        assert _raw(app.port, head + b"\r\n") == b"HTTP/1.1 200 OK"  # the good one still works
+    finally:
+        app.close()
+
+
+def test_a_busy_port_is_refused_not_moved(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """viser moves on to the next free port without a word; the console refuses a busy
+    ``--port`` at once (before anything heavy starts), and ``--port 0`` takes any."""
+    import socket
+
+    from console.access import check_port_free, guarded_viser_server
+    from console.cli import main
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        with pytest.raises(AccessError, match=f"port {port} is in use on 127.0.0.1"):
+            check_port_free("127.0.0.1", port)
+        check_port_free("127.0.0.1", 0)
+        assert main(["console", "--port", str(port), "--record", str(tmp_path / "r")]) == 2
+        err = capsys.readouterr().err
+        assert f"port {port} is in use" in err and "--port 0" in err
+        assert not (tmp_path / "r").exists()  # refused before a session folder was made
+        with pytest.raises(AccessError, match=f"port {port} is in use"):
+            guarded_viser_server("127.0.0.1", port, AccessPolicy.for_bind("127.0.0.1"))

@@ -142,7 +142,7 @@ def test_bad_recordings_are_clear_errors(tmp_path: Path, capsys) -> None:
     assert main(["console", "--episode", str(ep / "episode.json"), "--port", "0"]) == 2
     assert "not readable JSON" in capsys.readouterr().err
     (ep / "episode.json").write_text('{"steps": [{"index": 0}]}')
-    with pytest.raises(DatasetError, match="step 0 lacks instruction, marks, decision"):
+    with pytest.raises(DatasetError, match="step 0: the step record lacks instruction, marks, decision"):
         open_recording(ep)
 
 

@@ -32,7 +32,7 @@ def test_console_starts_serves_and_stops_on_ctrl_c_or_term(tmp_path: Path,
     t0 = time.perf_counter()
     # faulthandler: a console that does not stop is aborted and dumps every thread's stack
     env = {**os.environ, "PYTHONFAULTHANDLER": "1"}
-    proc = subprocess.Popen([EXE, "console", "--port", str(port), "--session", str(tmp_path / "s")],
+    proc = subprocess.Popen([EXE, "console", "--port", str(port), "--record", str(tmp_path / "s")],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
                             preexec_fn=_as_a_background_job)
     lines: list[str] = []

@@ -31,7 +31,7 @@ join_parts = true
 [localizer.merge]
 absorb_prior = 0.02
 size_slack = 2          # an integer where a float is meant is a float
-width_slack = inf
+width_slack = 1e9      # no limit in practice (inf and nan are refused)
 
 [localizer.config]
 depth_jump = 0.005
@@ -55,7 +55,7 @@ def test_a_config_file_sets_single_thresholds_and_keeps_the_rest(tmp_path: Path)
     loc, reasoner = choice.make("localizer"), choice.make("reasoner")
     assert _changed(MergeConfig(), loc.merge) == {
         "absorb_prior": (0.05, 0.02), "size_slack": (1.15, 2.0),
-        "width_slack": (1.15, float("inf"))}
+        "width_slack": (1.15, 1e9)}
     assert isinstance(loc.merge.size_slack, float)
     assert _changed(DepthLocalizerConfig(), loc.config) == {"depth_jump": (0.004, 0.005)}
     assert loc.join_parts and loc.name == "depth"
@@ -79,6 +79,49 @@ def test_a_wrong_setting_is_refused_with_what_is_valid(options: dict, says: str)
     with pytest.raises(BackendError) as err:
         BackendChoice(localizer="depth", options={"localizer": options}).make("localizer")
     assert says in str(err.value)
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf", "+nan"])
+def test_a_config_refuses_non_finite_numbers_in_every_table(tmp_path: Path, value: str) -> None:
+    """TOML reads ``nan`` and ``inf`` as floats; no threshold, weight or temperature means
+    anything there, whichever backend's table holds it, nested or in a list."""
+    tables = {"[localizer.merge]\nabsorb_prior": "[localizer.merge] absorb_prior",
+              "[reasoner]\ntemperature": "[reasoner] temperature",
+              "[grasper]\nwidths": "[grasper.widths] 1"}
+    for head, says in tables.items():
+        f = tmp_path / "freegrasp.toml"
+        f.write_text(f"{head} = {'[0.1, ' + value + ']' if 'widths' in head else value}\n")
+        with pytest.raises(BackendError, match="give a finite number") as err:
+            load_backend_config(f)
+        assert str(err.value).startswith(f"{f}: {says} = ")
+    with pytest.raises(BackendError, match=r"absorb_prior = (nan|inf|-inf): give a finite"):
+        make("localizer", "depth", merge={"absorb_prior": float(value)})  # not from a file too
+
+
+def test_options_for_another_backend_are_refused_before_anything_runs(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """[localizer.merge] is the depth localizer's; with the oracle localizer chosen (the
+    default) the same check refuses it in doctor and every command, with one line and exit
+    2, where ``run`` died of a TypeError and ``doctor`` said all was well."""
+    from console.cli import main
+    from pipeline.backend_config import check_choice
+
+    f = tmp_path / "freegrasp.toml"
+    f.write_text("[localizer.merge]\nabsorb_prior = 0.02\n")
+    with pytest.raises(BackendError, match=r"\[localizer\] of the oracle localizer: unknown "
+                                           r"option 'merge'; valid: labelled, min_pixels"):
+        check_choice(load_backend_config(f))
+    f2 = tmp_path / "baseline.toml"
+    f2.write_text('[backends]\nreasoner = "random-free"\n[reasoner]\ncolour = 1\n')
+    with pytest.raises(BackendError, match=r"\[reasoner\] of the random-free reasoner: .*"
+                                           r"unexpected keyword argument 'colour'"):
+        check_choice(load_backend_config(f2))
+    assert check_choice(load_backend_config(f).__class__()) is not None  # no options: fine
+    for argv in (["doctor"], ["run", "--scene", str(tmp_path / "none")],
+                 ["eval", "static", "--dataset", str(tmp_path), "--out", str(tmp_path / "o")]):
+        assert main([*argv, "--config", str(f)]) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "unknown option 'merge'" in err, (argv, err)
 
 
 def test_the_reasoner_refuses_an_unknown_grounding_threshold() -> None:
