@@ -579,7 +579,7 @@ def _cmd_bench_localize(a: argparse.Namespace) -> None:
 
     base = load_backend_config(a.config) if a.config else None
     if base is not None:  # the judged localizer takes the config's [localizer] options
-        check_choice(replace(base, localizer=a.localizer))
+        check_choice(replace(base, localizer=a.localizer), str(a.config))
     names = [a.localizer] + (["oracle"] if a.localizer != "oracle" else [])
     reports = localization_reports(names, a.scenes, a.seed, a.objects, base, a.dataset)
     for r in reports.values():
@@ -805,7 +805,7 @@ def _check_row(dataset: Path, row: int | None) -> None:
 def _cmd_annotations_export(a: argparse.Namespace) -> None:
     from console.annotations import export_annotations, export_folder, of_kind
 
-    keep = of_kind(a.kind)
+    keep = of_kind(a.kind) if a.kind != "all" else None
     for folder in a.session:
         if not (folder / "steps.jsonl").exists():
             raise FreeGraspError(f"{folder}: not a console session folder (no steps.jsonl)")

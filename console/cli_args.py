@@ -134,7 +134,8 @@ def backend_choice(a: argparse.Namespace) -> BackendChoice:
     from pipeline.backends import BackendChoice
 
     base = load_backend_config(a.config) if getattr(a, "config", None) else BackendChoice()
-    return check_choice(with_flags(base, **{s: getattr(a, s, None) for s in STAGES}))
+    return check_choice(with_flags(base, **{s: getattr(a, s, None) for s in STAGES}),
+                        str(a.config) if getattr(a, "config", None) else None)
 
 
 def add_backend_flags(p: argparse.ArgumentParser, grasper: bool = False) -> None:

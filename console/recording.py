@@ -386,8 +386,8 @@ def step_source(rec: Recording, step: RecordedStep) -> tuple[Path, int] | None:
 def _nothing_left(warnings: list[str]) -> DatasetError:
     """The error of a recording none of whose steps could be read: the first reason."""
     more = f"; {len(warnings) - 1} more skipped" if len(warnings) > 1 else ""
-    return DatasetError(f"{warnings[0].removesuffix('; step skipped')}{more}; no step of the "
-                        "recording is readable")
+    first = warnings[0].removesuffix("; step skipped").removesuffix("; line skipped")
+    return DatasetError(f"{first}{more}; no step of the recording is readable")
 
 
 def _session(folder: Path) -> Recording:

@@ -95,14 +95,20 @@ def _finite(table: Mapping[str, Any], name: str, where: str) -> None:
             raise BackendError(f"{where}: [{name}] {key} = {value}: give a finite number")
 
 
-def check_choice(choice: BackendChoice) -> BackendChoice:
+def check_choice(choice: BackendChoice, where: str | None = None) -> BackendChoice:
     """``choice`` once every stage's options are known to its chosen backend: each stage
     given options is built with them (building loads no model), so an option the backend
-    does not take, or a value of the wrong type, is a :class:`BackendError` before
-    anything runs. ``doctor`` and every command that takes ``--config`` check the same way."""
+    does not take, or a value of the wrong type, is a :class:`BackendError` (naming the
+    config file ``where``) before anything runs. ``doctor`` and every command that takes
+    ``--config`` check the same way."""
     for stage in STAGES:
         if choice.options.get(stage):
-            choice.make(stage)
+            try:
+                choice.make(stage)
+            except BackendError as err:
+                if where is None:
+                    raise
+                raise BackendError(f"{where}: {err}") from None
     return choice
 
 
