@@ -106,10 +106,13 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     st.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=20,
                     help="objects per scene (default 20: a full bin)")
     st.set_defaults(func=_cmd_bench_step)
-    pk = s.add_parser("pick", help="pick-and-place success per catalog class, alone in the bin",
+    pk = s.add_parser("pick", help="the arm alone: pick-and-place success per catalog class "
+                      "with grasps through the object's TRUE centre (not our grasper)",
                       description="For every catalog class alone in the red bin, a top-down "
-                      "grasp through its centre, picked and placed over several seeds: success "
-                      "rate per class and wall seconds per simulated second of a full cycle.")
+                      "grasp through its true centre of mass (simulator truth, not perception "
+                      "or the grasp estimator: this measures the arm, gripper and executor "
+                      "only), picked and placed over several seeds: success rate per class and "
+                      "wall seconds per simulated second of a full cycle.")
     pk.add_argument("--seeds", type=arg.positive_int, default=20, help="seeds per class (default 20)")
     pk.add_argument("--classes", nargs="*", default=None, help="classes to run (default: all)")
     pk.set_defaults(func=_cmd_bench_pick)

@@ -21,6 +21,7 @@ from console.controller import Controller
 from console.state import FAILURE_KINDS, Annotation, ConsoleState
 from console.step_text import model_calls_markdown, recognitions_line
 from console.suggest import DIFFICULTIES
+from console.terminal import printable
 
 log = logging.getLogger("freegrasp.console")
 NONE = "—"
@@ -275,7 +276,9 @@ class GraspPanel:
                                  f"at ({x:.3f}, {y:.3f}, {z:.3f}) m, width {g.width * 1000:.0f} mm")
         else:
             self.text.content = "*No grasp candidates.*" if p is None or not p.decision.ok \
-                else "**No grasp candidate on the chosen object**: override or re-run."
+                else (f"**No grasp candidate on the chosen object** "
+                      f"({printable(p.grasp_funnel.line()) if p.grasp_funnel else 'no reason given'}"
+                      "): override or re-run.")
 
 
 class ExecutePanel:

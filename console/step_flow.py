@@ -158,8 +158,8 @@ class StepFlow:
             ctl.notify("warning", f"No object chosen ({d.status})", d.rationale)
         elif not p.grasps:
             ctl.notify("warning", "No grasp candidate",
-                       f"no grasp on mark {d.mark_id} ({d.class_name}): choose another mark "
-                       "or re-run with an edited instruction")
+                       f"{p.no_grasp_reason} ({d.class_name}): choose another mark or re-run "
+                       "with an edited instruction")
 
     def _show(self, p: Proposal) -> None:
         ctl = self.ctl
@@ -190,8 +190,10 @@ class StepFlow:
         self.ctl.progress(f"Segmenting and grasping mark {mark_id}…")
         assert self.stepper is not None
         self._show(self.stepper.override(mark_id))
-        if not self.stepper.pending or not self.stepper.pending.grasps:
-            self.ctl.notify("warning", "No grasp candidate", f"no grasp on mark {mark_id}")
+        pending = self.stepper.pending
+        if not pending or not pending.grasps:
+            self.ctl.notify("warning", "No grasp candidate",
+                            pending.no_grasp_reason if pending else f"no grasp on mark {mark_id}")
 
     def select_grasp(self, index: int) -> bool:
         """Choose grasp ``index``; True when an approved step must be planned again

@@ -77,11 +77,37 @@ class EpisodeConfig:
     """``max_steps`` per episode; ``stop_on`` the failure kinds that end it;
     ``grasp_tries``: in a step nobody approved (``auto``), how many of the best candidates
     are tried in turn while the world refuses them before any motion (unreachable, a
-    finger on a wall), as a planner would; an operator's approved grasp is tried alone."""
+    finger on a wall), as a planner would; an operator's approved grasp is tried alone.
+    ``pick_tries``: how many times one object is picked in a row while the gripper closes
+    on nothing or loses it (the world's own P or M): before the last, such a failure does
+    not end the episode, the next step observes the bin again and tries afresh (the
+    paper's protocol counts the first: ``pick_tries=1``)."""
 
     max_steps: int = 8
     stop_on: tuple[str, ...] = ("S", "P", "M")
     grasp_tries: int = 3
+    pick_tries: int = 2
+
+    def __post_init__(self) -> None:
+        if self.max_steps < 1 or self.grasp_tries < 1 or self.pick_tries < 1:
+            raise FreeGraspError(f"max_steps, grasp_tries and pick_tries must be >= 1, got "
+                                 f"{self.max_steps}, {self.grasp_tries}, {self.pick_tries}")
+
+
+@dataclass(frozen=True)
+class FailedPick:
+    """An object a step could not pick: its ``mask`` (H, W) bool in that step's view, its
+    ``mark_id`` there and ``why`` (the grasp funnel's line, or the world's refusals)."""
+
+    mask: np.ndarray
+    mark_id: int
+    why: str
+    moved: bool = False  # the arm moved (a grasp that closed on nothing or slipped)
+
+    def same_object(self, mask: np.ndarray | None, min_iou: float = 0.6) -> bool:
+        """Whether ``mask`` (a later step's) covers the same pixels (IoU >= ``min_iou``)."""
+        return mask is not None and mask.shape == self.mask.shape and \
+            _iou(mask, self.mask) >= min_iou
 
 
 @dataclass(frozen=True)
@@ -148,6 +174,8 @@ class EpisodeStepper:
         self.operator = "pending"
         self.oracle_steps: int | None = None
         self.last_pick: PickResult | None = None  # the world's answer to the last pick
+        self.failed: list[FailedPick] = []  # objects not picked, that a step must not repeat
+        self.retried = False  # the last step's failure was let pass for another try
         self.done = False
         self.success = False
         self.stop_reason = ""
@@ -170,9 +198,38 @@ class EpisodeStepper:
                 and self.target is not None and self.target in obs.truth.graph.ids:
             self.oracle_steps = len(obs.truth.graph.grasp_sequence(self.target))
         self.context = replace(self.context, step=self.k)
-        self.pending = self.pipeline.propose(obs, self.instruction, self.context)
+        self.pending = self._not_again(self.pipeline.propose(obs, self.instruction,
+                                                              self.context))
         self.grasp_index, self.operator = 0, "pending"
         return self.pending
+
+    def _not_again(self, p: Proposal) -> Proposal:
+        """``p``, unless it would repeat a step that could not pick its object (no
+        candidate, or every candidate refused, with nothing moved since): then another free
+        object on the target that has grasps, else the episode ends saying why
+        (:class:`EpisodeError`)."""
+        if not p.decision.ok or p.mask is None:
+            return p
+        before = next((f for f in self.failed if not f.moved and f.same_object(p.mask.mask)),
+                      None)
+        if before is None:
+            return p
+        tried = {p.decision.mark_id}
+        for alt in _alternatives(p):
+            if alt in tried:
+                continue
+            tried.add(alt)
+            q = self.pipeline.revise(p, alt, f"{p.decision.rationale}; but mark "
+                                     f"{p.decision.mark_id} could not be picked last step "
+                                     f"({before.why}), so mark {alt}, another free object "
+                                     "on the target, instead")
+            if q.grasps and not any(f.same_object(q.mask.mask if q.mask else None)
+                                    for f in self.failed):
+                return q
+        self.pending = None
+        self._end(False, f"no grasp on mark {p.decision.mark_id}: {before.why}; nothing "
+                  "else to try (override the mark, or move the object)")
+        raise EpisodeError(self.stop_reason)
 
     def override(self, mark_id: int) -> Proposal:
         """The pending step with another mark chosen by the operator."""
@@ -223,7 +280,7 @@ class EpisodeStepper:
         index = min(self.grasp_index, len(p.grasps) - 1) if p.grasps else None
         t0 = time.perf_counter()
         if index is None:
-            outcome = Outcome(False, failure="P", reason="no grasp candidate on the chosen object")
+            outcome = Outcome(False, failure="P", reason=p.no_grasp_reason)
         else:
             kw: dict[str, object] = {} if on_joint_state is None and stop is None else \
                 {"on_joint_state": on_joint_state, "stop": stop}
@@ -242,12 +299,21 @@ class EpisodeStepper:
             self.last_pick = r
             reason = r.reason if not refusals else f"{r.reason} (after {'; '.join(refusals)})"
             outcome = Outcome(not refused, r.held, r.placed, r.failure, reason, r.stopped)
+        if not outcome.placed and p.mask is not None and p.decision.mark_id is not None:
+            why = p.no_grasp_reason.split(": ", 1)[1] if index is None else outcome.reason
+            self.failed.append(FailedPick(p.mask.mask, p.decision.mark_id, why,
+                                          moved=outcome.executed))
+        elif outcome.placed:
+            self.failed = [f for f in self.failed if not f.moved]
         p = replace(p, times=replace(p.times, execute=time.perf_counter() - t0))
         rec = step_record(self.k, p, outcome, index, operator, self.target,
                           attribute(p, outcome, self.target))
         self.context = remember_target(self.context, p, outcome)
         self._close_step(rec)
         self._judge(rec)
+        if self.retried:  # the record says the engine let this failure pass for a retry
+            rec = replace(rec, notes={**rec.notes, "retry": True})
+            self.steps[-1] = rec
         return rec
 
     def record(self) -> EpisodeRecord:
@@ -260,12 +326,21 @@ class EpisodeStepper:
     def _judge(self, rec: StepRecord) -> None:
         """The one success rule and stop rule of an episode."""
         o = rec.outcome
+        self.retried = False
+        slips = 0  # picks of this object in a row that closed on nothing or lost it
+        for f in reversed(self.failed):
+            if not (f.moved and rec.mask is not None and f.same_object(rec.mask.mask)):
+                break
+            slips += 1
         if o.stopped:
             self._end(False, "emergency stop")
         elif o.placed and (o.held == self.target if self.target is not None
                            else rec.decision.is_target):
             self._end(True, "target placed in the blue bin" if self.target is not None
                       else "object the reasoner named as target placed")
+        elif rec.failure in self.config.stop_on and o.executed and o.failure in ("P", "M") \
+                and 0 < slips < self.config.pick_tries and self.k < self.config.max_steps:
+            self.retried = True  # the gripper missed or lost it: observe again and retry
         elif rec.failure in self.config.stop_on:
             self._end(False, f"failure {rec.failure}: {o.reason or 'see step record'}")
         elif self.k >= self.config.max_steps:
@@ -322,6 +397,19 @@ def run_episode(world: World, pipeline: Pipeline, instruction: str, target: int 
     return ep.record()
 
 
+def _alternatives(p: Proposal) -> list[int]:
+    """The other free objects on the target the reasoner named (its plan's
+    ``alternatives``, in its order), for a step that cannot pick its first choice."""
+    import json
+
+    try:
+        plan = json.loads(p.decision.raw or "{}").get("plan") or {}
+        return [int(a) for a in plan.get("alternatives", [])
+                if int(a) in {m.id for m in p.marks}]
+    except (ValueError, TypeError, AttributeError):
+        return []
+
+
 def expected_instance(p: Proposal) -> int | None:
     """The simulator instance under the chosen mark (for the executor's P check)."""
     if p.obs.truth is None or p.mask is None or not p.mask.area:
@@ -340,7 +428,8 @@ def step_record(k: int, p: Proposal, outcome: Outcome, grasp: int | None, operat
         failure=attr.failure if attr else outcome.failure,
         notes={"acceptable": list(attr.acceptable)} if attr else {},
         recognitions=tuple(p.recognitions[i] for i in sorted(p.recognitions)),
-        model_calls=tuple(c.to_json() for c in p.model_calls))
+        model_calls=tuple(c.to_json() for c in p.model_calls),
+        grasp_funnel=p.grasp_funnel.to_json() if p.grasp_funnel is not None else None)
 
 
 def remember_target(context: ReasonContext, p: Proposal, outcome: Outcome) -> ReasonContext:

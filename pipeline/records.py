@@ -214,6 +214,7 @@ class StepRecord:
     notes: dict[str, Any] = field(default_factory=dict)
     recognitions: tuple[Recognition, ...] = ()
     model_calls: tuple[dict[str, Any], ...] = ()  # ModelCall.to_json() of each model call
+    grasp_funnel: dict[str, Any] | None = None  # GraspFunnel.to_json(): what removed grasps
 
 
 @dataclass(frozen=True)

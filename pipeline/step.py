@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from pipeline.firewall import context_for, observation_for
+from pipeline.grasping.funnel import GraspFunnel
 from pipeline.marks import draw_marks
 from pipeline.records import Decision, GraspCandidate, Mark, Mask, Recognition, StageTimes
 from pipeline.segment.watershed import (
@@ -74,6 +75,14 @@ class Proposal:
     times: StageTimes
     recognitions: dict[int, Recognition] = field(default_factory=dict)
     model_calls: tuple[ModelCall, ...] = ()  # the model backends' requests and answers
+    grasp_funnel: GraspFunnel | None = None  # why the grasper kept what it kept
+
+    @property
+    def no_grasp_reason(self) -> str:
+        """``"no grasp on mark 3: 0 of 212: 180 fingers hit the bin wall, ..."``."""
+        why = self.grasp_funnel.line() if self.grasp_funnel is not None else \
+            f"the {'' if self.mask is None or self.mask.area else 'empty '}mask gave no candidate"
+        return f"no grasp on mark {self.decision.mark_id}: {why}"
 
     @property
     def executable(self) -> bool:
@@ -174,5 +183,6 @@ class Pipeline:
         grasps = tuple(self.grasper.estimate(observation_for(self.grasper, p.obs), mask)) \
             if mask.area else ()
         t2 = time.perf_counter()
-        return replace(p, mask=mask, grasps=grasps,
+        funnel = getattr(self.grasper, "last_funnel", None) if mask.area else GraspFunnel()
+        return replace(p, mask=mask, grasps=grasps, grasp_funnel=funnel,
                        times=replace(p.times, segment=t1 - t0, grasp=t2 - t1))

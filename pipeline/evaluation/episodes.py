@@ -40,6 +40,10 @@ from scenes.freegraspdata import FreeGraspDataset
 
 SETTINGS: dict[str, tuple[str, ...]] = {"SPM": ("S", "P", "M"), "PM": ("P", "M"), "P": ("P",)}
 """The paper's stop settings, by name: the failure kinds that end an episode."""
+RETRIES = "P+retries"
+"""``(P)`` where a pick that closed on nothing or lost its object is tried again
+(``EpisodeConfig.pick_tries``): what the engine itself ran. Not the paper's protocol,
+which counts the first failed attempt; reported beside it."""
 FAILURE_KINDS = ("S", "P", "M", "R")
 
 PAPER_EPISODES: dict[str, dict[str, dict[str, float]]] = {
@@ -60,6 +64,7 @@ class StepFacts:
     stage: str
     placed_target: bool
     decided: bool
+    retried: bool = False  # the engine let this failure pass and tried the object again
 
 
 @dataclass(frozen=True)
@@ -74,16 +79,18 @@ class Settled:
     step: int | None = None
 
 
-def settle(steps: Sequence[StepFacts], stop_on: Sequence[str], end_kind: str = "limit") -> Settled:
+def settle(steps: Sequence[StepFacts], stop_on: Sequence[str], end_kind: str = "limit",
+           retries: bool = False) -> Settled:
     """The outcome of an episode run under ``(P)`` had it been stopped at ``stop_on``
-    (see the module docstring). ``end_kind``: what ended the run when no listed failure
-    did (the step limit, ...)."""
+    (see the module docstring); with ``retries`` a failure the engine retried does not
+    end it. ``end_kind``: what ended the run when no listed failure did (the step limit,
+    ...)."""
     for k, s in enumerate(steps):
         if s.placed_target:
             return Settled(True, k + 1)
         if not s.decided:
             return Settled(False, k, "R", "reason", k)
-        if s.failure in stop_on:
+        if s.failure in stop_on and not (retries and s.retried):
             return Settled(False, k + 1, s.failure, s.stage, k)
     return Settled(False, len(steps), end_kind, None, None)
 
@@ -145,7 +152,7 @@ def _episode_worker(job: EpisodeJob) -> Callable[[str], dict[str, Any]]:
             placed = bool(o.placed and o.held == row.target_instance)
             facts.append(StepFacts(rec.failure, failure_stage(rec.failure, point_ok,
                                                               bool(rec.grasps)),
-                                   placed, rec.decision.ok))
+                                   placed, rec.decision.ok, bool(rec.notes.get("retry"))))
             sheet.append((p.marked, _sheet_lines(rec, placed)))
 
         t0 = time.perf_counter()
@@ -158,6 +165,7 @@ def _episode_worker(job: EpisodeJob) -> Callable[[str], dict[str, Any]]:
         writer.finish(ep)
         end = "limit" if "step limit" in ep.stop_reason else "other"
         settled = {name: settle(facts, kinds, end) for name, kinds in SETTINGS.items()}
+        settled[RETRIES] = settle(facts, SETTINGS["P"], end, retries=True)
         if not settled["SPM"].success:
             from scenes.files import atomic_write_bytes
 
@@ -179,13 +187,19 @@ def _sheet_lines(rec: Any, placed_target: bool) -> list[str]:
         if d.ok else f"{d.status}"
     got = "target placed" if placed_target else (
         f"held {o.held}, placed {o.placed}" if o.executed else "no motion")
-    return [f"step {rec.index}: {what}", f"{got}; failure {rec.failure or '-'}"]
+    lines = [f"step {rec.index}: {what}", f"{got}; failure {rec.failure or '-'}"]
+    if d.ok and not rec.grasps and rec.grasp_funnel:
+        lines.append(f"no grasp: {rec.grasp_funnel['line']}")
+    return lines
 
 
 def contact_sheet_png(steps: Sequence[tuple[np.ndarray, list[str]]], title: str,
                       ending: str, thumb_w: int = 320) -> bytes:
     """The marked image of each step side by side (``thumb_w`` px wide), its decision and
-    outcome under it, a title line and the episode's ending at the top."""
+    outcome under it (and why there was no grasp), a title line and the episode's ending
+    at the top."""
+    import textwrap
+
     import cv2
 
     thumbs = []
@@ -193,10 +207,11 @@ def contact_sheet_png(steps: Sequence[tuple[np.ndarray, list[str]]], title: str,
         h = int(round(img.shape[0] * thumb_w / img.shape[1]))
         t = cv2.resize(np.ascontiguousarray(img[..., :3]), (thumb_w, h),
                        interpolation=cv2.INTER_AREA)
-        panel = np.full((h + 44, thumb_w, 3), 255, np.uint8)
+        wrapped = [part for line in lines for part in textwrap.wrap(_ascii(line), 52)][:6]
+        panel = np.full((h + 8 + 18 * max(len(wrapped), 2), thumb_w, 3), 255, np.uint8)
         panel[:h] = t
-        for n, line in enumerate(lines[:2]):
-            cv2.putText(panel, _ascii(line)[:52], (4, h + 16 + 18 * n),
+        for n, line in enumerate(wrapped):
+            cv2.putText(panel, line, (4, h + 16 + 18 * n),
                         cv2.FONT_HERSHEY_SIMPLEX, 0.4, (20, 20, 20), 1, cv2.LINE_AA)
         thumbs.append(panel)
     hmax = max(t.shape[0] for t in thumbs)
@@ -218,6 +233,11 @@ def _ascii(text: str) -> str:
     return "".join(c if 32 <= ord(c) < 127 else "?" for c in str(text))
 
 
+def _setting_name(setting: str) -> str:
+    """``(S,P,M)`` for a paper setting, ``(P) with retries`` for :data:`RETRIES`."""
+    return "(P) with retries" if setting == RETRIES else f"({','.join(SETTINGS[setting])})"
+
+
 def _cell(summary: dict[str, Any] | None, metric: str) -> str:
     """One table cell: the figure, with N after SR; "-" where there is no figure (no
     episode in the category, or PE without a success)."""
@@ -235,10 +255,17 @@ class EpisodeResults:
     spec: dict[str, Any]
     name: str = ""
 
+    @property
+    def settings(self) -> tuple[str, ...]:
+        """The paper's settings, and :data:`RETRIES` where every episode has it (runs
+        before retries existed have not)."""
+        has = bool(self.episodes) and all(RETRIES in e["settled"] for e in self.episodes)
+        return (*SETTINGS, RETRIES) if has else tuple(SETTINGS)
+
     def table(self) -> dict[str, dict[str, dict[str, float]]]:
         """setting -> category (and "all") -> SR, PE, SPL, N."""
         out: dict[str, dict[str, dict[str, float]]] = {}
-        for setting in SETTINGS:
+        for setting in self.settings:
             out[setting] = {}
             for cat in (*CATEGORY_NAMES, "all"):
                 eps = [e for e in self.episodes if cat == "all" or e["category"] == cat]
@@ -251,7 +278,7 @@ class EpisodeResults:
     def failures(self) -> dict[str, dict[str, int]]:
         """setting -> "kind/stage" -> count of episodes that ended so."""
         out: dict[str, dict[str, int]] = {}
-        for setting in SETTINGS:
+        for setting in self.settings:
             counts: dict[str, int] = {}
             for e in self.episodes:
                 s = e["settled"][setting]
@@ -276,18 +303,27 @@ class EpisodeResults:
                  "(N per cell in brackets)", "", head,
                  "| --- " * (len(PAPER_COLUMNS) + 3) + "|"]
         t = self.table()
-        for setting in SETTINGS:
+        for setting in self.settings:
             for metric in ("SR", "PE", "SPL"):
                 cells = [_cell(t[setting].get(c), metric) for c in (*PAPER_COLUMNS, "all")]
-                lines.append(f"| ({','.join(SETTINGS[setting])}) | {metric} | "
+                lines.append(f"| {_setting_name(setting)} | {metric} | "
                              + " | ".join(cells) + " |")
         for name, settings in PAPER_EPISODES.items():
             for setting, sr in settings.items():
                 lines.append(f"| {name} ({','.join(SETTINGS[setting])}) | SR | "
                              + " | ".join(f"{sr[c]:.2f}" for c in PAPER_COLUMNS) + " | |")
+        if RETRIES in self.settings:
+            won = [e["settled"][RETRIES] for e in self.episodes
+                   if e["settled"][RETRIES]["success"]]
+            retried = sum(1 for e in self.episodes if e["settled"][RETRIES]["success"]
+                          and not e["settled"]["P"]["success"])
+            lines += ["", f"(P) with retries: a pick that closed on nothing or lost the object "
+                      f"is tried again (not the paper's protocol); {retried} episodes won by a "
+                      f"retry; {sum(w['picks'] for w in won) / max(len(won), 1):.2f} picks per "
+                      "success."]
         lines += ["", "Failures that ended episodes (kind/stage: count):", ""]
         for setting, counts in self.failures().items():
-            lines.append(f"- ({','.join(SETTINGS[setting])}): " + (", ".join(
+            lines.append(f"- {_setting_name(setting)}: " + (", ".join(
                 f"{k} {v}" for k, v in counts.items()) or "none"))
         return "\n".join(lines) + "\n"
 

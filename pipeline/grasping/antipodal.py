@@ -70,11 +70,13 @@ import numpy as np
 from scipy.ndimage import correlate1d, maximum_filter1d, minimum_filter1d
 
 from pipeline.grasping.clouds import HeightMap, build_clouds, voxel_representatives
+from pipeline.grasping.funnel import OBSTACLES, FunnelBuilder, GraspFunnel
 from pipeline.grasping.gripper_model import GripperModel
 from pipeline.records import GraspCandidate, Mask
 from scenes.camera import Camera
 from scenes.errors import FreeGraspError
 from scenes.views import Observation
+from scenes.workcell import Bin, Workcell
 
 DOWN = np.array([0.0, 0.0, -1.0])
 GENERATORS = ("slabs", "pairs")
@@ -127,6 +129,10 @@ class AntipodalConfig:
     nms_angle_deg: float = 15.0
     max_grasps: int = 32
     seed: int = 0
+    # where the cell's red bin stands, to say which obstacle refused a grasp
+    bin: Bin = field(default_factory=lambda: Workcell.default().red_bin)
+    wall_band: float = 0.004  # points this near the inner wall faces, or beyond, are wall
+    floor_band: float = 0.004  # points this near the bin floor are floor
 
     def __post_init__(self) -> None:
         g = self.gripper
@@ -160,11 +166,13 @@ class AntipodalConfig:
 
 @dataclass(frozen=True)
 class GraspPlan:
-    """What :func:`plan_grasps` found: ``grasps`` best first, seconds per stage, counts."""
+    """What :func:`plan_grasps` found: ``grasps`` best first, seconds per stage, counts,
+    and the ``funnel`` that says what removed the other candidates."""
 
     grasps: tuple[GraspCandidate, ...]
     timings: dict[str, float]
     counts: dict[str, int]
+    funnel: GraspFunnel = field(default_factory=GraspFunnel)
 
 
 class AntipodalGrasper:
@@ -188,6 +196,11 @@ class AntipodalGrasper:
 
     def __repr__(self) -> str:
         return f"AntipodalGrasper({self.config!r})"
+
+    @property
+    def last_funnel(self) -> GraspFunnel | None:
+        """What removed the candidates of the latest estimate (None before the first)."""
+        return self.last_plan.funnel if self.last_plan is not None else None
 
     def estimate(self, obs: Observation, mask: Mask) -> list[GraspCandidate]:
         """Grasps on the object under ``mask``, best first (possibly none)."""
@@ -307,8 +320,12 @@ def _topdown_rotations(closing_xy: np.ndarray) -> np.ndarray:
 
 
 def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: AntipodalConfig,
-                     pixel: float) -> Candidates:
-    """Top-down grasps from slabs of the object cloud (see the module docstring)."""
+                     pixel: float, funnel: FunnelBuilder | None = None,
+                     wall_map: HeightMap | None = None) -> Candidates:
+    """Top-down grasps from slabs of the object cloud (see the module docstring); what
+    each internal test removes goes to ``funnel``, a blocked descent is blamed on the bin
+    wall when ``wall_map`` (the wall's heights alone) blocks it too."""
+    funnel = funnel or FunnelBuilder()
     g, r = cfg.gripper, cfg.cell
     K = cfg.n_angles
     theta = fp.theta0 + np.arange(K) * np.pi / K
@@ -350,9 +367,12 @@ def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: Anti
                             np.inf)
 
     cover = cnt / nw
-    keep = (cover >= cfg.min_pad_cover) & occ
-    keep[:, (np.arange(nr) % cfg.row_stride) != 0] = False
+    rows = occ.copy()
+    rows[:, (np.arange(nr) % cfg.row_stride) != 0] = False
+    keep = rows & (cover >= cfg.min_pad_cover)
     kk, ii = np.nonzero(keep)
+    funnel.made("slabs", int(rows.sum()))
+    funnel.drop("pads cover too little of the object", int(rows.sum()) - len(kk))
     if len(kk) == 0:
         return Candidates.empty()
     s0 = smin_w[kk, ii] - 0.5 * pixel  # sampled points lie up to half a pixel inside
@@ -365,8 +385,12 @@ def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: Anti
     Ck, Bk = C[kk], B[kk]
     mid_xy = fp.centroid + 0.5 * (s0 + s1)[:, None] * Ck + tc[:, None] * Bk
     score = f * cover[kk, ii] * _common_factors(cfg, fp, extent, mid_xy, Ck)
-    score[extent + 2 * cfg.min_clearance > g.stroke] = 0.0
+    wide = extent + 2 * cfg.min_clearance > g.stroke
+    score[wide] = 0.0
     ok = score > 0
+    funnel.drop("wider than the gripper's stroke", int(wide.sum()))
+    funnel.drop("contact faces outside the friction cone", int(((f <= 0) & ~wide).sum()))
+    funnel.drop("scored zero", int((~ok & ~wide & (f > 0)).sum()))
     if not ok.any():
         return Candidates.empty()
     s0, s1, extent, tc, Ck, Bk, mid_xy, score = (a[ok] for a in (s0, s1, extent, tc, Ck, Bk,
@@ -385,12 +409,14 @@ def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: Anti
                   0.5 * g.pad_width)
     th = g.finger_thickness
     left0, right0 = s0 - gap - th, s1 + gap
-    finger_z = np.full(len(score), HeightMap.EMPTY)
+    maps = (hmap,) if wall_map is None else (hmap, wall_map)
+    finger_z = np.full((len(maps), len(score)), HeightMap.EMPTY)
     for start in (left0, right0):
         s = start[:, None] + fu[None, :] * th
         xy = (fp.centroid + s[..., None] * Ck[:, None, :]
               + (tc[:, None] + ft[None, :])[..., None] * Bk[:, None, :])
-        finger_z = np.maximum(finger_z, hmap.lookup(xy).max(axis=1))
+        for k, m in enumerate(maps):
+            finger_z[k] = np.maximum(finger_z[k], m.lookup(xy).max(axis=1))
     span = g.stroke + 2 * g.linkage_thickness
     pu, pt = grid(int(np.ceil(span / (2 * r))) + 1, int(np.ceil(g.palm_width / (2 * r))) + 1,
                   0.5 * g.palm_width)
@@ -399,14 +425,24 @@ def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: Anti
     s = p_lo[:, None] + pu[None, :] * p_len[:, None]
     xy = (fp.centroid + s[..., None] * Ck[:, None, :]
           + (tc[:, None] + pt[None, :])[..., None] * Bk[:, None, :])
-    palm_z = hmap.lookup(xy).max(axis=1)
+    palm_z = np.stack([m.lookup(xy).max(axis=1) for m in maps])
 
-    z_tip = np.maximum.reduce([finger_z + cfg.tip_clearance,
-                               palm_z - g.finger_length + cfg.tip_clearance,
-                               zt - cfg.max_insertion])
+    # the lowest the fingertips may go: above what lies under them (all, and the wall alone)
+    lowest = np.maximum(finger_z + cfg.tip_clearance, palm_z - g.finger_length + cfg.tip_clearance)
+    z_tip = np.maximum(lowest[0], zt - cfg.max_insertion)
     insertion = zt - z_tip
     score = score * np.clip(insertion / cfg.good_insertion, 0.0, 1.0)
     ok = insertion >= cfg.min_insertion
+    blocked = ~ok
+    by_wall = blocked & (zt - lowest[-1] < cfg.min_insertion) if wall_map is not None \
+        else np.zeros_like(blocked)
+    flat = blocked & ~by_wall & (zt - cfg.bin.floor_z - cfg.tip_clearance < cfg.min_insertion)
+    funnel.drop("fingers meet the bin wall before reaching down beside the object",
+                int(by_wall.sum()))
+    funnel.drop("too flat: the fingertips cannot get below its top above the floor",
+                int(flat.sum()))
+    funnel.drop("fingers meet a neighbour before reaching down beside the object",
+                int((blocked & ~by_wall & ~flat).sum()))
     depth = g.tip_offset(extent)
     origin = np.column_stack([mid_xy, z_tip + depth])
     return Candidates(origin[ok], _topdown_rotations(Ck[ok]), width[ok], depth[ok], score[ok])
@@ -520,19 +556,63 @@ def _project(points: np.ndarray, axes: np.ndarray, origins: np.ndarray) -> np.nd
     return out
 
 
+COLLISION_REASONS = ("", "fingers hit", "linkage or approach sweep hits",
+                     "points outside the mask between the jaws",
+                     "too few object points between the jaws")
+"""What :func:`collision_check` codes 1-4 mean (0: the grasp is free)."""
+
+
+@dataclass(frozen=True)
+class CollisionReport:
+    """Per grasp (N,): ``code`` an index into :data:`COLLISION_REASONS`, 0 when free;
+    ``obstacle`` for a body hit the index into :data:`~pipeline.grasping.funnel.OBSTACLES`
+    of what was hit (the wall before the floor before another object), else -1."""
+
+    code: np.ndarray
+    obstacle: np.ndarray
+
+    @property
+    def free(self) -> np.ndarray:
+        return self.code == 0
+
+    def drop_into(self, funnel: FunnelBuilder) -> None:
+        for code in (1, 2):
+            for k, what in enumerate(OBSTACLES):
+                funnel.drop(f"{COLLISION_REASONS[code]} {what}",
+                            int(((self.code == code) & (self.obstacle == k)).sum()))
+        for code in (3, 4):
+            funnel.drop(COLLISION_REASONS[code], int((self.code == code).sum()))
+
+
 def collision_free(c: Candidates, pts: np.ndarray, near: np.ndarray, inside: np.ndarray,
-                    cfg: AntipodalConfig) -> np.ndarray:
+                   cfg: AntipodalConfig) -> np.ndarray:
     """(N,) bool: nothing in the gripper body, nothing foreign between the fingers, and
-    at least ``min_inner_points`` target points between them.
+    at least ``min_inner_points`` target points between them (:func:`collision_check`)."""
+    return collision_check(c, pts, near, inside, cfg).free
+
+
+def collision_check(c: Candidates, pts: np.ndarray, near: np.ndarray, inside: np.ndarray,
+                    cfg: AntipodalConfig, labels: np.ndarray | None = None) -> CollisionReport:
+    """Why each grasp of ``c`` collides (a :class:`CollisionReport`): a point of ``pts``
+    in the fingers, else in the linkage or approach sweep, else a point not ``near`` the
+    mask between the fingers, else fewer than ``min_inner_points`` ``inside`` it there.
+    ``labels`` (M,) name each point's obstacle (:func:`obstacle_labels`; default: all
+    another object).
 
     Two culls keep this cheap: grasps go in chunks sorted by the lowest corner of their
     volumes, and a chunk ignores points below its lowest corner (the floor, for top-down
     grasps); every volume lies within ``binormal_reach`` of the grasp's closing plane, so
     only point-grasp pairs near that plane are tested further."""
     g, m = cfg.gripper, cfg.collision_margin
-    out = np.zeros(len(c), dtype=bool)
-    if len(c) == 0 or len(pts) == 0:
-        return out
+    code = np.zeros(len(c), dtype=np.int8)
+    obstacle = np.full(len(c), -1, dtype=np.int8)
+    if len(c) == 0:
+        return CollisionReport(code, obstacle)
+    if len(pts) == 0:
+        code[:] = 0 if cfg.min_inner_points <= 0 else 4
+        return CollisionReport(code, obstacle)
+    if labels is None:
+        labels = np.full(len(pts), len(OBSTACLES) - 1, dtype=np.int8)
     # lowest world z of each grasp's body: the bounding box of its volumes, rotated
     hw = 0.5 * c.width + g.linkage_thickness + m
     hz = g.binormal_reach + m
@@ -549,7 +629,7 @@ def collision_free(c: Candidates, pts: np.ndarray, near: np.ndarray, inside: np.
         idx = order[s:s + chunk]
         keep = z_sorted[np.searchsorted(Pz, low[idx].min(), side="left"):]
         if len(keep) == 0:
-            out[idx] = cfg.min_inner_points <= 0
+            code[idx] = 0 if cfg.min_inner_points <= 0 else 4
             continue
         Q = P[keep]
         R = c.R[idx].astype(np.float32)
@@ -561,11 +641,34 @@ def collision_free(c: Candidates, pts: np.ndarray, near: np.ndarray, inside: np.
         d = Q[mi] - o[ni]
         local = np.stack([np.einsum("ik,ik->i", d, R[:, :, 0][ni]),
                           np.einsum("ik,ik->i", d, R[:, :, 1][ni]), zc.reshape(-1)[flat]], axis=1)
-        body, closing = g.part_masks(local, c.width[idx][ni], c.depth[idx][ni],
-                                     cfg.approach_distance, m)
-        bad = np.bincount(ni[body | (closing & ~near[keep][mi])], minlength=n)
+        fingers, behind, closing = g.parts(local, c.width[idx][ni], c.depth[idx][ni],
+                                           cfg.approach_distance, m)
+        body = fingers | behind
+        foreign = closing & ~near[keep][mi]
+        bad = np.bincount(ni[body | foreign], minlength=n) > cfg.max_collision_points
         full = np.bincount(ni[closing & inside[keep][mi]], minlength=n)
-        out[idx] = (bad <= cfg.max_collision_points) & (full >= cfg.min_inner_points)
+        chunk_code = np.select(
+            [bad & (np.bincount(ni[fingers], minlength=n) > 0),
+             bad & (np.bincount(ni[behind], minlength=n) > 0), bad,
+             full < cfg.min_inner_points], [1, 2, 3, 4], 0).astype(np.int8)
+        hit = np.full(n, len(OBSTACLES), dtype=np.int16)
+        np.minimum.at(hit, ni[body], labels[keep][mi[body]].astype(np.int16))
+        code[idx] = chunk_code
+        obstacle[idx] = np.where((chunk_code == 1) | (chunk_code == 2), hit, -1).astype(np.int8)
+    return CollisionReport(code, obstacle)
+
+
+def obstacle_labels(points: np.ndarray, cfg: AntipodalConfig) -> np.ndarray:
+    """(M,) int8 per world point (M, 3) [m]: 0 the bin wall (within ``wall_band`` of the
+    cell's red bin's inner wall faces, or beyond them), 1 its floor (within
+    ``floor_band`` of it), 2 another object; indices into
+    :data:`~pipeline.grasping.funnel.OBSTACLES`."""
+    b = cfg.bin
+    dx = np.abs(points[:, 0] - b.centre[0]) - (0.5 * b.inner_x - cfg.wall_band)
+    dy = np.abs(points[:, 1] - b.centre[1]) - (0.5 * b.inner_y - cfg.wall_band)
+    out = np.full(len(points), 2, dtype=np.int8)
+    out[points[:, 2] <= b.floor_z + cfg.floor_band] = 1
+    out[(dx >= 0) | (dy >= 0)] = 0
     return out
 
 
@@ -606,7 +709,8 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
                           cfg.scene_spacing)
     if clouds is None or len(clouds.object_points) < cfg.min_object_points:
         counts["object_points"] = 0 if clouds is None else len(clouds.object_points)
-        return GraspPlan((), clock.finish(), counts)
+        return GraspPlan((), clock.finish(), counts,
+                         GraspFunnel(object_points=counts["object_points"]))
     rng = np.random.default_rng(cfg.seed)
     obj = clouds.object_points
     if len(obj) > cfg.max_object_points:
@@ -618,37 +722,54 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     vox = voxel_representatives(clouds.scene_points, cfg.voxel_size)
     counts.update(object_points=len(obj), scene_points=len(clouds.scene_points),
                   collision_points=len(vox))
+
+    labels = obstacle_labels(clouds.scene_points[vox], cfg)
+    wall = clouds.scene_points[obstacle_labels(clouds.scene_points, cfg) == 0]
+    wall_map = HeightMap.build(wall, lo, hi, cfg.cell)
     lap("clouds")
 
+    funnel = FunnelBuilder(object_points=len(obj))
     slabs = pairs = Candidates.empty()
     if "slabs" in cfg.generators:
-        slabs = _slab_candidates(obj, fp, hmap, cfg, clouds.pixel_size)
+        slabs = _slab_candidates(obj, fp, hmap, cfg, clouds.pixel_size, funnel, wall_map)
     lap("slabs")
     clock.times["normals"] = 0.0
     if "pairs" in cfg.generators:
         pairs, clock.times["normals"] = _pair_candidates(obj, fp, cfg, rng,
                                                          camera.position, clouds.pixel_size)
+        funnel.made("pairs", len(pairs))
     lap("pairs")
     cand = Candidates.concat([slabs, pairs])
     counts.update(slab_candidates=len(slabs), pair_candidates=len(pairs))
 
     upright = cand.R[:, :, 0] @ DOWN >= np.cos(np.radians(cfg.max_approach_deg)) - 1e-9
+    funnel.drop(f"approach over {cfg.max_approach_deg:g} degrees from straight down",
+                int((~upright).sum()))
+    funnel.drop("scored zero", int((upright & (cand.score <= 0)).sum()))
     ok = (cand.score > 0) & upright
+    n_ok = int(ok.sum())
     ok[ok] = in_mask(camera, mask, cand.origin[ok])
+    funnel.drop("centre outside the mask", n_ok - int(ok.sum()))
     cand = cand.take(np.nonzero(ok)[0])
     order = np.argsort(-cand.score, kind="stable")[: cfg.max_checked]
+    funnel.drop(f"not checked (only the best {cfg.max_checked} are)", len(cand) - len(order))
     cand = cand.take(order)
     counts["checked"] = len(cand)
     lap("filters")
 
-    free = collision_free(cand, clouds.scene_points[vox], clouds.scene_near_mask[vox],
-                           clouds.scene_in_mask[vox], cfg)
-    cand = cand.take(np.nonzero(free)[0])
+    report = collision_check(cand, clouds.scene_points[vox], clouds.scene_near_mask[vox],
+                             clouds.scene_in_mask[vox], cfg, labels)
+    report.drop_into(funnel)
+    cand = cand.take(np.nonzero(report.free)[0])
     counts["collision_free"] = len(cand)
     lap("collision")
 
-    cand = cand.take(nms(cand, cfg.nms_distance, cfg.nms_angle_deg)[: cfg.max_grasps])
+    kept = nms(cand, cfg.nms_distance, cfg.nms_angle_deg)
+    funnel.drop("near duplicates of a better grasp", len(cand) - len(kept))
+    funnel.drop(f"beyond the best {cfg.max_grasps}", len(kept) - cfg.max_grasps)
+    cand = cand.take(kept[: cfg.max_grasps])
     grasps = cand.grasps(camera, g.pad_width, object_id)
     counts["grasps"] = len(grasps)
     lap("nms")
+    return GraspPlan(grasps, clock.finish(), counts, funnel.finish(len(grasps)))
     return GraspPlan(grasps, clock.finish(), counts)

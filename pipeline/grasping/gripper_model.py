@@ -64,6 +64,14 @@ class GripperModel:
         fingers begin, shrinks by it). Returns two bool arrays shaped like ``local[..., 0]``:
         body (fingers, linkage or approach sweep) and closing region.
         """
+        fingers, behind, closing = self.parts(local, widths, depths, approach_distance, margin)
+        return fingers | behind, closing
+
+    def parts(self, local: np.ndarray, widths: np.ndarray | float, depths: np.ndarray | float,
+              approach_distance: float, margin: float = 0.0
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`part_masks` with the body split: fingers, then the linkage and the
+        approach sweep behind them, then the closing region."""
         x, y, z = local[..., 0], local[..., 1], local[..., 2]
         ay, az = np.abs(y), np.abs(z)
         half_w = 0.5 * np.asarray(widths, dtype=float)
@@ -77,7 +85,7 @@ class GripperModel:
                   & (ay <= half_w + self.linkage_thickness + margin)
                   & (az <= 0.5 * self.palm_width + margin))
         closing = (x >= finger_back) & (x <= d) & (ay < half_w - margin) & pad_z
-        return fingers | behind, closing
+        return fingers, behind, closing
 
     @property
     def binormal_reach(self) -> float:

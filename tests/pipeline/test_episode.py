@@ -80,11 +80,19 @@ def test_medium_scene_takes_exactly_the_oracle_number_of_picks() -> None:
 
 
 def test_lost_object_stops_only_under_m_settings() -> None:
-    spm = run_episode(VanishingWorld(medium_scene(), drop={2}), oracle_pipeline(), "x", target=1)
+    """Under the paper's protocol (one try per pick) a lost object ends an (S,P,M) episode;
+    with the default two tries the engine observes again and goes on."""
+    paper = EpisodeConfig(pick_tries=1)
+    spm = run_episode(VanishingWorld(medium_scene(), drop={2}), oracle_pipeline(), "x", target=1,
+                      config=paper)
     assert not spm.success and spm.steps[-1].failure == "M" and len(spm.steps) == 1
     p_only = run_episode(VanishingWorld(medium_scene(), drop={2}), oracle_pipeline(), "x", target=1,
-                         config=EpisodeConfig(stop_on=("P",)))
+                         config=EpisodeConfig(stop_on=("P",), pick_tries=1))
     assert p_only.success and len(p_only.steps) == 2
+    retried = run_episode(VanishingWorld(medium_scene(), drop={2}), oracle_pipeline(), "x",
+                          target=1)
+    assert retried.success and len(retried.steps) == 2
+    assert retried.steps[0].failure == "M" and retried.steps[0].notes.get("retry") is True
 
 
 def test_wrong_object_is_a_p_or_s_failure() -> None:
@@ -176,3 +184,105 @@ def test_a_refused_grasp_is_followed_by_the_next_candidate_when_nobody_approved(
     ep = run_episode(world, oracle_pipeline(), "the cube", target=1,
                      approve=lambda p: Approval())
     assert world.tried == 1 and ep.steps[0].operator == "approved"
+
+
+class SlippingWorld(VanishingWorld):
+    """The first pick of each instance in ``slip`` closes on it and loses it at once, the
+    object staying where it was (taken from the fingers mid-lift); the next one holds."""
+
+    def __init__(self, scene: Scene, slip: set[int]):
+        super().__init__(scene)
+        self.slip = set(slip)
+
+    def pick_and_place(self, T_world_tcp, width=None, expected=None):
+        view = observe(self.scene)
+        uv, _ = view.camera.project(T_world_tcp[:3, 3][None])
+        u, v = np.clip(np.round(uv[0]).astype(int), 0, [639, 479])
+        inst = int(view.instances[v, u])
+        if inst in self.slip:
+            self.slip.discard(inst)
+            self.picks.append(inst)
+            return Picked(None, False, "P", "closed on nothing (slipped out in the lift)")
+        return super().pick_and_place(T_world_tcp, width, expected)
+
+
+def test_a_slip_is_retried_and_the_paper_protocol_counts_it() -> None:
+    """A pick that loses the object is retried after a fresh observation (pick_tries=2):
+    the target ends placed; with one try it is the episode's P failure."""
+    world = SlippingWorld(box_scene([cube(0.5, 0.0)]), slip={1})
+    ep = run_episode(world, oracle_pipeline(), "the cube", target=1,
+                     config=EpisodeConfig(stop_on=("P",)))
+    assert ep.success and world.picks == [1, 1] and len(ep.steps) == 2
+    assert ep.steps[0].failure == "P" and ep.steps[0].notes["retry"] is True
+    world = SlippingWorld(box_scene([cube(0.5, 0.0)]), slip={1})
+    paper = run_episode(world, oracle_pipeline(), "the cube", target=1,
+                        config=EpisodeConfig(stop_on=("P",), pick_tries=1))
+    assert not paper.success and len(paper.steps) == 1 and "retry" not in paper.steps[0].notes
+    # two slips in a row on one object use up both tries
+    world = SlippingWorld(box_scene([cube(0.5, 0.0)]), slip={1})
+    world.pick_and_place = _always_slips(world)  # type: ignore[method-assign]
+    ep = run_episode(world, oracle_pipeline(), "the cube", target=1,
+                     config=EpisodeConfig(stop_on=("P",)))
+    assert not ep.success and len(ep.steps) == 2 and ep.stop_reason.startswith("failure P")
+
+
+def _always_slips(world: VanishingWorld):
+    def pick(T_world_tcp, width=None, expected=None):
+        world.picks.append(-1)
+        return Picked(None, False, "P", "closed on nothing")
+    return pick
+
+
+class FixedChoice:
+    """A reasoner that always picks the mark nearest pixel ``uv``, calling it the target,
+    with ``alternatives`` (marks nearest those pixels) in its plan, as the geometric one
+    writes them."""
+
+    name = "fixed-choice"
+
+    def __init__(self, uv: tuple[float, float], alternatives: tuple[tuple[float, float], ...] = ()):
+        self.uv, self.alternatives = np.asarray(uv), [np.asarray(a) for a in alternatives]
+
+    def decide(self, obs, marked, marks, instruction, context):
+        import json
+
+        from pipeline.records import Decision
+
+        def nearest(uv):
+            return min(marks, key=lambda m: float(np.linalg.norm(np.asarray(m.uv) - uv))).id
+
+        pick = nearest(self.uv)
+        raw = json.dumps({"plan": {"alternatives": [nearest(a) for a in self.alternatives]}})
+        return Decision(pick, "marker", True, "it is the marker", raw=raw, target_id=pick)
+
+
+def test_an_object_that_cannot_be_grasped_is_not_tried_again_and_again() -> None:
+    """The chosen object has no grasp: the next step does not repeat the same failure;
+    it takes another free object the reasoner named, or ends at once saying why."""
+    from grasp_scenes import BIN, extents, resting
+
+    dx = BIN.inner_x / 2 - extents("marker", 0.15)[1] / 2 - 0.0005
+    marker, cube_obj = resting(1, "marker", 0.15, (dx, 0.0), 90.0), \
+        resting(2, "rubik's cube", 0.05, (-0.08, 0.05), 0.0)
+    scene = Scene(0, (marker[0], cube_obj[0]), {1: marker[1], 2: cube_obj[1]})
+    view = observe(scene)
+    at = {i: tuple(np.argwhere(view.instances == i).mean(axis=0)[::-1]) for i in (1, 2)}
+    # the target is the cube (so the marker is the wrong object, an S failure that the (P)
+    # setting lets pass: the case that ran to the step limit)
+    pipe = oracle_pipeline()
+    pipe.reasoner = FixedChoice(at[1])
+    world = VanishingWorld(scene)
+    ep = run_episode(world, pipe, "the marker", target=2,
+                     config=EpisodeConfig(max_steps=8, stop_on=("P",)))
+    assert len(ep.steps) == 1 and not ep.success and world.picks == []
+    assert ep.steps[0].failure == "S" and not ep.steps[0].grasps
+    assert ep.stop_reason.startswith(f"no grasp on mark {ep.steps[0].decision.mark_id}: 0 of ")
+    assert "bin wall" in ep.stop_reason and "nothing else to try" in ep.stop_reason
+    assert ep.steps[0].grasp_funnel["kept"] == 0 and "bin wall" in ep.steps[0].grasp_funnel["line"]
+    # with another free object named, the next step takes it instead of repeating
+    pipe.reasoner = FixedChoice(at[1], alternatives=(at[2],))
+    world = VanishingWorld(scene)
+    ep = run_episode(world, pipe, "the marker", target=2,
+                     config=EpisodeConfig(max_steps=8, stop_on=("P",)))
+    assert world.picks == [2] and ep.success and len(ep.steps) == 2
+    assert "could not be picked last step" in ep.steps[1].decision.rationale
