@@ -18,6 +18,7 @@ from scenes.limits import MAX_SCENE_OBJECTS as MAX_OBJECTS
 
 STOP_KEYS = ("SPM", "PM", "P")
 FUZZ_TARGETS = ("scene.json", "instruction", "recordings")  # pipeline.fuzz's, and ours
+GRASP_PLACEMENTS = ("centre", "wall", "corner")  # pipeline.bench_grasp.PLACEMENTS, unimported
 CAMERA_PRESETS = ("640x480", "d415")
 FREEZE_WORDS = {"idle": "until something comes near or moves under them",
                 "away": "while the arm is out of the bin", "off": "never"}
@@ -116,6 +117,22 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     pk.add_argument("--seeds", type=arg.positive_int, default=20, help="seeds per class (default 20)")
     pk.add_argument("--classes", nargs="*", default=None, help="classes to run (default: all)")
     pk.set_defaults(func=_cmd_bench_pick)
+    gr = s.add_parser("grasp", help="our grasper on every catalog class alone in the bin, at "
+                      "its centre, against a wall, in a corner: pick success and why not",
+                      description="For every catalog class alone in the red bin (centre, "
+                      "against a wall, in a corner), the default perception and antipodal "
+                      "grasper (no truth) plan the grasp and the simulated arm executes it: "
+                      "success per class and placement, the episodes without a candidate and "
+                      "what removed their candidates (the grasp funnel), seconds per grasp "
+                      "estimate; then one JSON line.")
+    gr.add_argument("--seeds", type=arg.positive_int, default=20,
+                    help="seeds per class and placement (default 20)")
+    gr.add_argument("--classes", nargs="*", default=None, help="classes to run (default: all)")
+    gr.add_argument("--placements", nargs="+", choices=GRASP_PLACEMENTS,
+                    default=list(GRASP_PLACEMENTS), help="where the object lies (default all)")
+    gr.add_argument("--workers", type=arg.workers, default=None,
+                    help="processes (default: one per core)")
+    gr.set_defaults(func=_cmd_bench_grasp)
     cl = s.add_parser("clutter", help="picks of free objects in bins of 4, 10 and 20 objects: speed and success",
                       description="In generated bins of each size, episodes of picks of free "
                       "objects (oracle points, watershed mask, antipodal grasps, the simulated "
@@ -503,6 +520,23 @@ def _cmd_bench_step(a: argparse.Namespace) -> None:
     print(f"grasp estimation on 20 000 points: {r['grasp_20k_points_s']:.3f} s "
           "(the paper's GraspNet on a GPU: 0.10 s)")
     print(f"peak memory: {r['peak_rss_mb']:.0f} MB")
+    print(json.dumps(r))
+
+
+def _cmd_bench_grasp(a: argparse.Namespace) -> None:
+    from pipeline.bench_grasp import bench_grasp
+
+    r = bench_grasp(a.seeds, a.classes, a.placements, a.workers, progress=True)
+    print(f"our grasper, every class alone in the bin, {r['seeds']} seeds per class and "
+          f"placement, {r['workers']} workers")
+    print(f"{'class':<18}" + "".join(f" {p:>14}" for p in r["placements"]))
+    for name, per in r["classes"].items():
+        print(f"{name:<18}" + "".join(
+            f" {per[p]['success']:>6.2f} ({per[p]['no_candidate']:>2} nc)" for p in r["placements"]))
+    print(f"success {r['success']:.3f} (" + ", ".join(
+        f"{p} {v:.3f}" for p, v in r["success_by_placement"].items()) + f"); no candidate "
+          f"{r['no_candidate_rate']:.3f}; weakest class {r['min_class_success']:.2f}; grasp "
+          f"estimate {r['estimate_s_median'] * 1000:.0f} ms median; {r['bench_wall_s']:.0f} s")
     print(json.dumps(r))
 
 

@@ -1,0 +1,169 @@
+"""``freegrasp bench grasp``: our grasper on every catalog class, alone in the red bin.
+
+Unlike ``bench pick`` (which grasps through the object's true centre to measure the arm),
+this picks through the default perception and grasper, as an episode does: for each class,
+seed and placement the object is settled in the red bin (``centre``: near the middle;
+``wall``: pushed against one wall; ``corner``: into a corner, each drawn from the seed),
+the default pipeline marks it (oracle points, no labels), grows its region and plans
+antipodal grasps on it (no truth), and the simulated UR5e + 2F-85 tries the candidates in
+order while the executor refuses them before any motion (``grasp_tries``), as the episode
+engine does. Success: the object held, kept and placed in the blue bin.
+
+Reported per class and placement: success rate, the episodes without a candidate and
+what removed their candidates (the grasp funnel, summed), seconds per grasp estimate;
+then one JSON line.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections import Counter
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
+from typing import Any
+
+import numpy as np
+
+PLACEMENTS = ("centre", "wall", "corner")
+
+
+def placed_scene(class_name: str, seed: int, placement: str) -> Any:
+    """A settled one-object scene of ``class_name`` at ``placement`` (see the module doc);
+    the wall or corner is drawn from ``seed``."""
+    from robots.bench_pick import single_object_scene
+    from scenes.generate import Pose, Scene
+    from scenes.physics import BinPhysics
+    from scenes.transforms import quat_wxyz_to_matrix
+
+    if placement not in PLACEMENTS:
+        raise ValueError(f"placement must be one of {', '.join(PLACEMENTS)}, got {placement!r}")
+    scene = single_object_scene(class_name, seed)
+    if placement == "centre":
+        return scene
+    wc = scene.workcell
+    b = wc.red_bin
+    spec = scene.objects[0]
+    model = spec.model()
+    p, q = np.array(scene.poses[1].position), np.array(scene.poses[1].quaternion)
+    verts = model.mesh.vertices @ quat_wxyz_to_matrix(q).T
+    lo, hi = verts[:, :2].min(axis=0), verts[:, :2].max(axis=0)
+    rng = np.random.default_rng([seed, sum(map(ord, class_name)), 0x3A11])
+    sx, sy = rng.choice([-1.0, 1.0], 2)
+    axes = [int(rng.integers(2))] if placement == "wall" else [0, 1]
+    inner = np.array([b.inner_x, b.inner_y]) / 2
+    for k in axes:
+        s = sx if k == 0 else sy
+        reach = hi[k] if s > 0 else -lo[k]  # from the object's origin to its side facing the wall
+        p[k] = b.centre[k] + s * (inner[k] - reach - 0.002)
+    with BinPhysics(wc) as sim:
+        sim.add_object(1, model, p, q)
+        sim.settle(2.0)
+        p, q = sim.object_pose(1)
+    return Scene(scene.seed, scene.objects, {1: Pose(tuple(map(float, p)), tuple(map(float, q)))},
+                 workcell=wc)
+
+
+def run_one(class_name: str, seed: int, placement: str, grasp_tries: int = 3) -> dict[str, Any]:
+    """One benchmark pick; a JSON-able record."""
+    from pipeline.backends import BackendChoice
+    from robots.world import SimWorld
+
+    scene = placed_scene(class_name, seed, placement)
+    pipeline = BackendChoice(recognizer="none").build()
+    rec: dict[str, Any] = {"class": class_name, "seed": seed, "placement": placement,
+                           "success": False, "candidates": 0, "tried": 0, "estimate_s": 0.0,
+                           "funnel": None, "reason": ""}
+    with SimWorld(scene, settle=0.3) as world:
+        obs = world.observe()
+        seen = pipeline.perceive(obs)
+        if not seen.marks:
+            rec["reason"] = "the localizer marked nothing"
+            return rec
+        mark = max(seen.marks, key=lambda m: int(seen.regions.get(m.id, np.zeros(1)).sum()))
+        p = pipeline.revise(_empty(obs, seen), mark.id, "benchmark: the only object")
+        rec["estimate_s"] = p.times.grasp
+        rec["candidates"] = len(p.grasps)
+        if p.grasp_funnel is not None:
+            rec["funnel"] = p.grasp_funnel.to_json()
+        if not p.grasps:
+            rec["reason"] = p.no_grasp_reason
+            return rec
+        for tried, g in enumerate(p.grasps[:grasp_tries], 1):
+            out = world.pick_and_place(g.T_world_tcp, g.width, expected=1)
+            rec["tried"] = tried
+            if not out.refused:
+                rec.update(success=bool(out.success), failure=out.failure, reason=out.reason)
+                return rec
+            rec["reason"] = f"refused: {out.reason}"
+    rec["failure"] = "P"
+    return rec
+
+
+def _empty(obs: Any, seen: Any) -> Any:
+    """A proposal of the perceived step with no decision yet (``Pipeline.revise`` fills it)."""
+    from pipeline.records import Decision
+    from pipeline.step import Proposal
+
+    return Proposal(obs, "the object", seen.marks, seen.marked, seen.regions,
+                    Decision(None, "", False, "", status="not_found"), None, (), seen.times,
+                    seen.recognitions)
+
+
+def _run_star(args: tuple[str, int, str]) -> dict[str, Any]:
+    return run_one(*args)
+
+
+def bench_grasp(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None = None,
+                placements: Sequence[str] = PLACEMENTS, workers: int | None = None,
+                progress: bool = False) -> dict[str, Any]:
+    """Run the benchmark (see the module doc); per class and placement the figures."""
+    from scenes.catalog import class_names, get_class
+
+    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+    names = list(classes) if classes else list(class_names())
+    for n in names:
+        get_class(n)
+    for pl in placements:
+        if pl not in PLACEMENTS:
+            raise ValueError(f"placement must be one of {', '.join(PLACEMENTS)}, got {pl!r}")
+    jobs = [(n, s, pl) for n in names for pl in placements for s in seed_list]
+    n_workers = workers if workers is not None else min(len(jobs), os.cpu_count() or 1)
+    t0 = time.perf_counter()
+    records: list[dict[str, Any]] = []
+    with ProcessPoolExecutor(n_workers) if n_workers > 1 else nullcontext() as pool:
+        for r in (pool.map if pool else map)(_run_star, jobs):
+            records.append(r)
+            if progress:
+                print(f"[{len(records)}/{len(jobs)}] {r['class']} {r['placement']} seed "
+                      f"{r['seed']}: {'ok' if r['success'] else 'FAIL ' + r['reason'][:90]}",
+                      file=sys.stderr, flush=True)
+    out: dict[str, Any] = {"seeds": len(seed_list), "placements": list(placements),
+                           "classes": {}}
+    for n in names:
+        per: dict[str, Any] = {}
+        for pl in placements:
+            rs = [r for r in records if r["class"] == n and r["placement"] == pl]
+            removed: Counter[str] = Counter()
+            for r in rs:
+                if r["funnel"] and not r["candidates"]:
+                    removed.update({k: v for k, v in r["funnel"]["removed"]})
+            per[pl] = {"success": sum(r["success"] for r in rs) / len(rs), "n": len(rs),
+                       "no_candidate": sum(not r["candidates"] for r in rs),
+                       "no_candidate_removed_by": dict(removed.most_common(4)),
+                       "failures": [f"seed {r['seed']}: {r['reason']}" for r in rs
+                                    if not r["success"]]}
+        out["classes"][n] = per
+    by_place = {pl: float(np.mean([r["success"] for r in records if r["placement"] == pl]))
+                for pl in placements}
+    est = [r["estimate_s"] for r in records if r["estimate_s"]]
+    out.update(success=float(np.mean([r["success"] for r in records])),
+               success_by_placement=by_place,
+               no_candidate_rate=float(np.mean([not r["candidates"] for r in records])),
+               min_class_success=min(float(np.mean([r["success"] for r in records
+                                                    if r["class"] == n])) for n in names),
+               estimate_s_median=float(np.median(est)) if est else 0.0,
+               bench_wall_s=time.perf_counter() - t0, workers=n_workers)
+    return out
