@@ -74,6 +74,11 @@ def test_a_file_outside_the_session_reaches_no_output(shared, tmp_path: Path, wa
     assert main(["annotations", "export", str(folder), "--out", str(grown)]) == 0
     assert all(r.image_png != secret_png for r in FreeGraspDataset(grown))
     assert len(FreeGraspDataset(grown)) == 1
+    if way == "relative":  # eval stats on the exported rows: from the one good step alone
+        stats = tmp_path / "stats"
+        assert main(["eval", "stats", "--dataset", str(grown), "--out", str(stats)]) == 0
+        assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert all(secret_png not in f.read_bytes() for f in stats.iterdir())
     # the review (and its .viser export) of the session, and of every session under a root
     for flag, path in (("--session", folder), ("--sessions", folder.parent)):
         viser = tmp_path / f"{flag.strip('-')}.viser"
