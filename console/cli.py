@@ -127,6 +127,8 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                       "estimate; then one JSON line.")
     gr.add_argument("--seeds", type=arg.positive_int, default=20,
                     help="seeds per class and placement (default 20)")
+    gr.add_argument("--first-seed", type=arg.seed, default=0,
+                    help="the first of the --seeds seeds (default 0)")
     gr.add_argument("--classes", nargs="*", default=None, help="classes to run (default: all)")
     gr.add_argument("--placements", nargs="+", choices=GRASP_PLACEMENTS,
                     default=list(GRASP_PLACEMENTS), help="where the object lies (default all)")
@@ -526,7 +528,8 @@ def _cmd_bench_step(a: argparse.Namespace) -> None:
 def _cmd_bench_grasp(a: argparse.Namespace) -> None:
     from pipeline.bench_grasp import bench_grasp
 
-    r = bench_grasp(a.seeds, a.classes, a.placements, a.workers, progress=True)
+    r = bench_grasp(range(a.first_seed, a.first_seed + a.seeds), a.classes, a.placements,
+                    a.workers, progress=True)
     print(f"our grasper, every class alone in the bin, {r['seeds']} seeds per class and "
           f"placement, {r['workers']} workers")
     print(f"{'class':<18}" + "".join(f" {p:>14}" for p in r["placements"]))

@@ -66,8 +66,13 @@ def placed_scene(class_name: str, seed: int, placement: str) -> Any:
                  workcell=wc)
 
 
-def run_one(class_name: str, seed: int, placement: str, grasp_tries: int = 3) -> dict[str, Any]:
-    """One benchmark pick; a JSON-able record."""
+def run_one(class_name: str, seed: int, placement: str,
+            grasp_tries: int | None = None) -> dict[str, Any]:
+    """One benchmark pick; a JSON-able record. ``grasp_tries``: candidates tried while the
+    executor refuses them (default: the episode engine's, ``EpisodeConfig.grasp_tries``)."""
+    from pipeline.episode import EpisodeConfig
+
+    grasp_tries = grasp_tries or EpisodeConfig().grasp_tries
     from pipeline.backends import BackendChoice
     from robots.world import SimWorld
 
