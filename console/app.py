@@ -266,7 +266,7 @@ class ConsoleApp:
         on_mark = guarded(self.ctl, self._clicked_mark)
         self.draw.draw_marks(p.obs, p.marks, p.decision.mark_id, on_mark)
         self.draw.draw_grasps(p.grasps, state.grasp_index,
-                              guarded(self.ctl, self.ctl.select_grasp))
+                              guarded(self.ctl, self.ctl.select_grasp), p.refused_grasps)
         self.draw.highlight(p.mask.mask if p.mask is not None else None, self._overlay(state))
         self._draw_graph(state)
 

@@ -120,8 +120,8 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     gr = s.add_parser("grasp", help="our grasper on every catalog class alone in the bin, at "
                       "its centre, against a wall, in a corner: pick success and why not",
                       description="For every catalog class alone in the red bin (centre, "
-                      "against a wall, in a corner), the default perception and antipodal "
-                      "grasper (no truth) plan the grasp and the simulated arm executes it: "
+                      "against a wall, in a corner), the default perception and grasper "
+                      "(no truth) plan the grasp and the simulated arm executes it: "
                       "success per class and placement, the episodes without a candidate and "
                       "what removed their candidates (the grasp funnel), seconds per grasp "
                       "estimate; then one JSON line.")
@@ -134,6 +134,8 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                     default=list(GRASP_PLACEMENTS), help="where the object lies (default all)")
     gr.add_argument("--workers", type=arg.workers, default=None,
                     help="processes (default: one per core)")
+    gr.add_argument("--grasper", choices=_grasper_names(), default="antipodal-cgn",
+                    help="the grasp backend to measure (default antipodal-cgn, the default)")
     gr.set_defaults(func=_cmd_bench_grasp)
     cl = s.add_parser("clutter", help="picks of free objects in bins of 4, 10 and 20 objects: speed and success",
                       description="In generated bins of each size, episodes of picks of free "
@@ -525,12 +527,18 @@ def _cmd_bench_step(a: argparse.Namespace) -> None:
     print(json.dumps(r))
 
 
+def _grasper_names() -> tuple[str, ...]:
+    from pipeline.backends import REGISTRY
+
+    return tuple(REGISTRY["grasper"])
+
+
 def _cmd_bench_grasp(a: argparse.Namespace) -> None:
     from pipeline.bench_grasp import bench_grasp
 
     r = bench_grasp(range(a.first_seed, a.first_seed + a.seeds), a.classes, a.placements,
-                    a.workers, progress=True)
-    print(f"our grasper, every class alone in the bin, {r['seeds']} seeds per class and "
+                    a.workers, progress=True, grasper=a.grasper)
+    print(f"grasper {r['grasper']}, every class alone in the bin, {r['seeds']} seeds per class and "
           f"placement, {r['workers']} workers")
     print(f"{'class':<18}" + "".join(f" {p:>14}" for p in r["placements"]))
     for name, per in r["classes"].items():

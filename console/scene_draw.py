@@ -34,6 +34,7 @@ MARK_RGB = (255, 210, 0)
 CHOSEN_RGB = (40, 230, 60)
 GRASP_RGB = (120, 140, 210)
 GRASP_SELECTED_RGB = (40, 230, 60)
+REFUSED_GRASP_RGB = (150, 150, 150)  # a candidate the collision check refused
 GRASP_BEST_RGB = (255, 150, 40)
 BELIEVED_RGB = (255, 140, 0)  # an estimated occlusion edge
 CHAIN_RGB = (220, 20, 60)  # an edge of the chain from the pick to the target
@@ -149,6 +150,7 @@ class SceneDrawer:
         self._obs: Observation | None = None
         self._marks: list[Any] = []
         self._grasps: list[tuple[viser.LineSegmentsHandle, Any]] = []
+        self._refused: list[viser.LineSegmentsHandle] = []  # grey: refused by the collision check
         self._truth: list[Any] = []
         self._graph: Any = None
         self._objects: dict[int, Any] = {}
@@ -251,12 +253,22 @@ class SceneDrawer:
                 self._marks += [lab, s]
 
     def draw_grasps(self, grasps: Sequence[GraspCandidate], selected: int,
-                    on_click: Callable[[int], None] | None = None) -> None:
+                    on_click: Callable[[int], None] | None = None,
+                    refused: Sequence[GraspCandidate] = ()) -> None:
+        """The candidates, best first (``selected`` highlighted, knobs clickable); with
+        none, the best ``refused`` ones in grey, to show where the grasper looked."""
         with self._lock:
             for seg, knob in self._grasps:
                 seg.remove()
                 knob.remove()
-            self._grasps = []
+            for seg in self._refused:
+                seg.remove()
+            self._grasps, self._refused = [], []
+            for k, g in enumerate(refused if not grasps else ()):
+                segs, _ = gripper_outline(g)
+                self._refused.append(self.server.scene.add_line_segments(
+                    f"/grasps/refused_{k}", segs.astype(np.float32), REFUSED_GRASP_RGB,
+                    thickness=0.0012))
             for k, g in enumerate(grasps[:self.max_grasps]):
                 segs, knob_p = gripper_outline(g)
                 seg = self.server.scene.add_line_segments(

@@ -319,9 +319,11 @@ class StepFlow:
                        f"Episode over: {ep.stop_reason}." if ep.done else
                        "Obstacle removed; next step.")
         else:
+            retry = (f"; Run step to observe the bin again and try once more ({ep.config.pick_tries}"
+                     " tries per object)" if rec.notes.get("retry") and not self.auto else "")
             ctl.notify("warning", f"Step {rec.index + 1} failed"
                        f"{' (' + rec.failure + ')' if rec.failure else ''}",
-                       o.reason or "see the step record")
+                       (o.reason or "see the step record") + retry)
         if ep.done and not ep.success and ep.stop_reason.startswith("step limit"):
             ctl.notify("warning", "Step limit", f"{self.config.max_steps} steps without "
                        "reaching the target")

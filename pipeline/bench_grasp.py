@@ -4,8 +4,8 @@ Unlike ``bench pick`` (which grasps through the object's true centre to measure 
 this picks through the default perception and grasper, as an episode does: for each class,
 seed and placement the object is settled in the red bin (``centre``: near the middle;
 ``wall``: pushed against one wall; ``corner``: into a corner, each drawn from the seed),
-the default pipeline marks it (oracle points, no labels), grows its region and plans
-antipodal grasps on it (no truth), and the simulated UR5e + 2F-85 tries the candidates in
+the default pipeline marks it (oracle points, no labels) and plans grasps on its region
+with the default grasper (antipodal, Contact-GraspNet where it finds none; no truth), and the simulated UR5e + 2F-85 tries the candidates in
 order while the executor refuses them before any motion (``grasp_tries``), as the episode
 engine does. Success: the object held, kept and placed in the blue bin.
 
@@ -66,8 +66,8 @@ def placed_scene(class_name: str, seed: int, placement: str) -> Any:
                  workcell=wc)
 
 
-def run_one(class_name: str, seed: int, placement: str,
-            grasp_tries: int | None = None) -> dict[str, Any]:
+def run_one(class_name: str, seed: int, placement: str, grasp_tries: int | None = None,
+            grasper: str = "antipodal-cgn") -> dict[str, Any]:
     """One benchmark pick; a JSON-able record. ``grasp_tries``: candidates tried while the
     executor refuses them (default: the episode engine's, ``EpisodeConfig.grasp_tries``)."""
     from pipeline.episode import EpisodeConfig
@@ -77,7 +77,7 @@ def run_one(class_name: str, seed: int, placement: str,
     from robots.world import SimWorld
 
     scene = placed_scene(class_name, seed, placement)
-    pipeline = BackendChoice(recognizer="none").build()
+    pipeline = BackendChoice(recognizer="none", grasper=grasper).build()
     rec: dict[str, Any] = {"class": class_name, "seed": seed, "placement": placement,
                            "success": False, "candidates": 0, "tried": 0, "estimate_s": 0.0,
                            "funnel": None, "reason": ""}
@@ -117,14 +117,16 @@ def _empty(obs: Any, seen: Any) -> Any:
                     seen.recognitions)
 
 
-def _run_star(args: tuple[str, int, str]) -> dict[str, Any]:
-    return run_one(*args)
+def _run_star(args: tuple[str, int, str, str]) -> dict[str, Any]:
+    class_name, seed, placement, grasper = args
+    return run_one(class_name, seed, placement, grasper=grasper)
 
 
 def bench_grasp(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None = None,
                 placements: Sequence[str] = PLACEMENTS, workers: int | None = None,
-                progress: bool = False) -> dict[str, Any]:
-    """Run the benchmark (see the module doc); per class and placement the figures."""
+                progress: bool = False, grasper: str = "antipodal-cgn") -> dict[str, Any]:
+    """Run the benchmark (see the module doc) with the ``grasper`` backend; per class and
+    placement the figures."""
     from scenes.catalog import class_names, get_class
 
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
@@ -134,7 +136,7 @@ def bench_grasp(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None =
     for pl in placements:
         if pl not in PLACEMENTS:
             raise ValueError(f"placement must be one of {', '.join(PLACEMENTS)}, got {pl!r}")
-    jobs = [(n, s, pl) for n in names for pl in placements for s in seed_list]
+    jobs = [(n, s, pl, grasper) for n in names for pl in placements for s in seed_list]
     n_workers = workers if workers is not None else min(len(jobs), os.cpu_count() or 1)
     t0 = time.perf_counter()
     records: list[dict[str, Any]] = []
@@ -145,8 +147,8 @@ def bench_grasp(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None =
                 print(f"[{len(records)}/{len(jobs)}] {r['class']} {r['placement']} seed "
                       f"{r['seed']}: {'ok' if r['success'] else 'FAIL ' + r['reason'][:90]}",
                       file=sys.stderr, flush=True)
-    out: dict[str, Any] = {"seeds": len(seed_list), "placements": list(placements),
-                           "classes": {}}
+    out: dict[str, Any] = {"grasper": grasper, "seeds": len(seed_list),
+                           "placements": list(placements), "classes": {}}
     for n in names:
         per: dict[str, Any] = {}
         for pl in placements:

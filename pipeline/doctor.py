@@ -98,6 +98,8 @@ CHECKS: dict[tuple[str, str], Check] = {
                                        _gdino_sam_note),
     ("grasper", "contact-graspnet"): _built("grasper", "contact-graspnet",
                                             lambda b: b.problems(), lambda b: b.note()),
+    ("grasper", "antipodal-cgn"): _built("grasper", "antipodal-cgn", lambda b: b.problems(),
+                                         lambda b: b.note()),
 }
 
 

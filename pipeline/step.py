@@ -76,6 +76,7 @@ class Proposal:
     recognitions: dict[int, Recognition] = field(default_factory=dict)
     model_calls: tuple[ModelCall, ...] = ()  # the model backends' requests and answers
     grasp_funnel: GraspFunnel | None = None  # why the grasper kept what it kept
+    refused_grasps: tuple[GraspCandidate, ...] = ()  # the best the collision check refused
 
     @property
     def no_grasp_reason(self) -> str:
@@ -184,5 +185,6 @@ class Pipeline:
             if mask.area else ()
         t2 = time.perf_counter()
         funnel = getattr(self.grasper, "last_funnel", None) if mask.area else GraspFunnel()
-        return replace(p, mask=mask, grasps=grasps, grasp_funnel=funnel,
+        refused = tuple(getattr(self.grasper, "last_refused", ())) if mask.area else ()
+        return replace(p, mask=mask, grasps=grasps, grasp_funnel=funnel, refused_grasps=refused,
                        times=replace(p.times, segment=t1 - t0, grasp=t2 - t1))

@@ -79,6 +79,8 @@ from scenes.views import Observation
 from scenes.workcell import Bin, Workcell
 
 DOWN = np.array([0.0, 0.0, -1.0])
+REFUSED_SHOWN = 3
+"""How many of the best candidates the collision check refused a plan keeps to show."""
 GENERATORS = ("slabs", "pairs")
 
 
@@ -173,6 +175,8 @@ class GraspPlan:
     timings: dict[str, float]
     counts: dict[str, int]
     funnel: GraspFunnel = field(default_factory=GraspFunnel)
+    refused: tuple[GraspCandidate, ...] = ()
+    """The best few candidates the collision check refused (for the operator, in grey)."""
 
 
 class AntipodalGrasper:
@@ -196,6 +200,11 @@ class AntipodalGrasper:
 
     def __repr__(self) -> str:
         return f"AntipodalGrasper({self.config!r})"
+
+    @property
+    def last_refused(self) -> tuple[GraspCandidate, ...]:
+        """The best candidates the collision check refused in the latest estimate."""
+        return self.last_plan.refused if self.last_plan is not None else ()
 
     @property
     def last_funnel(self) -> GraspFunnel | None:
@@ -760,6 +769,8 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     report = collision_check(cand, clouds.scene_points[vox], clouds.scene_near_mask[vox],
                              clouds.scene_in_mask[vox], cfg, labels)
     report.drop_into(funnel)
+    refused = cand.take(np.nonzero(~report.free)[0][:REFUSED_SHOWN]).grasps(
+        camera, g.pad_width, object_id)  # already best first
     cand = cand.take(np.nonzero(report.free)[0])
     counts["collision_free"] = len(cand)
     lap("collision")
@@ -771,5 +782,5 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     grasps = cand.grasps(camera, g.pad_width, object_id)
     counts["grasps"] = len(grasps)
     lap("nms")
-    return GraspPlan(grasps, clock.finish(), counts, funnel.finish(len(grasps)))
+    return GraspPlan(grasps, clock.finish(), counts, funnel.finish(len(grasps)), refused)
     return GraspPlan(grasps, clock.finish(), counts)

@@ -75,3 +75,45 @@ def test_a_funnel_line_reads_as_the_issue_asks() -> None:
                        "between the jaws"
     assert GraspFunnel.from_json(f.to_json()) == f
     assert GraspFunnel(object_points=0).line() == "0 candidates: no depth under the mask"
+
+
+def test_a_plan_keeps_the_best_candidates_the_collision_check_refused() -> None:
+    """For the console's grey outlines: a glue stick against the wall has candidates that
+    hit it; the plan keeps the best few of them, best first, none of them returned."""
+    e = extents("glue stick", 0.1)
+    view = view_of(resting(1, "glue stick", 0.1, (BIN.inner_x / 2 - e[1] / 2 - 0.0005, 0.0),
+                           90.0))
+    obs, mask = observation_and_mask(view)
+    plan = plan_grasps(obs.depth, obs.camera, mask.mask)
+    assert 0 < len(plan.refused) <= 3
+    scores = [g.score for g in plan.refused]
+    assert scores == sorted(scores, reverse=True)
+    kept = {tuple(np.round(g.T_world_grasp[:3, 3], 6)) for g in plan.grasps}
+    assert not any(tuple(np.round(g.T_world_grasp[:3, 3], 6)) in kept for g in plan.refused)
+    collided = sum(n for reason, n in plan.funnel.removed
+                   if reason.startswith(("fingers hit", "linkage", "points outside",
+                                         "too few")))
+    assert len(plan.refused) == min(3, collided)
+
+
+def test_the_fallback_grasper_asks_contact_graspnet_only_where_antipodal_finds_nothing(
+        monkeypatch) -> None:
+    from pipeline.backends import make
+
+    g = make("grasper", "antipodal-cgn")
+    asked: list[int] = []
+
+    def fallback(obs, mask):
+        asked.append(int(mask.mask.sum()))
+        return []
+
+    monkeypatch.setattr(g.fallback, "estimate", fallback)
+    free = view_of(resting(1, *MARKER, (0.0, 0.0), 90.0))
+    assert g.estimate(*observation_and_mask(free)) and g.last_source == "antipodal"
+    assert asked == []
+    wall_side = BIN.inner_x / 2 - extents(*MARKER)[1] / 2 - 0.0005
+    blocked = view_of(resting(1, *MARKER, (wall_side, 0.0), 90.0))
+    obs, mask = observation_and_mask(blocked)
+    assert g.estimate(obs, mask) == [] and g.last_source == "contact-graspnet"
+    assert asked == [int(mask.mask.sum())]
+    assert "bin wall" in g.last_funnel.line()  # why antipodal found nothing, still said
