@@ -21,11 +21,11 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
-from contextlib import nullcontext
 from typing import Any
 
 import numpy as np
+
+from robots.bench_pick import run_jobs
 
 PLACEMENTS = ("centre", "wall", "corner")
 
@@ -139,14 +139,13 @@ def bench_grasp(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None =
     jobs = [(n, s, pl, grasper) for n in names for pl in placements for s in seed_list]
     n_workers = workers if workers is not None else min(len(jobs), os.cpu_count() or 1)
     t0 = time.perf_counter()
-    records: list[dict[str, Any]] = []
-    with ProcessPoolExecutor(n_workers) if n_workers > 1 else nullcontext() as pool:
-        for r in (pool.map if pool else map)(_run_star, jobs):
-            records.append(r)
-            if progress:
-                print(f"[{len(records)}/{len(jobs)}] {r['class']} {r['placement']} seed "
-                      f"{r['seed']}: {'ok' if r['success'] else 'FAIL ' + r['reason'][:90]}",
-                      file=sys.stderr, flush=True)
+
+    def report(done: int, r: dict[str, Any]) -> None:
+        print(f"[{done}/{len(jobs)}] {r['class']} {r['placement']} seed {r['seed']}: "
+              f"{'ok' if r['success'] else 'FAIL ' + r['reason'][:90]}", file=sys.stderr,
+              flush=True)
+
+    records = run_jobs(_run_star, jobs, n_workers, report if progress else None)
     out: dict[str, Any] = {"grasper": grasper, "seeds": len(seed_list),
                            "placements": list(placements), "classes": {}}
     for n in names:

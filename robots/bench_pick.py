@@ -25,7 +25,7 @@ import os
 import sys
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import nullcontext
 from typing import Any
@@ -126,6 +126,20 @@ def _run_star(args: tuple[str, int, str]) -> dict[str, Any]:
     return run_one(*args)
 
 
+def run_jobs(fn: Callable[[Any], dict[str, Any]], jobs: Sequence[Any], workers: int,
+             on_record: Callable[[int, dict[str, Any]], None] | None = None
+             ) -> list[dict[str, Any]]:
+    """``fn`` of each job, in order, over ``workers`` processes (one: in this process, so
+    no pickling and plain tracebacks); ``on_record(done, record)`` after each."""
+    records: list[dict[str, Any]] = []
+    with ProcessPoolExecutor(workers) if workers > 1 else nullcontext() as pool:
+        for record in (pool.map if pool else map)(fn, jobs):
+            records.append(record)
+            if on_record is not None:
+                on_record(len(records), record)
+    return records
+
+
 def _report_progress(done: int, total: int, record: dict[str, Any], t0: float) -> None:
     """One stderr line per finished episode: count, episode, result, elapsed wall time."""
     result = "ok" if record["success"] else f"FAIL {record['failure']}"
@@ -146,13 +160,8 @@ def bench_pick(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None = 
     jobs = [(n, s, orientation) for n in names for s in seed_list]
     n_workers = workers if workers is not None else min(len(jobs), os.cpu_count() or 1)
     t0 = time.perf_counter()
-    records: list[dict[str, Any]] = []
-    # one worker runs in this process: no pickling, plain tracebacks
-    with ProcessPoolExecutor(n_workers) if n_workers > 1 else nullcontext() as pool:
-        for record in (pool.map if pool else map)(_run_star, jobs):
-            records.append(record)
-            if progress:
-                _report_progress(len(records), len(jobs), record, t0)
+    records = run_jobs(_run_star, jobs, n_workers, (lambda done, record: _report_progress(
+        done, len(jobs), record, t0)) if progress else None)
     per_class: dict[str, dict[str, Any]] = {}
     for n in names:
         rs = [r for r in records if r["class"] == n]
