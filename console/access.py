@@ -76,10 +76,12 @@ def check_port_free(host: str, port: int) -> None:
             probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as asyncio binds
             probe.bind(address)
     except OSError as err:
-        why = err.strerror or str(err)
-        raise AccessError(f"port {port} is in use on {host or 'every address'} ({why}; "
-                          "another console?): give another --port, or --port 0 for any free "
-                          "one") from None
+        raise _port_in_use(host, port, err.strerror or str(err)) from None
+
+
+def _port_in_use(host: str, port: int, why: str) -> AccessError:
+    return AccessError(f"port {port} is in use on {host or 'every address'} ({why}; another "
+                       "console?): give another --port, or --port 0 for any free one")
 
 
 # ----------------------------------------------------------------------------- requests
@@ -313,10 +315,10 @@ def guarded_viser_server(host: str, port: int, policy: AccessPolicy) -> viser.Vi
         raise AccessError(f"viser {viser.__version__} did not start its server through "
                           "websockets.asyncio.server.serve, so the console's Origin/Host "
                           "guard could not be installed; refusing to serve the robot unguarded")
-    if server.get_port() != port:  # viser moves on to the next free port by itself
+    moved_to = server.get_port()
+    if moved_to != port:  # viser moves on to the next free port by itself
         server.stop()
-        raise AccessError(f"port {port} is in use on {host} (another console?); give "
-                          "another --port, or --port 0 for any free one")
+        raise _port_in_use(host, port, f"viser would have moved to port {moved_to}")
     return server
 
 

@@ -164,10 +164,9 @@ def export_annotations(session: Path | str, out: Path | str) -> ExportReport:
 
 
 def _why_none(report: ExportReport) -> str:
-    """Why ``report`` has no row: the first skipped steps' reasons, else the first damaged
-    lines (which are then not printed as warnings too), else that there was no step."""
+    """Why ``report`` has no row: the first skipped steps' reasons and damaged lines, else
+    that there was no step."""
     reasons = [f"#{i}: {r}" for i, r in report.skipped[:5]] + report.warnings[:2]
-    report.warnings.clear()
     return "; ".join(reasons) or "no steps"
 
 

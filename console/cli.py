@@ -134,8 +134,10 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                     default=list(GRASP_PLACEMENTS), help="where the object lies (default all)")
     gr.add_argument("--workers", type=arg.workers, default=None,
                     help="processes (default: one per core)")
-    gr.add_argument("--grasper", choices=_grasper_names(), default="antipodal-cgn",
-                    help="the grasp backend to measure (default antipodal-cgn, the default)")
+    graspers, default_grasper = _graspers()
+    gr.add_argument("--grasper", choices=graspers, default=default_grasper,
+                    help=f"the grasp backend to measure (default {default_grasper}, the "
+                    "pipeline's)")
     gr.set_defaults(func=_cmd_bench_grasp)
     cl = s.add_parser("clutter", help="picks of free objects in bins of 4, 10 and 20 objects: speed and success",
                       description="In generated bins of each size, episodes of picks of free "
@@ -527,10 +529,11 @@ def _cmd_bench_step(a: argparse.Namespace) -> None:
     print(json.dumps(r))
 
 
-def _grasper_names() -> tuple[str, ...]:
-    from pipeline.backends import REGISTRY
+def _graspers() -> tuple[tuple[str, ...], str]:
+    """The grasp backends' names and the pipeline's default one (the registry is light)."""
+    from pipeline.backends import REGISTRY, BackendChoice
 
-    return tuple(REGISTRY["grasper"])
+    return tuple(REGISTRY["grasper"]), BackendChoice().grasper
 
 
 def _cmd_bench_grasp(a: argparse.Namespace) -> None:

@@ -310,8 +310,6 @@ def _readable(step: RecordedStep, where: str) -> RecordedStep:
         if not (step.record["decision"]["mark_id"] is None
                 or isinstance(step.record["decision"]["mark_id"], int)):
             raise ValueError("its decision's mark_id is not a whole number")
-    except DatasetError:
-        raise
     except _DAMAGE as err:
         raise DatasetError(f"{where}: the step record is damaged ({type(err).__name__}: "
                            f"{err})") from None
@@ -452,7 +450,7 @@ def _episode(folder: Path) -> Recording:
             warnings.append(f"{where}: damaged ({type(err).__name__}: {err}); step skipped")
     if warnings and not steps:
         raise _nothing_left(warnings)
-    meta = dict(doc.get("meta") or {}) if isinstance(doc.get("meta") or {}, dict) else {}
+    meta = dict(doc["meta"]) if isinstance(doc.get("meta"), dict) else {}
     meta.update({k: doc[k] for k in ("success", "stop_reason", "oracle_steps") if k in doc})
     if "success" not in doc:
         meta["stop_reason"] = "unfinished (the run stopped during this episode)"

@@ -67,7 +67,7 @@ def placed_scene(class_name: str, seed: int, placement: str) -> Any:
 
 
 def run_one(class_name: str, seed: int, placement: str, grasp_tries: int | None = None,
-            grasper: str = "antipodal-cgn") -> dict[str, Any]:
+            grasper: str | None = None) -> dict[str, Any]:
     """One benchmark pick; a JSON-able record. ``grasp_tries``: candidates tried while the
     executor refuses them (default: the episode engine's, ``EpisodeConfig.grasp_tries``)."""
     from pipeline.episode import EpisodeConfig
@@ -77,7 +77,8 @@ def run_one(class_name: str, seed: int, placement: str, grasp_tries: int | None 
     from robots.world import SimWorld
 
     scene = placed_scene(class_name, seed, placement)
-    pipeline = BackendChoice(recognizer="none", grasper=grasper).build()
+    pipeline = BackendChoice(recognizer="none", **({"grasper": grasper} if grasper else {})
+                             ).build()
     rec: dict[str, Any] = {"class": class_name, "seed": seed, "placement": placement,
                            "success": False, "candidates": 0, "tried": 0, "estimate_s": 0.0,
                            "funnel": None, "reason": ""}
@@ -124,9 +125,12 @@ def _run_star(args: tuple[str, int, str, str]) -> dict[str, Any]:
 
 def bench_grasp(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None = None,
                 placements: Sequence[str] = PLACEMENTS, workers: int | None = None,
-                progress: bool = False, grasper: str = "antipodal-cgn") -> dict[str, Any]:
-    """Run the benchmark (see the module doc) with the ``grasper`` backend; per class and
-    placement the figures."""
+                progress: bool = False, grasper: str | None = None) -> dict[str, Any]:
+    """Run the benchmark (see the module doc) with the ``grasper`` backend (default: the
+    pipeline's); per class and placement the figures."""
+    from pipeline.backends import BackendChoice
+
+    grasper = grasper or BackendChoice().grasper
     from scenes.catalog import class_names, get_class
 
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]

@@ -24,6 +24,7 @@ so an instruction relative to an object that has since been removed still resolv
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -96,11 +97,10 @@ class EpisodeConfig:
 
 @dataclass(frozen=True)
 class FailedPick:
-    """An object a step could not pick: its ``mask`` (H, W) bool in that step's view, its
-    ``mark_id`` there and ``why`` (the grasp funnel's line, or the world's refusals)."""
+    """An object a step could not pick: its ``mask`` (H, W) bool in that step's view and
+    ``why`` (the grasp funnel's line, or the world's refusals)."""
 
     mask: np.ndarray
-    mark_id: int
     why: str
     moved: bool = False  # the arm moved (a grasp that closed on nothing or slipped)
 
@@ -299,12 +299,11 @@ class EpisodeStepper:
             self.last_pick = r
             reason = r.reason if not refusals else f"{r.reason} (after {'; '.join(refusals)})"
             outcome = Outcome(not refused, r.held, r.placed, r.failure, reason, r.stopped)
-        if not outcome.placed and p.mask is not None and p.decision.mark_id is not None:
-            why = p.no_grasp_reason.split(": ", 1)[1] if index is None else outcome.reason
-            self.failed.append(FailedPick(p.mask.mask, p.decision.mark_id, why,
-                                          moved=outcome.executed))
-        elif outcome.placed:
-            self.failed = [f for f in self.failed if not f.moved]
+        if outcome.placed:  # the bin changed: what failed before may not fail now
+            self.failed = []
+        elif p.mask is not None:
+            self.failed.append(FailedPick(p.mask.mask, p.no_grasp_why if index is None
+                                          else outcome.reason, moved=outcome.executed))
         p = replace(p, times=replace(p.times, execute=time.perf_counter() - t0))
         rec = step_record(self.k, p, outcome, index, operator, self.target,
                           attribute(p, outcome, self.target))
@@ -400,8 +399,6 @@ def run_episode(world: World, pipeline: Pipeline, instruction: str, target: int 
 def _alternatives(p: Proposal) -> list[int]:
     """The other free objects on the target the reasoner named (its plan's
     ``alternatives``, in its order), for a step that cannot pick its first choice."""
-    import json
-
     try:
         plan = json.loads(p.decision.raw or "{}").get("plan") or {}
         return [int(a) for a in plan.get("alternatives", [])

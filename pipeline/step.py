@@ -79,11 +79,17 @@ class Proposal:
     refused_grasps: tuple[GraspCandidate, ...] = ()  # the best the collision check refused
 
     @property
+    def no_grasp_why(self) -> str:
+        """Why there is no grasp: ``"0 of 212: 180 fingers hit the bin wall, ..."``."""
+        if self.grasp_funnel is not None:
+            return self.grasp_funnel.line()
+        return f"the {'' if self.mask is None or self.mask.area else 'empty '}mask gave no " \
+            "candidate"
+
+    @property
     def no_grasp_reason(self) -> str:
-        """``"no grasp on mark 3: 0 of 212: 180 fingers hit the bin wall, ..."``."""
-        why = self.grasp_funnel.line() if self.grasp_funnel is not None else \
-            f"the {'' if self.mask is None or self.mask.area else 'empty '}mask gave no candidate"
-        return f"no grasp on mark {self.decision.mark_id}: {why}"
+        """``"no grasp on mark 3: "`` and :attr:`no_grasp_why`."""
+        return f"no grasp on mark {self.decision.mark_id}: {self.no_grasp_why}"
 
     @property
     def executable(self) -> bool:

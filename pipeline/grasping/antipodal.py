@@ -732,9 +732,9 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     counts.update(object_points=len(obj), scene_points=len(clouds.scene_points),
                   collision_points=len(vox))
 
-    labels = obstacle_labels(clouds.scene_points[vox], cfg)
-    wall = clouds.scene_points[obstacle_labels(clouds.scene_points, cfg) == 0]
-    wall_map = HeightMap.build(wall, lo, hi, cfg.cell)
+    scene_labels = obstacle_labels(clouds.scene_points, cfg)
+    labels = scene_labels[vox]
+    wall_map = HeightMap.build(clouds.scene_points[scene_labels == 0], lo, hi, cfg.cell)
     lap("clouds")
 
     funnel = FunnelBuilder(object_points=len(obj))

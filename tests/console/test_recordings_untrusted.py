@@ -1,4 +1,4 @@
-"""Recordings are untrusted input: a session folder is copied around and shared for
+"""Recordings are untrusted input: a session folder is copied around and passed on for
 annotation, so every file its index names must lie inside it and be the PNG it claims,
 and a damaged line is skipped with a warning (or, with nothing left, one error line and
 exit 2), never a traceback."""
@@ -28,11 +28,11 @@ from scenes.untrusted_files import read_json_lines
 
 
 @pytest.fixture
-def shared(make_controller, tmp_path: Path) -> tuple[Path, Path, bytes]:
-    """A recorded session (4 steps, 2 with known answers) copied to ``tmp/shared/s1``,
+def copied_session(make_controller, tmp_path: Path) -> tuple[Path, Path, bytes]:
+    """A recorded session (4 steps, 2 with known answers) copied to ``tmp/received/s1``,
     and beside it, outside, a mode-0600 ``secret.png``: a valid PNG of the recorded size
     (so only the folder check keeps it out)."""
-    folder = tmp_path / "shared" / "s1"
+    folder = tmp_path / "received" / "s1"
     shutil.copytree(record_session(make_controller).recorder.folder, folder)
     rgb = decode_png((folder / "step0000_rgb.png").read_bytes(), "rgb")
     secret = tmp_path / "secret.png"
@@ -56,9 +56,9 @@ def _ways_out(folder: Path, secret: Path) -> dict[str, str]:
 
 
 @pytest.mark.parametrize("way", ["relative", "absolute", "symlink"])
-def test_a_file_outside_the_session_reaches_no_output(shared, tmp_path: Path, way: str,
+def test_a_file_outside_the_session_reaches_no_output(copied_session, tmp_path: Path, way: str,
                                                       capsys: pytest.CaptureFixture[str]) -> None:
-    folder, secret, secret_png = shared
+    folder, secret, secret_png = copied_session
     _rename(folder, 0, "rgb", _ways_out(folder, secret)[way])
     # the parquet export: the tampered step is skipped, the good one exported
     out = tmp_path / "rows.parquet"
@@ -93,10 +93,10 @@ def test_a_file_outside_the_session_reaches_no_output(shared, tmp_path: Path, wa
                for s in rec.steps for p in s.files.values())
 
 
-def test_the_instance_map_of_a_folder_export_stays_inside_too(shared, tmp_path: Path) -> None:
+def test_the_instance_map_of_a_folder_export_stays_inside_too(copied_session, tmp_path: Path) -> None:
     """The folder export reads each step's instance map into npz_file/: a map named
     outside the session is skipped like an image."""
-    folder, _, _ = shared
+    folder, _, _ = copied_session
     inst = cv2.imread(str(folder / "step0001_instances.png"), cv2.IMREAD_UNCHANGED)
     outside = tmp_path / "outside_instances.png"
     cv2.imwrite(str(outside), (inst * 0 + 7).astype(np.uint16))  # 16-bit, the right size
@@ -107,10 +107,10 @@ def test_the_instance_map_of_a_folder_export_stays_inside_too(shared, tmp_path: 
     assert not (ds.masks(0).instances == 7).all()
 
 
-def test_an_episode_naming_a_file_outside_is_skipped(shared, tmp_path: Path,
+def test_an_episode_naming_a_file_outside_is_skipped(copied_session, tmp_path: Path,
                                                      capsys: pytest.CaptureFixture[str]) -> None:
     """``console --episode``: the same rule for an evaluation episode's ``files``."""
-    folder, secret, _ = shared
+    folder, secret, _ = copied_session
     ep = tmp_path / "row0"  # beside the secret
     ep.mkdir()
     lines = read_steps(folder)
@@ -136,10 +136,10 @@ def test_an_episode_naming_a_file_outside_is_skipped(shared, tmp_path: Path,
     assert err.startswith("freegrasp: error: ") and "no step of the recording" in err
 
 
-def test_a_file_of_another_kind_or_size_is_refused(shared, tmp_path: Path) -> None:
+def test_a_file_of_another_kind_or_size_is_refused(copied_session, tmp_path: Path) -> None:
     """Inside the folder but not what it claims: the depth map as the RGB, a text file as
     the mask, an RGB of another size."""
-    folder, _, _ = shared
+    folder, _, _ = copied_session
     (folder / "notes.png").write_text("not a picture")
     small = cv2.resize(cv2.imread(str(folder / "step0002_rgb.png")), (32, 24))
     cv2.imwrite(str(folder / "small.png"), small)
@@ -156,11 +156,11 @@ def test_a_file_of_another_kind_or_size_is_refused(shared, tmp_path: Path) -> No
 
 @pytest.mark.parametrize("line", [b"[1, 2, 3]", b'"a string"', b"\xff\xfe not utf-8",
                                   b'{"id": "zero"}', b"{ torn"])
-def test_a_damaged_steps_line_is_skipped_with_a_warning(shared, line: bytes, tmp_path: Path,
+def test_a_damaged_steps_line_is_skipped_with_a_warning(copied_session, line: bytes, tmp_path: Path,
                                                         capsys: pytest.CaptureFixture[str]) -> None:
     """Valid JSON that is not an object, bytes that are not UTF-8, a line without a whole
     id: skipped, naming the file and line, in the review, the export and ``--sessions``."""
-    folder, _, _ = shared
+    folder, _, _ = copied_session
     path = folder / "steps.jsonl"
     path.write_bytes(path.read_bytes() + line + b"\n")
     rec = open_recording(folder)
@@ -207,9 +207,9 @@ def test_a_line_over_the_cap_is_skipped_without_being_read_whole(tmp_path: Path)
     assert peak < 8 * 2**20, peak  # the 40 MiB line was never held
 
 
-def test_review_notes_and_replay_files_that_are_not_utf8(shared, tmp_path: Path,
+def test_review_notes_and_replay_files_that_are_not_utf8(copied_session, tmp_path: Path,
                                                          capsys: pytest.CaptureFixture[str]) -> None:
-    folder, _, _ = shared
+    folder, _, _ = copied_session
     (folder / "review.jsonl").write_bytes(b'{"step": "step0000", "failures": ["S"]}\n\xff\n[1]\n')
     notes = ReviewNotes.load(folder)
     assert notes.verdicts() == {"step0000": ["S"]} and len(notes.warnings) == 2
@@ -259,9 +259,9 @@ def test_a_mistyped_review_path_gives_no_robot(tmp_path: Path,
     assert "records nothing" in capsys.readouterr().err
 
 
-def test_errors_name_the_flag_the_user_gave(shared, tmp_path: Path,
+def test_errors_name_the_flag_the_user_gave(copied_session, tmp_path: Path,
                                             capsys: pytest.CaptureFixture[str]) -> None:
-    folder, _, _ = shared
+    folder, _, _ = copied_session
     (tmp_path / "a_folder.viser").mkdir()
     assert main(["console", "--session", str(folder), "--export-viser",
                  str(tmp_path / "a_folder.viser")]) == 2
@@ -271,8 +271,8 @@ def test_errors_name_the_flag_the_user_gave(shared, tmp_path: Path,
     assert "give a folder for --record" in capsys.readouterr().err
 
 
-def test_session_rows_skip_a_step_without_touching_the_rest(shared) -> None:
-    folder, _, secret_png = shared
+def test_session_rows_skip_a_step_without_touching_the_rest(copied_session) -> None:
+    folder, _, secret_png = copied_session
     _rename(folder, 1, "rgb", "../../secret.png")
     r = session_rows(folder)
     assert r.step_ids == [0] and len(r.warnings) == 1 and r.rows[0].image_png != secret_png
