@@ -225,13 +225,13 @@ class StepFlow:
         planner = getattr(w, "plan_pick", None)
         if planner is None or not p.grasps:
             return
-        from pipeline.episode import expected_instance
+        from pipeline.episode import arm_width, expected_instance
 
         index = min(ep.grasp_index, len(p.grasps) - 1)
         g = p.grasps[index]
         ctl.progress(f"Step {ep.k + 1}: planning the motion of grasp {index + 1}…")
         ctl.mark("plan")
-        preview = planner(g.T_world_tcp, g.width, expected_instance(p))
+        preview = planner(g.T_world_tcp, arm_width(w, g), expected_instance(p))
         shown = PlanShown(preview, preview.samples(w.kin, w.config), index)
         with ctl.state_lock:
             self.plan = shown
@@ -289,7 +289,7 @@ class StepFlow:
             self.proposal = replace(p, times=rec.times)
             self.plan = None
         if ctl.recorder is not None and self.step_id is not None:
-            from pipeline.episode import expected_instance
+            from pipeline.episode import arm_width, expected_instance
 
             extra: dict[str, Any] = {"expected_instance": expected_instance(p),
                                      "executed_by": getattr(ctl, "job_actor", None)}

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pipeline.backends import BackendChoice
+from pipeline.episode import arm_width
 from pipeline.records import Decision
 from scenes.generate import generate_scene
 from scenes.views import Observation
@@ -56,7 +57,7 @@ def pick_free_object(world: Any, obs: Observation, rng: np.random.Generator,
             continue
         grasps = pipeline.grasper.estimate(obs.without_truth(), mask)
         for g in grasps[:3]:
-            r = world.pick_and_place(g.T_world_tcp, g.width, int(inst))
+            r = world.pick_and_place(g.T_world_tcp, arm_width(world, g), int(inst))
             if r.refused:
                 refused += 1
                 continue

@@ -70,7 +70,7 @@ def run_one(class_name: str, seed: int, placement: str, grasp_tries: int | None 
             grasper: str | None = None) -> dict[str, Any]:
     """One benchmark pick; a JSON-able record. ``grasp_tries``: candidates tried while the
     executor refuses them (default: the episode engine's, ``EpisodeConfig.grasp_tries``)."""
-    from pipeline.episode import EpisodeConfig
+    from pipeline.episode import EpisodeConfig, arm_width
 
     grasp_tries = grasp_tries or EpisodeConfig().grasp_tries
     from pipeline.backends import BackendChoice
@@ -98,7 +98,7 @@ def run_one(class_name: str, seed: int, placement: str, grasp_tries: int | None 
             rec["reason"] = p.no_grasp_reason
             return rec
         for tried, g in enumerate(p.grasps[:grasp_tries], 1):
-            out = world.pick_and_place(g.T_world_tcp, g.width, expected=1)
+            out = world.pick_and_place(g.T_world_tcp, arm_width(world, g), expected=1)
             rec["tried"] = tried
             if not out.refused:
                 rec.update(success=bool(out.success), failure=out.failure, reason=out.reason)

@@ -33,7 +33,7 @@ from typing import Protocol
 import numpy as np
 
 from pipeline.metrics import best_instance
-from pipeline.records import EpisodeRecord, Outcome, StepRecord
+from pipeline.records import EpisodeRecord, GraspCandidate, Outcome, StepRecord
 from pipeline.stages import ReasonContext
 from pipeline.step import Pipeline, Proposal
 from scenes.errors import FreeGraspError
@@ -290,7 +290,8 @@ class EpisodeStepper:
             refusals = []
             while True:
                 g = p.grasps[index]
-                r = self.world.pick_and_place(g.T_world_tcp, g.width, expected_instance(p), **kw)
+                r = self.world.pick_and_place(g.T_world_tcp, arm_width(self.world, g),
+                                             expected_instance(p), **kw)
                 refused = bool(getattr(r, "refused", False))
                 if not refused or len(refusals) + 1 >= tries or index + 1 >= len(p.grasps):
                     break
@@ -405,6 +406,16 @@ def _alternatives(p: Proposal) -> list[int]:
                 if int(a) in {m.id for m in p.marks}]
     except (ValueError, TypeError, AttributeError):
         return []
+
+
+def arm_width(world: object, g: GraspCandidate) -> float:
+    """The width [m] to hand ``world.pick_and_place`` (and its planner) for grasp ``g``.
+
+    The executor (``robots.pick``) takes the object's width and opens the gripper to it
+    plus its ``PickConfig.preshape_margin``; a grasper's ``width`` is already the opening
+    whose fingers it checked for collisions, so the margin comes off here."""
+    margin = getattr(getattr(world, "config", None), "preshape_margin", 0.0)
+    return max(float(g.width) - float(margin), 0.0)
 
 
 def expected_instance(p: Proposal) -> int | None:

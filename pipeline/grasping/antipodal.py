@@ -69,7 +69,8 @@ from typing import Any
 import numpy as np
 from scipy.ndimage import correlate1d, maximum_filter1d, minimum_filter1d
 
-from pipeline.grasping.clouds import HeightMap, build_clouds, voxel_representatives
+from pipeline.grasping.clouds import (HeightMap, bin_wall_points, build_clouds,
+                                      voxel_representatives)
 from pipeline.grasping.funnel import OBSTACLES, FunnelBuilder, GraspFunnel
 from pipeline.grasping.gripper_model import GripperModel
 from pipeline.records import GraspCandidate, Mask
@@ -727,14 +728,20 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     fp = _Footprint.of(obj)
     reach = cfg.clearance + g.linkage_thickness + 0.5 * g.palm_width + 4 * cfg.cell
     lo, hi = obj[:, :2].min(axis=0) - reach, obj[:, :2].max(axis=0) + reach
-    hmap = HeightMap.build(clouds.scene_points, lo, hi, cfg.cell)
-    vox = voxel_representatives(clouds.scene_points, cfg.voxel_size)
-    counts.update(object_points=len(obj), scene_points=len(clouds.scene_points),
-                  collision_points=len(vox))
-
+    span = obj[:, :2].min(axis=0) - cfg.crop_margin, obj[:, :2].max(axis=0) + cfg.crop_margin
+    walls = bin_wall_points(cfg.bin, *span, cfg.voxel_size)
     scene_labels = obstacle_labels(clouds.scene_points, cfg)
-    labels = scene_labels[vox]
-    wall_map = HeightMap.build(clouds.scene_points[scene_labels == 0], lo, hi, cfg.cell)
+    hmap = HeightMap.build(np.concatenate([clouds.scene_points, walls]), lo, hi, cfg.cell)
+    wall_map = HeightMap.build(np.concatenate([clouds.scene_points[scene_labels == 0], walls]),
+                               lo, hi, cfg.cell)
+    vox = voxel_representatives(clouds.scene_points, cfg.voxel_size)
+    seen = np.zeros(len(walls), dtype=bool)
+    check_points = np.concatenate([clouds.scene_points[vox], walls])
+    near = np.concatenate([clouds.scene_near_mask[vox], seen])
+    inside = np.concatenate([clouds.scene_in_mask[vox], seen])
+    labels = np.concatenate([scene_labels[vox], np.zeros(len(walls), dtype=np.int8)])
+    counts.update(object_points=len(obj), scene_points=len(clouds.scene_points),
+                  collision_points=len(check_points), wall_points=len(walls))
     lap("clouds")
 
     funnel = FunnelBuilder(object_points=len(obj))
@@ -766,8 +773,7 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     counts["checked"] = len(cand)
     lap("filters")
 
-    report = collision_check(cand, clouds.scene_points[vox], clouds.scene_near_mask[vox],
-                             clouds.scene_in_mask[vox], cfg, labels)
+    report = collision_check(cand, check_points, near, inside, cfg, labels)
     report.drop_into(funnel)
     refused = cand.take(np.nonzero(~report.free)[0][:REFUSED_SHOWN]).grasps(
         camera, g.pad_width, object_id)  # already best first
@@ -783,4 +789,3 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     counts["grasps"] = len(grasps)
     lap("nms")
     return GraspPlan(grasps, clock.finish(), counts, funnel.finish(len(grasps)), refused)
-    return GraspPlan(grasps, clock.finish(), counts)

@@ -15,6 +15,7 @@ import numpy as np
 
 from scenes.camera import Camera
 from scenes.errors import FreeGraspError
+from scenes.workcell import Bin
 
 
 @dataclass(frozen=True)
@@ -130,3 +131,41 @@ class HeightMap:
         out = np.full(i.shape, self.EMPTY, dtype=np.float32)
         out[inside] = self.heights[i[inside], j[inside]]
         return out
+
+
+def bin_wall_points(bin_: Bin, lo: np.ndarray, hi: np.ndarray, spacing: float) -> np.ndarray:
+    """World points (N, 3) [m] ``spacing`` apart on the inner faces and the top of the
+    walls of ``bin_`` (the cell's known geometry) whose xy lies in the box ``lo``..``hi``.
+
+    A camera above the bin sees an inner wall at a grazing angle, or not at all where an
+    object stands against it; these points let a model-free check treat the wall as the
+    solid it is."""
+    cx, cy = bin_.centre
+    hx, hy = 0.5 * bin_.inner_x, 0.5 * bin_.inner_y
+    z0, z1 = bin_.floor_z, bin_.floor_z + bin_.wall_height
+    zs = np.arange(z0, z1 + 1e-9, spacing)
+    out = []
+
+    def grid(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        aa, bb = np.meshgrid(a, b, indexing="ij")
+        return aa.ravel(), bb.ravel()
+
+    def span(c0: float, c1: float, lo_k: float, hi_k: float) -> np.ndarray:
+        a, b = max(c0, lo_k), min(c1, hi_k)
+        return np.arange(a, b + 1e-9, spacing) if a <= b else np.zeros(0)
+
+    thick = np.arange(0.0, bin_.wall + 1e-9, spacing)
+    for axis, (c, h, oc, oh) in enumerate(((cx, hx, cy, hy), (cy, hy, cx, hx))):
+        along = span(oc - oh - bin_.wall, oc + oh + bin_.wall, lo[1 - axis], hi[1 - axis])
+        for side in (-1.0, 1.0):
+            face = c + side * h
+            if not lo[axis] - bin_.wall <= face <= hi[axis] + bin_.wall:
+                continue
+            t, z = grid(along, zs)  # the inner face
+            w, top = grid(along, face + side * thick)  # the top of the wall
+            pts = np.concatenate([np.column_stack([np.full(len(t), face), t, z]),
+                                  np.column_stack([top, w, np.full(len(w), z1)])])
+            if axis == 1:
+                pts = pts[:, [1, 0, 2]]
+            out.append(pts)
+    return np.concatenate(out) if out else np.zeros((0, 3))
