@@ -549,8 +549,9 @@ def _cmd_bench_grasp(a: argparse.Namespace) -> None:
             f" {per[p]['success']:>6.2f} ({per[p]['no_candidate']:>2} nc)" for p in r["placements"]))
     print(f"success {r['success']:.3f} (" + ", ".join(
         f"{p} {v:.3f}" for p, v in r["success_by_placement"].items()) + f"); no candidate "
-          f"{r['no_candidate_rate']:.3f}; weakest class {r['min_class_success']:.2f}; grasp "
-          f"estimate {r['estimate_s_median'] * 1000:.0f} ms median; {r['bench_wall_s']:.0f} s")
+          f"{r['no_candidate_rate']:.3f}; weakest class {r['min_class_success']:.2f}; "
+          f"{r['leaning_successes']} picks with a leaning grasp; grasp estimate "
+          f"{r['estimate_s_median'] * 1000:.0f} ms median; {r['bench_wall_s']:.0f} s")
     print(json.dumps(r))
 
 

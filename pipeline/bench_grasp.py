@@ -81,6 +81,7 @@ def run_one(class_name: str, seed: int, placement: str, grasp_tries: int | None 
                              ).build()
     rec: dict[str, Any] = {"class": class_name, "seed": seed, "placement": placement,
                            "success": False, "candidates": 0, "tried": 0, "estimate_s": 0.0,
+                           "tilt_deg": 0.0,
                            "funnel": None, "reason": ""}
     with SimWorld(scene, settle=0.3) as world:
         obs = world.observe()
@@ -100,6 +101,7 @@ def run_one(class_name: str, seed: int, placement: str, grasp_tries: int | None 
         for tried, g in enumerate(p.grasps[:grasp_tries], 1):
             out = world.pick_and_place(g.T_world_tcp, arm_width(world, g), expected=1)
             rec["tried"] = tried
+            rec["tilt_deg"] = float(np.degrees(np.arccos(np.clip(-g.T_world_grasp[2, 0], -1, 1))))
             if not out.refused:
                 rec.update(success=bool(out.success), failure=out.failure, reason=out.reason)
                 return rec
@@ -170,6 +172,7 @@ def bench_grasp(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None =
                 for pl in placements}
     est = [r["estimate_s"] for r in records if r["estimate_s"]]
     out.update(success=float(np.mean([r["success"] for r in records])),
+               leaning_successes=sum(r["success"] and r["tilt_deg"] > 5.0 for r in records),
                success_by_placement=by_place,
                no_candidate_rate=float(np.mean([not r["candidates"] for r in records])),
                min_class_success=min(float(np.mean([r["success"] for r in records

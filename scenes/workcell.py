@@ -51,8 +51,8 @@ class Bin:
 
     def contains_xy(self, p: np.ndarray, margin: float = 0.0) -> bool:
         """Whether world point ``p`` lies inside the inner footprint shrunk by ``margin``."""
-        return (abs(p[0] - self.centre[0]) <= self.inner_x / 2 - margin
-                and abs(p[1] - self.centre[1]) <= self.inner_y / 2 - margin)
+        return bool(abs(p[0] - self.centre[0]) <= self.inner_x / 2 - margin
+                    and abs(p[1] - self.centre[1]) <= self.inner_y / 2 - margin)
 
     def meshes(self) -> list[trimesh.Trimesh]:
         out = []

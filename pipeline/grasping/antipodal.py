@@ -10,9 +10,13 @@ Two generators feed one filter chain:
    the closing axis (the contacts), its top height, how much of the pad it fills, and the
    slope of both contact edges. The fingers open to extent + 2 ``clearance`` (at most the
    stroke) and descend beside the object as far as the scene allows: the highest surface
-   under either finger's footprint, and under the linkage above them, sets the lowest
-   fingertip height (``tip_clearance`` above it), the grasp goes at most ``max_insertion``
-   below the object's top, and at least ``min_insertion``.
+   under the footprint of each zone of the opened gripper (pads, knuckles, base: the
+   URDF's bodies, :mod:`pipeline.grasping.gripper_envelope`) sets the lowest TCP height
+   (``tip_clearance`` above it), the grasp goes at most ``max_insertion`` below the
+   object's top, and at least ``min_insertion``. A slab whose straight descent is blocked
+   (an object against the bin wall, a taller neighbour) is tried again leaning about its
+   closing axis (``tilts_deg``, within the paper's 30 degrees) at a few depths
+   (``tilt_insertions``): the gripper's body then clears what blocked it.
 2. **Antipodal pairs** (any approach within ``max_approach_deg`` of vertical). On a
    voxel-downsampled object cloud with open3d normals (oriented towards the camera, so
    outward), ``n_samples`` seed points are paired with the nearest point such that both
@@ -52,9 +56,10 @@ TCP-to-fingertip distance at the object's width (:meth:`GripperModel.tip_offset`
 
 **Filters**, in order: a positive score; the paper's approach within ``max_approach_deg``
 of straight down and grasp centre projecting inside the mask; then, on the
-``max_checked`` best, the collision check of :class:`GripperModel` against the cropped
-scene cloud (voxel ``voxel_size``, volumes grown by ``collision_margin``): no point in the
-fingers, linkage or approach sweep, no point outside the mask (dilated by
+``max_checked`` best, the collision check of :class:`GripperModel` (the executor's
+collision meshes at the commanded opening) against the cropped scene cloud (voxel
+``voxel_size``) and points on the red bin's known inner walls, its volumes grown by
+``collision_margin``: no point in the fingers, linkage or approach sweep, no point outside the mask (dilated by
 ``mask_dilate_px``) between the fingers, at least ``min_inner_points`` target points between them. Survivors are
 deduplicated (``nms_distance``, ``nms_angle_deg``) and the best ``max_grasps`` returned,
 highest score first. Deterministic for a given ``seed``.
@@ -72,7 +77,8 @@ from scipy.ndimage import correlate1d, maximum_filter1d, minimum_filter1d
 from pipeline.grasping.clouds import (HeightMap, bin_wall_points, build_clouds,
                                       voxel_representatives)
 from pipeline.grasping.funnel import OBSTACLES, FunnelBuilder, GraspFunnel
-from pipeline.grasping.gripper_model import GripperModel
+from pipeline.grasping.gripper_envelope import gripper_envelope
+from pipeline.grasping.gripper_model import PAD_LENGTH, GripperModel
 from pipeline.records import GraspCandidate, Mask
 from scenes.camera import Camera
 from scenes.errors import FreeGraspError
@@ -83,6 +89,13 @@ DOWN = np.array([0.0, 0.0, -1.0])
 REFUSED_SHOWN = 3
 """How many of the best candidates the collision check refused a plan keeps to show."""
 GENERATORS = ("slabs", "pairs")
+DESCENT_ZONES = (0.0, PAD_LENGTH, 0.08, 0.16)
+"""Zones of the gripper [m behind the fingertips] whose footprints set how low a top-down
+grasp may go: the pads, the knuckles and outer fingers, the base."""
+DESCENT_SPACING = (1, 2, 2)
+PAD_THICKNESS = 0.0064
+"""Thickness [m] of a 2F-85 pad across the closing plane (the URDF's pad box)."""
+"""Footprint sample spacing of each zone, in height-map cells."""
 
 
 @dataclass(frozen=True)
@@ -109,6 +122,10 @@ class AntipodalConfig:
     max_insertion: float = 0.03
     min_insertion: float = 0.006
     good_insertion: float = 0.02
+    # slabs leaning away from what blocks their straight descent
+    tilts_deg: tuple[float, ...] = (15.0, 25.0)
+    tilt_insertions: tuple[float, ...] = (0.03, 0.022, 0.014, 0.006)
+    max_tilted: int = 128
     # antipodal pairs
     n_samples: int = 128
     normal_voxel: float = 0.003
@@ -407,40 +424,49 @@ def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: Anti
                                                                  mid_xy, score))
     zt = ztop[kk, ii][ok]
     width = np.minimum(extent + 2 * cfg.clearance, g.stroke)
-    gap = 0.5 * (width - extent)
 
-    # highest surface under each finger (cell spacing) and under the linkage (2 cells)
-    def grid(n_s: int, n_t: int, t_half: float) -> tuple[np.ndarray, np.ndarray]:
-        us, ut = np.meshgrid(np.linspace(0.0, 1.0, n_s), np.linspace(-t_half, t_half, n_t),
-                             indexing="ij")
-        return us.ravel(), ut.ravel()
-
-    fu, ft = grid(int(np.ceil(g.finger_thickness / r)) + 1, int(np.ceil(g.pad_width / r)) + 1,
-                  0.5 * g.pad_width)
-    th = g.finger_thickness
-    left0, right0 = s0 - gap - th, s1 + gap
+    # how low the TCP may go: every zone of the opened gripper (the pads, then the
+    # knuckles, then the base; the URDF's bodies) above what lies under it, on the whole
+    # scene and on the wall alone
+    env = gripper_envelope()
+    y_lo, y_hi, z_half, front = (a[env.opening_index(width)]
+                                 for a in env.zones(DESCENT_ZONES))
+    mid_s = 0.5 * (s0 + s1)
     maps = (hmap,) if wall_map is None else (hmap, wall_map)
-    finger_z = np.full((len(maps), len(score)), HeightMap.EMPTY)
-    for start in (left0, right0):
-        s = start[:, None] + fu[None, :] * th
-        xy = (fp.centroid + s[..., None] * Ck[:, None, :]
-              + (tc[:, None] + ft[None, :])[..., None] * Bk[:, None, :])
+    tcp_min = np.full((len(maps), len(score)), -np.inf)
+    for j, spacing in enumerate(DESCENT_SPACING):
+        lo_j, hi_j, zh_j = y_lo[:, j], y_hi[:, j], z_half[:, j]
+        has = lo_j <= hi_j
+        if not has.any():
+            continue
+        n_s = int(np.ceil(np.max(np.where(has, hi_j - lo_j, 0.0)) / (spacing * r))) + 1
+        n_t = int(np.ceil(2 * np.max(zh_j) / (spacing * r))) + 1
+        us, ut = np.meshgrid(np.linspace(0.0, 1.0, n_s), np.linspace(-1.0, 1.0, n_t),
+                             indexing="ij")
+        us, ut = us.ravel(), ut.ravel()
+        t = tc[:, None] + ut[None, :] * zh_j[:, None]
+        for side in (-1.0, 1.0):
+            s = mid_s[:, None] + side * (lo_j[:, None] + us[None, :] * (hi_j - lo_j)[:, None])
+            xy = (fp.centroid + s[..., None] * Ck[:, None, :] + t[..., None] * Bk[:, None, :])
+            for k, m in enumerate(maps):
+                h = m.lookup(xy).max(axis=1)
+                tcp_min[k] = np.where(has, np.maximum(tcp_min[k], h + front[:, j]), tcp_min[k])
+    depth = g.tip_offset(extent)
+    # and the pads closed on the object, their tips that much further along the approach
+    us, ut = (a.ravel() for a in np.meshgrid(
+        np.linspace(0.0, 1.0, int(np.ceil(PAD_THICKNESS / r)) + 1),
+        np.linspace(-1.0, 1.0, int(np.ceil(g.pad_width / r)) + 1), indexing="ij"))
+    t = tc[:, None] + ut[None, :] * 0.5 * g.pad_width
+    for edge, side in ((s0, -1.0), (s1, 1.0)):
+        s = edge[:, None] + side * us[None, :] * PAD_THICKNESS
+        xy = fp.centroid + s[..., None] * Ck[:, None, :] + t[..., None] * Bk[:, None, :]
         for k, m in enumerate(maps):
-            finger_z[k] = np.maximum(finger_z[k], m.lookup(xy).max(axis=1))
-    span = g.stroke + 2 * g.linkage_thickness
-    pu, pt = grid(int(np.ceil(span / (2 * r))) + 1, int(np.ceil(g.palm_width / (2 * r))) + 1,
-                  0.5 * g.palm_width)
-    p_lo = s0 - gap - g.linkage_thickness
-    p_len = (s1 + gap + g.linkage_thickness) - p_lo
-    s = p_lo[:, None] + pu[None, :] * p_len[:, None]
-    xy = (fp.centroid + s[..., None] * Ck[:, None, :]
-          + (tc[:, None] + pt[None, :])[..., None] * Bk[:, None, :])
-    palm_z = np.stack([m.lookup(xy).max(axis=1) for m in maps])
-
-    # the lowest the fingertips may go: above what lies under them (all, and the wall alone)
-    lowest = np.maximum(finger_z + cfg.tip_clearance, palm_z - g.finger_length + cfg.tip_clearance)
+            tcp_min[k] = np.maximum(tcp_min[k], m.lookup(xy).max(axis=1) + depth)
+    # the lowest the fingertips (closed on the object) may go, from the scene and the wall
+    lowest = tcp_min + cfg.tip_clearance - depth
     z_tip = np.maximum(lowest[0], zt - cfg.max_insertion)
     insertion = zt - z_tip
+    unscaled = score
     score = score * np.clip(insertion / cfg.good_insertion, 0.0, 1.0)
     ok = insertion >= cfg.min_insertion
     blocked = ~ok
@@ -453,9 +479,46 @@ def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: Anti
                 int(flat.sum()))
     funnel.drop("fingers meet a neighbour before reaching down beside the object",
                 int((blocked & ~by_wall & ~flat).sum()))
-    depth = g.tip_offset(extent)
     origin = np.column_stack([mid_xy, z_tip + depth])
-    return Candidates(origin[ok], _topdown_rotations(Ck[ok]), width[ok], depth[ok], score[ok])
+    straight = Candidates(origin[ok], _topdown_rotations(Ck[ok]), width[ok], depth[ok],
+                          score[ok])
+    if not cfg.tilts_deg or not blocked.any():
+        return straight
+    tilted = _tilted_slabs(cfg, mid_xy[blocked], Ck[blocked], zt[blocked], width[blocked],
+                           depth[blocked], unscaled[blocked])
+    funnel.made("tilted slabs", len(tilted))
+    return Candidates.concat([straight, tilted])
+
+
+def _tilted_slabs(cfg: AntipodalConfig, mid_xy: np.ndarray, closing_xy: np.ndarray,
+                  top: np.ndarray, width: np.ndarray, depth: np.ndarray,
+                  score: np.ndarray) -> Candidates:
+    """Slabs whose straight descent is blocked (by the bin wall or a neighbour), tried
+    again leaning about their closing axis by each of ``cfg.tilts_deg`` either way, at
+    each of ``cfg.tilt_insertions`` below the slab's top. The closing axis stays
+    horizontal, so the contacts and their friction are the slab's; the collision check
+    decides which lean and depth the scene allows. ``score`` is the slab's before its
+    insertion factor, times cos^2 of the lean; the best ``cfg.max_tilted`` are kept."""
+    ins = np.asarray(cfg.tilt_insertions, dtype=float)
+    thetas = np.radians(np.concatenate([[t, -t] for t in cfg.tilts_deg]))
+    n, nt, ni = len(mid_xy), len(thetas), len(ins)
+    k = np.repeat(np.arange(n), nt * ni)
+    R = _topdown_rotations(closing_xy[k])
+    a, b = R[:, :, 0].copy(), R[:, :, 2].copy()
+    th = np.repeat(np.tile(thetas, n), ni)
+    insertion = np.tile(ins, n * nt)
+    c, s_ = np.cos(th)[:, None], np.sin(th)[:, None]
+    R[:, :, 0] = c * a + s_ * b
+    R[:, :, 2] = c * b - s_ * a
+    # the pads' lowest point: the fingertips' edge on the side the gripper leans to
+    drop = depth[k] * np.cos(th) + 0.5 * cfg.gripper.pad_width * np.abs(np.sin(th))
+    z_tcp = top[k] - insertion + drop
+    above_floor = z_tcp - drop >= cfg.bin.floor_z + cfg.tip_clearance
+    sc = (score[k] * np.clip(insertion / cfg.good_insertion, 0.0, 1.0) * np.cos(th) ** 2)
+    origin = np.column_stack([mid_xy[k], z_tcp])
+    keep = np.nonzero(above_floor & (insertion >= cfg.min_insertion))[0]
+    keep = keep[np.argsort(-sc[keep], kind="stable")[: cfg.max_tilted]]
+    return Candidates(origin[keep], R[keep], width[k][keep], depth[k][keep], sc[keep])
 
 
 def _pair_candidates(obj: np.ndarray, fp: _Footprint, cfg: AntipodalConfig,
@@ -624,10 +687,9 @@ def collision_check(c: Candidates, pts: np.ndarray, near: np.ndarray, inside: np
     if labels is None:
         labels = np.full(len(pts), len(OBSTACLES) - 1, dtype=np.int8)
     # lowest world z of each grasp's body: the bounding box of its volumes, rotated
-    hw = 0.5 * c.width + g.linkage_thickness + m
+    hw = np.full(len(c), g.side_reach + m)
     hz = g.binormal_reach + m
-    x_ends = np.stack([c.depth + m, c.depth - g.finger_length - g.palm_length
-                       - cfg.approach_distance - m], axis=1)
+    x_ends = np.stack([g.tip_offset(c.width) + m, np.full(len(c), -g.back_reach - m)], axis=1)
     low = ((c.origin[:, 2][:, None] + x_ends * c.R[:, 2, 0][:, None]).min(axis=1)
            - np.abs(c.R[:, 2, 1]) * hw - np.abs(c.R[:, 2, 2]) * hz)
     order = np.argsort(-low, kind="stable")
@@ -651,8 +713,8 @@ def collision_check(c: Candidates, pts: np.ndarray, near: np.ndarray, inside: np
         d = Q[mi] - o[ni]
         local = np.stack([np.einsum("ik,ik->i", d, R[:, :, 0][ni]),
                           np.einsum("ik,ik->i", d, R[:, :, 1][ni]), zc.reshape(-1)[flat]], axis=1)
-        fingers, behind, closing = g.parts(local, c.width[idx][ni], c.depth[idx][ni],
-                                           cfg.approach_distance, m)
+        fingers, behind, closing = g.parts(local, c.width[idx][ni], cfg.approach_distance, m,
+                                           c.depth[idx][ni])
         body = fingers | behind
         foreign = closing & ~near[keep][mi]
         bad = np.bincount(ni[body | foreign], minlength=n) > cfg.max_collision_points
@@ -726,7 +788,7 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     if len(obj) > cfg.max_object_points:
         obj = obj[np.sort(rng.choice(len(obj), size=cfg.max_object_points, replace=False))]
     fp = _Footprint.of(obj)
-    reach = cfg.clearance + g.linkage_thickness + 0.5 * g.palm_width + 4 * cfg.cell
+    reach = g.side_reach + 4 * cfg.cell
     lo, hi = obj[:, :2].min(axis=0) - reach, obj[:, :2].max(axis=0) + reach
     span = obj[:, :2].min(axis=0) - cfg.crop_margin, obj[:, :2].max(axis=0) + cfg.crop_margin
     walls = bin_wall_points(cfg.bin, *span, cfg.voxel_size)

@@ -10,6 +10,7 @@ import numpy as np
 from console.plan_panel import NO_PLAN, plan_markdown
 from console.plan_view import PHASE_RGB, grasp_fraction, path_segments
 from console.session import read_steps
+from pipeline.episode import arm_width
 from robots.pick_preview import PreviewSamples
 
 
@@ -49,7 +50,7 @@ def test_another_grasp_after_approval_replans_it(make_controller) -> None:
     shown = ctl.state.plan
     assert shown is not first and shown.grasp_index == 2
     g = ctl.proposal.grasps[2]
-    assert shown.preview.matches(g.T_world_tcp, g.width, shown.preview.expected)
+    assert shown.preview.matches(g.T_world_tcp, arm_width(ctl.world, g), shown.preview.expected)
     assert ctl.execute() and ctl.wait(30)
     assert ctl.world.ran == [shown.preview] and ctl.last_record.chosen_grasp == 2
 

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-import numpy as np
+import functools
 
-from pipeline.grasping import GripperModel
+import numpy as np
+from scipy.spatial import Delaunay
+
 from pipeline.records import GraspCandidate, Mask
 from scenes.catalog import get_class
 from scenes.generate import ObjectSpec, Pose, Scene
@@ -52,21 +54,63 @@ def world_points(view: SceneView, instances: tuple[int, ...] | None = None) -> n
     return pts[np.isin(ids, instances)]
 
 
-def gripper_hits(g: GraspCandidate, points: np.ndarray, gripper: GripperModel) -> dict[str, int]:
-    """Points inside the exact (ungrown) finger boxes, linkage box and closing region of
-    grasp ``g``, written out independently of ``GripperModel.part_masks``."""
-    R, o = g.T_world_grasp[:3, :3], g.T_world_grasp[:3, 3]
-    local = (points - o) @ R
-    x, y, z = local[:, 0], np.abs(local[:, 1]), np.abs(local[:, 2])
-    tip, back = g.depth, g.depth - gripper.finger_length
-    half = g.width / 2
-    fingers = ((x >= back) & (x <= tip) & (y >= half) & (y <= half + gripper.finger_thickness)
-               & (z <= gripper.pad_width / 2))
-    linkage = ((x < back) & (x >= back - gripper.palm_length)
-               & (y <= half + gripper.linkage_thickness) & (z <= gripper.palm_width / 2))
-    closing = (x >= back) & (x <= tip) & (y < half) & (z <= gripper.pad_width / 2)
-    return {"fingers": int(fingers.sum()), "linkage": int(linkage.sum()),
-            "closing": int(closing.sum())}
+@functools.cache
+def gripper_hulls(width: float) -> tuple[tuple[str, Delaunay], ...]:
+    """The convex hulls (what PyBullet collides) of the gripper's and wrist's collision
+    meshes in the TCP frame at pad opening ``width`` [m]: (kind, hull) with kind
+    "fingers" (pads, inner fingers), "linkage" (the rest) or "pad". Forward kinematics by
+    yourdfpy on the URDF, independent of the banded envelope the planner uses."""
+    import yourdfpy
+
+    from robots.assets import TCP_LINK, combined_urdf_path, gripper_joint_positions
+    from robots.gripper_geometry import angle_for_width
+
+    urdf = yourdfpy.URDF.load(str(combined_urdf_path()), build_scene_graph=False,
+                              load_meshes=False, build_collision_scene_graph=True,
+                              load_collision_meshes=True)
+    joints = {j: 0.0 for j in urdf.actuated_joint_names}
+    joints.update({k: v for k, v in gripper_joint_positions(angle_for_width(width)).items()
+                   if k in joints})
+    urdf.update_cfg(joints)
+    scene = urdf.collision_scene
+    T_tcp = np.linalg.inv(urdf.get_transform(TCP_LINK, collision_geometry=True))
+    below_wrist = {"wrist_3_link", "flange", "tool0", "robotiq_coupling"}
+    out = []
+    for node in scene.graph.nodes_geometry:
+        link = scene.graph.transforms.parents.get(node, "")
+        if link not in below_wrist and not link.startswith(("gripper_", "left_", "right_")):
+            continue
+        T, geom = scene.graph[node]
+        v = np.asarray(scene.geometry[geom].convex_hull.vertices)
+        v = v @ (T_tcp @ T)[:3, :3].T + (T_tcp @ T)[:3, 3]
+        kind = ("pad" if link.endswith("_pad") else "fingers" if "inner_finger" in link
+                else "linkage")
+        out.append((kind, Delaunay(v)))
+    return tuple(out)
+
+
+def gripper_hits(g: GraspCandidate, points: np.ndarray) -> dict[str, int]:
+    """Points of ``points`` (M, 3) world [m] inside the executor's gripper at grasp ``g``:
+    in a finger (pads, inner fingers), in the linkage (knuckles, outer fingers, base,
+    coupling, wrist), and in the closing region (the convex hull of both pads, outside the
+    pads themselves). Written from the URDF's meshes, independently of
+    ``GripperModel.part_masks``."""
+    hulls = _gripper_hits_hulls(g)
+    T = np.linalg.inv(g.T_world_tcp)
+    local = points @ T[:3, :3].T + T[:3, 3]
+    near = np.linalg.norm(local, axis=1) < 0.3
+    local = local[near]
+    inside = {kind: np.zeros(len(local), dtype=bool) for kind in ("fingers", "linkage", "pad")}
+    for kind, hull in hulls:
+        inside[kind] |= hull.find_simplex(local) >= 0
+    pads = np.vstack([h.points for kind, h in hulls if kind == "pad"])
+    closing = (Delaunay(pads).find_simplex(local) >= 0) & ~inside["pad"]
+    return {"fingers": int((inside["fingers"] | inside["pad"]).sum()),
+            "linkage": int(inside["linkage"].sum()), "closing": int(closing.sum())}
+
+
+def _gripper_hits_hulls(g: GraspCandidate) -> tuple[tuple[str, Delaunay], ...]:
+    return gripper_hulls(round(float(g.width), 4))
 
 
 def angle_deg(u: np.ndarray, v: np.ndarray, unsigned: bool = True) -> float:

@@ -33,9 +33,16 @@ def test_placements_put_the_object_against_one_wall_or_into_a_corner() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("cls", "placement"), [("lemon", "centre"), ("pear", "wall"),
-                                                ("mug", "centre")])
+                                                ("mug", "centre"), ("spoon", "centre")])
 def test_ordinary_objects_are_picked_through_perception(cls: str, placement: str) -> None:
     r = run_one(cls, 0, placement)
     assert r["candidates"] > 0 and r["funnel"]["kept"] == r["candidates"]
     assert r["success"], r["reason"]
     assert 0 < r["estimate_s"] < 1.0
+
+
+@pytest.mark.slow
+def test_a_cube_against_the_wall_is_picked_leaning_away_from_it() -> None:
+    r = run_one("rubik's cube", 0, "wall")
+    assert r["success"], r["reason"]
+    assert 10.0 <= r["tilt_deg"] <= 30.0 + 1e-6

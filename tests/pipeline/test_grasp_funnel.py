@@ -88,8 +88,8 @@ def test_a_plan_keeps_the_best_candidates_the_collision_check_refused() -> None:
     assert 0 < len(plan.refused) <= 3
     scores = [g.score for g in plan.refused]
     assert scores == sorted(scores, reverse=True)
-    kept = {tuple(np.round(g.T_world_grasp[:3, 3], 6)) for g in plan.grasps}
-    assert not any(tuple(np.round(g.T_world_grasp[:3, 3], 6)) in kept for g in plan.refused)
+    kept = {tuple(np.round(g.T_world_grasp[:3].ravel(), 6)) for g in plan.grasps}
+    assert not any(tuple(np.round(g.T_world_grasp[:3].ravel(), 6)) in kept for g in plan.refused)
     collided = sum(n for reason, n in plan.funnel.removed
                    if reason.startswith(("fingers hit", "linkage", "points outside",
                                          "too few")))

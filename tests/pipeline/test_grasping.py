@@ -8,6 +8,7 @@ from grasp_scenes import (
     angle_deg,
     extents,
     gripper_hits,
+    gripper_hulls,
     observation_and_mask,
     resting,
     view_of,
@@ -83,12 +84,11 @@ def test_mug_candidates_are_collision_free() -> None:
     _check_filters(grasps, mask, obs)
     scene = world_points(view)  # full resolution, not the estimator's voxels
     not_mug = world_points(view, (0,))  # bin, table
-    gripper = grasper.config.gripper
     for g in grasps:
-        hits = gripper_hits(g, scene, gripper)
+        hits = gripper_hits(g, scene)
         assert hits["fingers"] == 0 and hits["linkage"] == 0, hits
-        assert gripper_hits(g, not_mug, gripper)["closing"] == 0
-        assert gripper_hits(g, world_points(view, (1,)), gripper)["closing"] > 0
+        assert gripper_hits(g, not_mug)["closing"] == 0
+        assert gripper_hits(g, world_points(view, (1,)))["closing"] > 0
 
 
 @pytest.mark.parametrize(("cls", "size", "yaw"), [("book", 0.16, 15.0), ("bowl", 0.15, 0.0)])
@@ -151,7 +151,7 @@ def test_neighbours_never_inside_the_gripper() -> None:
     neighbours = world_points(view, (2, 3))
     book_top = float(world_points(view, (2,))[:, 2].max())
     for g in grasps:
-        hits = gripper_hits(g, neighbours, grasper.config.gripper)
+        hits = gripper_hits(g, neighbours)
         assert hits == {"fingers": 0, "linkage": 0, "closing": 0}, hits
     # the best grasps close across the short side, towards the book: their fingertips
     # stop above it
@@ -177,7 +177,7 @@ def test_pair_generator_alone_gives_valid_grasps() -> None:
         assert abs(closing[2]) <= np.sin(np.radians(30.0)) + 1e-9
         offset = g.T_world_grasp[:3, 3] - centre
         assert np.linalg.norm(offset - (offset @ closing) * closing) < 0.04
-        hits = gripper_hits(g, scene, grasper.config.gripper)
+        hits = gripper_hits(g, scene)
         assert hits["fingers"] == 0 and hits["linkage"] == 0
 
 
@@ -203,22 +203,58 @@ def test_protocol_config_and_backend() -> None:
         AntipodalConfig(generators=("graspnet",))
 
 
-def test_gripper_model_geometry() -> None:
+def test_gripper_model_tips_follow_the_urdf() -> None:
+    """The fingertips' reach past the TCP at each opening is the URDF's (pinocchio's pad
+    boxes, robots.gripper_geometry): 12 mm open, 14 mm more shut."""
+    from robots.gripper_geometry import pad_reach
+
     g = GripperModel()
-    assert g.tip_offset(g.stroke) == pytest.approx(g.tip_offset_open)
-    assert g.tip_offset(0.0) == pytest.approx(g.tip_offset_closed)
-    assert g.tip_offset(0.02) > g.tip_offset(0.06)  # the pads dip as they close
-    width, depth = 0.06, 0.015
-    pts = np.array([
-        [depth - 0.01, 0.0, 0.0],  # between the pads
-        [depth - 0.01, width / 2 + 0.005, 0.0],  # in a finger
-        [depth - 0.01, width / 2 + 0.005, 0.02],  # beside the finger (binormal)
-        [depth - g.finger_length - 0.01, 0.0, 0.0],  # at the linkage
-        [depth + 0.005, 0.0, 0.0],  # beyond the fingertips
-    ])
-    body, closing = g.part_masks(pts, width, depth, approach_distance=0.05)
+    widths = np.linspace(0.0, g.stroke, 12)
+    tips = g.tip_offset(widths)
+    assert np.allclose(tips, [pad_reach(w) for w in widths], atol=5e-4)
+    assert tips[0] - tips[-1] > 0.012  # the pads dip as they close
+    assert 0.011 < tips[-1] < 0.013 and 0.025 < tips[0] < 0.027
+
+
+@pytest.mark.parametrize("width", [0.02, 0.055, 0.085])
+def test_gripper_model_holds_the_urdf_hulls(width: float) -> None:
+    """Every point inside the executor's collision hulls (yourdfpy, independently of the
+    banded envelope) is in the model's body, to half a millimetre; points between the
+    pads are its closing region, and a point beside a pad along the binormal is free."""
+    from pipeline.records import R_GRASPNET_TCP
+
+    hulls = gripper_hulls(width)
+    rng = np.random.default_rng(7)
+    tcp = rng.uniform([-0.08, -0.05, -0.2], [0.08, 0.05, 0.03], size=(40000, 3))
+    inside = np.zeros(len(tcp), dtype=bool)
+    for _, hull in hulls:
+        inside |= hull.find_simplex(tcp) >= 0
+    local = tcp @ R_GRASPNET_TCP.T  # tcp axes (z approach, x closing) to grasp axes
+    g = GripperModel()
+    body, closing = g.part_masks(local, width, approach_distance=0.0, margin=0.0005)
+    assert inside.sum() > 1000 and not (inside & ~body).any()
+    tip = float(g.tip_offset(width))
+    probes = np.array([[tip - 0.01, 0.0, 0.0],  # between the pads
+                       [tip - 0.01, width / 2 + 0.003, 0.0],  # in a pad
+                       [tip - 0.01, width / 2 + 0.003, 0.03],  # beside it (binormal)
+                       [-0.08, 0.0, 0.0],  # the gripper's base
+                       [tip + 0.005, 0.0, 0.0]])  # beyond the fingertips
+    body, closing = g.part_masks(probes, width, approach_distance=0.05)
     assert body.tolist() == [False, True, False, True, False]
     assert closing.tolist() == [True, False, False, False, False]
+
+
+def test_shipped_envelope_matches_the_urdf() -> None:
+    from pipeline.grasping.gripper_envelope import build_envelope, gripper_envelope
+
+    shipped, fresh = gripper_envelope(), build_envelope()
+    assert np.allclose(shipped.tip, fresh.tip, atol=1e-6)
+    for part in ("fingers", "linkage"):
+        a, b = getattr(shipped, part), getattr(fresh, part)
+        for k in ("y_lo", "y_hi", "z_half"):
+            x, y = getattr(a, k), getattr(b, k)
+            assert np.array_equal(np.isfinite(x), np.isfinite(y))
+            assert np.allclose(x[np.isfinite(x)], y[np.isfinite(y)], atol=5e-4), (part, k)
 
 
 def test_benchmark_reports_its_figures() -> None:
@@ -226,3 +262,27 @@ def test_benchmark_reports_its_figures() -> None:
     assert r["n_points"] == 2000 and r["n_grasps"] > 0
     assert r["median_s"] > 0 and r["target_s"] == 0.1
     assert {"stage_clouds_s", "stage_collision_s"} <= set(r)
+
+
+def test_an_object_against_the_wall_is_grasped_leaning_away_from_it() -> None:
+    """A Rubik's cube 1 mm from the red bin's +x wall: no top-down slab gets down beside
+    it (the 75 mm gripper base meets the wall); leaning about the closing axis, which then
+    runs along the wall, fingertips towards the wall and body away, does, and no grasp
+    puts the executor's gripper into the wall or the floor."""
+    from grasp_scenes import BIN
+
+    e = extents("rubik's cube", 0.057)
+    view = view_of(resting(1, "rubik's cube", 0.057, (BIN.inner_x / 2 - e[0] / 2 - 0.001, 0.0),
+                           0.0))
+    obs, mask = observation_and_mask(view)
+    assert AntipodalGrasper(tilts_deg=(), generators=("slabs",)).estimate(obs, mask) == []
+    grasps = AntipodalGrasper().estimate(obs, mask)
+    assert grasps
+    best = grasps[0]
+    approach, closing = best.T_world_grasp[:3, 0], best.T_world_grasp[:3, 1]
+    assert 10.0 <= np.degrees(np.arccos(-approach[2])) <= 30.0 + 1e-6
+    assert abs(closing[0]) < 0.05 and approach[0] > 0  # along the wall; tips towards it
+    bin_points = world_points(view, (0,))
+    for g in grasps:
+        hits = gripper_hits(g, bin_points)
+        assert hits["fingers"] == 0 and hits["linkage"] == 0, hits
