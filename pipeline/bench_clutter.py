@@ -4,18 +4,19 @@ For each bin size (4, 10 and 20 objects), ``scenes`` generated scenes; in each, 
 episode of ``picks`` picks of free objects (free in the true occlusion graph: the
 benchmark chooses what to pick, the system does the rest): the pipeline's perception with
 the oracle points (no labels), the grasp mask the pipeline plans on (the perceived region
-of the chosen mark, :meth:`pipeline.step.Pipeline.segment`) and the antipodal grasps (the
-default backends), then the simulated pick and place. A free object without a grasp, or
-whose grasp the executor refuses, gives way to the next free one. Reported per size: picks, success (the
-chosen object held and placed in the blue bin), wall seconds per simulated second, the
-split of the wall time (physics stepping, waking frozen objects, planning with its checks,
-the checks alone),
-and the wall time of each episode including perception.
+of the chosen mark, :meth:`pipeline.step.Pipeline.segment`) and the default grasper, then
+the simulated pick and place. A free object without a grasp, or whose grasp the executor
+refuses, gives way to the next free one. Reported per size: picks, success (the chosen
+object held and placed in the blue bin), the share of the free objects whose grasps were
+estimated that got no candidate, wall seconds per simulated second, the split of the wall
+time (physics stepping, waking frozen objects, planning with its checks, the checks
+alone), and the wall time of each episode including perception.
 """
 
 from __future__ import annotations
 
 import time
+from collections import Counter
 from dataclasses import replace
 from statistics import median
 from typing import TYPE_CHECKING, Any
@@ -38,11 +39,14 @@ def _scene_seed(seed: int, n: int, k: int) -> int:
 
 
 def pick_free_object(world: Any, obs: Observation, rng: np.random.Generator,
-                     pipeline: Pipeline) -> dict[str, Any] | None:
+                     pipeline: Pipeline, tally: Counter[str] | None = None
+                     ) -> dict[str, Any] | None:
     """Pick one free object of ``obs`` (the first, in a seeded order, that has a grasp the
     executor accepts) with ``pipeline``'s marks, regions and grasps; its localizer must be
     ``oracle`` (which mark is which object comes from its ``last_instances``). None when
-    none could be tried."""
+    none could be tried. ``tally`` counts the free objects whose grasps were estimated
+    (``"estimated"``) and those of them with no candidate (``"no_candidate"``)."""
+    tally = tally if tally is not None else Counter()
     truth = obs.truth
     assert truth is not None
     seen = pipeline.perceive(obs)
@@ -56,6 +60,8 @@ def pick_free_object(world: Any, obs: Observation, rng: np.random.Generator,
         if not mask.area:
             continue
         grasps = pipeline.grasper.estimate(obs.without_truth(), mask)
+        tally["estimated"] += 1
+        tally["no_candidate"] += not grasps
         for g in grasps[:3]:
             r = world.pick_and_place(g.T_world_tcp, arm_width(world, g), int(inst))
             if r.refused:
@@ -83,6 +89,7 @@ def bench_clutter(sizes: tuple[int, ...] = (4, 10, 20), scenes: int = 3, picks: 
         episodes: list[float] = []
         clock0: dict[str, float] = {}
         split = {"physics": 0.0, "waking": 0.0, "planning": 0.0, "checks": 0.0}
+        tally: Counter[str] = Counter()
         for k in range(scenes):
             s = _scene_seed(seed, n, k)
             world = SimWorld(generate_scene(s, n_objects=n), settle=0.0, config=config)
@@ -91,7 +98,7 @@ def bench_clutter(sizes: tuple[int, ...] = (4, 10, 20), scenes: int = 3, picks: 
                 clock0 = world.clock.snapshot()
                 t0 = time.perf_counter()
                 for _ in range(picks):
-                    r = pick_free_object(world, world.observe(), rng, pipeline)
+                    r = pick_free_object(world, world.observe(), rng, pipeline, tally)
                     if r is None:
                         break
                     rows.append({**r, "scene_seed": s})
@@ -109,6 +116,8 @@ def bench_clutter(sizes: tuple[int, ...] = (4, 10, 20), scenes: int = 3, picks: 
         out["sizes"][str(n)] = {
             "picks": len(rows), "success_rate": float(np.mean([r["success"] for r in rows]))
             if rows else 0.0,
+            "no_candidate_rate": tally["no_candidate"] / tally["estimated"]
+            if tally["estimated"] else float("nan"),
             "wall_per_sim": wall / sim if sim else float("nan"),
             "sim_s_per_pick": sim / len(rows) if rows else float("nan"),
             "wall_s_per_pick": wall / len(rows) if rows else float("nan"),

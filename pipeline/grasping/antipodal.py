@@ -348,9 +348,12 @@ def _topdown_rotations(closing_xy: np.ndarray) -> np.ndarray:
 
 def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: AntipodalConfig,
                      pixel: float, funnel: FunnelBuilder | None = None,
-                     wall_map: HeightMap | None = None) -> Candidates:
+                     wall_map: HeightMap | None = None,
+                     others_map: HeightMap | None = None) -> Candidates:
     """Top-down grasps from slabs of the object cloud (see the module docstring); what
-    each internal test removes goes to ``funnel``, a blocked descent is blamed on the bin
+    each internal test removes goes to ``funnel``; ``others_map`` (the scene without the
+    target; default ``hmap``) is what the pads, closed on the object, must stay above; a
+    blocked descent is blamed on the bin
     wall when ``wall_map`` (the wall's heights alone) blocks it too."""
     funnel = funnel or FunnelBuilder()
     g, r = cfg.gripper, cfg.cell
@@ -457,10 +460,11 @@ def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: Anti
         np.linspace(0.0, 1.0, int(np.ceil(PAD_THICKNESS / r)) + 1),
         np.linspace(-1.0, 1.0, int(np.ceil(g.pad_width / r)) + 1), indexing="ij"))
     t = tc[:, None] + ut[None, :] * 0.5 * g.pad_width
+    closed_maps = (others_map or hmap,) + maps[1:]  # the pads touch the target: not it
     for edge, side in ((s0, -1.0), (s1, 1.0)):
         s = edge[:, None] + side * us[None, :] * PAD_THICKNESS
         xy = fp.centroid + s[..., None] * Ck[:, None, :] + t[..., None] * Bk[:, None, :]
-        for k, m in enumerate(maps):
+        for k, m in enumerate(closed_maps):
             tcp_min[k] = np.maximum(tcp_min[k], m.lookup(xy).max(axis=1) + depth)
     # the lowest the fingertips (closed on the object) may go, from the scene and the wall
     lowest = tcp_min + cfg.tip_clearance - depth
@@ -482,10 +486,11 @@ def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: Anti
     origin = np.column_stack([mid_xy, z_tip + depth])
     straight = Candidates(origin[ok], _topdown_rotations(Ck[ok]), width[ok], depth[ok],
                           score[ok])
-    if not cfg.tilts_deg or not blocked.any():
+    lean = blocked & ~flat  # leaning does not take the fingertips below the floor
+    if not cfg.tilts_deg or not lean.any():
         return straight
-    tilted = _tilted_slabs(cfg, mid_xy[blocked], Ck[blocked], zt[blocked], width[blocked],
-                           depth[blocked], unscaled[blocked])
+    tilted = _tilted_slabs(cfg, mid_xy[lean], Ck[lean], zt[lean], width[lean], depth[lean],
+                           unscaled[lean])
     funnel.made("tilted slabs", len(tilted))
     return Candidates.concat([straight, tilted])
 
@@ -796,6 +801,8 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     hmap = HeightMap.build(np.concatenate([clouds.scene_points, walls]), lo, hi, cfg.cell)
     wall_map = HeightMap.build(np.concatenate([clouds.scene_points[scene_labels == 0], walls]),
                                lo, hi, cfg.cell)
+    others_map = HeightMap.build(np.concatenate([clouds.scene_points[~clouds.scene_near_mask],
+                                                 walls]), lo, hi, cfg.cell)
     vox = voxel_representatives(clouds.scene_points, cfg.voxel_size)
     seen = np.zeros(len(walls), dtype=bool)
     check_points = np.concatenate([clouds.scene_points[vox], walls])
@@ -809,7 +816,8 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     funnel = FunnelBuilder(object_points=len(obj))
     slabs = pairs = Candidates.empty()
     if "slabs" in cfg.generators:
-        slabs = _slab_candidates(obj, fp, hmap, cfg, clouds.pixel_size, funnel, wall_map)
+        slabs = _slab_candidates(obj, fp, hmap, cfg, clouds.pixel_size, funnel, wall_map,
+                                 others_map)
     lap("slabs")
     clock.times["normals"] = 0.0
     if "pairs" in cfg.generators:

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-BAND = 0.003
+BAND = 0.002
 """Thickness [m] of a band along the approach."""
 N_OPENINGS = 86
 """Openings in the tables, 0 to the stroke (1 mm apart for the 85 mm stroke)."""
@@ -245,27 +245,24 @@ def build_envelope() -> GripperEnvelope:
             if is_pad:
                 pad_x.append(p[:, 0])
                 pad_half = max(pad_half, float(np.abs(p[:, 2]).max()))
-            # each point counts in its band and both neighbours: a hull's extent within a
-            # band can lie between samples; a hull with points on both sides of the
-            # closing plane in a band spans it there (it is convex): |y| from 0
-            b0 = np.floor((p[:, 0] - x0) / BAND).astype(np.int64)
+            # a hull with points on both sides of the closing plane in a band spans it
+            # there (it is convex): |y| from 0
+            b = np.floor((p[:, 0] - x0) / BAND).astype(np.int64)
             lo, hi, zh = tables[is_finger]
-            for shift in (-1, 0, 1):
-                b = b0 + shift
-                ok = (b >= 0) & (b < n_bands)
-                y_min = np.full(n_bands, np.inf)
-                y_max = np.full(n_bands, -np.inf)
-                np.minimum.at(y_min, b[ok], p[ok, 1])
-                np.maximum.at(y_max, b[ok], p[ok, 1])
-                a_min = np.full(n_bands, np.inf)
-                np.minimum.at(a_min, b[ok], np.abs(p[ok, 1]))
-                a_min[(y_min < 0) & (y_max > 0)] = 0.0
-                lo[i] = np.minimum(lo[i], a_min)
-                far = np.where(np.isfinite(y_min), np.maximum(-y_min, y_max), -np.inf)
-                hi[i] = np.maximum(hi[i], far)
-                z_max = np.full(n_bands, -np.inf)
-                np.maximum.at(z_max, b[ok], np.abs(p[ok, 2]))
-                zh[i] = np.maximum(zh[i], z_max)
+            ok = (b >= 0) & (b < n_bands)
+            y_min = np.full(n_bands, np.inf)
+            y_max = np.full(n_bands, -np.inf)
+            np.minimum.at(y_min, b[ok], p[ok, 1])
+            np.maximum.at(y_max, b[ok], p[ok, 1])
+            a_min = np.full(n_bands, np.inf)
+            np.minimum.at(a_min, b[ok], np.abs(p[ok, 1]))
+            a_min[(y_min < 0) & (y_max > 0)] = 0.0
+            lo[i] = np.minimum(lo[i], a_min)
+            far = np.where(np.isfinite(y_min), np.maximum(-y_min, y_max), -np.inf)
+            hi[i] = np.maximum(hi[i], far)
+            z_max = np.full(n_bands, -np.inf)
+            np.maximum.at(z_max, b[ok], np.abs(p[ok, 2]))
+            zh[i] = np.maximum(zh[i], z_max)
         xs = np.concatenate(pad_x)
         tip[i], pad_back[i] = xs.max(), xs.min()
     return GripperEnvelope(openings, x0, BAND, tip, pad_back, pad_half,

@@ -80,8 +80,9 @@ class GripperModel:
         k = env.opening_index(w)
         band = env.band_index(x)
         finger_body, swept = env.bodies(margin, approach_distance)
-        fingers = finger_body.contains(k, band, ay, az, margin)
-        behind = swept.contains(k, band, ay, az, margin) & ~fingers
+        short = x <= env.tip[k] + margin  # nothing of it ever gets past the fingertips
+        fingers = finger_body.contains(k, band, ay, az, margin) & short
+        behind = swept.contains(k, band, ay, az, margin) & short & ~fingers
         front = env.tip[k] if depths is None else np.maximum(env.tip[k], depths)
         closing = ((x >= env.pad_back[k]) & (x <= front) & (ay < 0.5 * w - margin)
                    & (az <= env.pad_half))

@@ -50,12 +50,13 @@ class FakeWorld:
     PARK = np.array([-1.534, -1.653, 1.750, -1.668, -np.pi / 2, 0.0])
 
     def __init__(self, scene: Scene, steps: int = 12, dt: float = 0.0,
-                 gate: threading.Event | None = None) -> None:
+                 gate: threading.Event | None = None, slips: int = 0) -> None:
         self.loaded = scene
         self.scene = scene
         self.workcell = scene.workcell
         self.camera = default_camera(scene.workcell, SMALL)
         self.steps, self.dt, self.gate = steps, dt, gate
+        self.slips = slips  # picks to come that lose the object in the lift
         self.placed: dict[int, np.ndarray] = {}
         self.picks: list[int | None] = []
         self.q = self.PARK.copy()
@@ -146,6 +147,11 @@ class FakeWorld:
         self.q = self.PARK.copy()
         if held is None:
             return PickOutcome(None, False, False, "P", "closed on nothing")
+        if self.slips > 0:
+            self.slips -= 1
+            return PickOutcome(held, False, False, "P",
+                               f"object {held} was lost during the lift (moved 250 mm in the "
+                               "gripper)")
         T = np.eye(4)
         T[:3, 3] = (0.15, -0.45, 0.03)
         self.placed[held] = T

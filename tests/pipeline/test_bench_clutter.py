@@ -25,6 +25,7 @@ def test_clutter_counters_on_a_small_bin() -> None:
 def test_clutter_plans_on_the_region_the_pipeline_perceived() -> None:
     """The grasp mask of a benchmark pick is the perceived region of the chosen mark (what
     a pipeline step plans on), not a second segmentation."""
+    from collections import Counter
     from types import SimpleNamespace
 
     import numpy as np
@@ -40,17 +41,22 @@ def test_clutter_plans_on_the_region_the_pipeline_perceived() -> None:
     planned: list[np.ndarray] = []
     estimate = pipeline.grasper.estimate
 
+    found: list[int] = []
+
     def spy(o, mask):
         assert o.truth is None  # the grasper never sees the simulator's truth
         planned.append(mask.mask.copy())
+        found.append(len(estimate(o, mask)))
         return estimate(o, mask)
 
     pipeline.grasper.estimate = spy
     world = SimpleNamespace(pick_and_place=lambda T, w, inst: SimpleNamespace(
         refused=False, success=True, held=inst, failure="", reason="", sim_seconds=4.0,
         wall_seconds=1.0))
-    r = pick_free_object(world, obs, np.random.default_rng(0), pipeline)
+    tally: Counter[str] = Counter()
+    r = pick_free_object(world, obs, np.random.default_rng(0), pipeline, tally)
     assert r is not None and planned
+    assert tally == Counter(estimated=len(found), no_candidate=found.count(0))
     mark = {inst: m for m, inst in pipeline.localizer.last_instances.items()}[r["instance"]]
     assert np.array_equal(planned[-1], seen.regions[mark])
     assert r["instance"] in obs.truth.graph.free_objects()

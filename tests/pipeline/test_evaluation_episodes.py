@@ -177,6 +177,12 @@ def test_stats_and_report_commands(small_dataset, tmp_path: Path, capsys) -> Non
     assert text.endswith("<!-- eval-report:end -->\nafter\n")
     assert "FreeGrasp (paper), GT localization" in text and "build seed 5" in text
     assert "| Easy without ambiguity | 2 | 6 |" in text  # the statistics table
+    readme.write_text("# X\n<!-- eval-brief:begin -->\nold\n<!-- eval-brief:end -->\n")
+    assert main(["eval", "report", str(runs), "--brief", str(readme)]) == 0
+    text = readme.read_text()
+    assert "old" not in text.split("eval-brief:begin")[1] and "| RSR | Easy |" in text
+    assert "FreeGrasp (paper), GT localization" in text and "episodes, SR" in text
+    assert text.count("\n| ") < 20  # one line per backend set, not the full tables
     readme.write_text("no markers here\n")
     assert main(["eval", "report", str(runs), "--readme", str(readme)]) == 2
     assert "needs one <!-- eval-report:begin --> line" in capsys.readouterr().err

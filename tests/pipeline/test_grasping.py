@@ -265,24 +265,22 @@ def test_benchmark_reports_its_figures() -> None:
 
 
 def test_an_object_against_the_wall_is_grasped_leaning_away_from_it() -> None:
-    """A Rubik's cube 1 mm from the red bin's +x wall: no top-down slab gets down beside
-    it (the 75 mm gripper base meets the wall); leaning about the closing axis, which then
-    runs along the wall, fingertips towards the wall and body away, does, and no grasp
-    puts the executor's gripper into the wall or the floor."""
+    """A 23 mm die 1 mm from the red bin's +x wall: no top-down slab gets down beside it
+    (the 75 mm gripper base meets the wall); leaning about the closing axis, which then
+    runs along the wall, fingertips towards the wall and body away, does, and none of its
+    grasps puts the executor's gripper into the wall or the floor."""
     from grasp_scenes import BIN
 
-    e = extents("rubik's cube", 0.057)
-    view = view_of(resting(1, "rubik's cube", 0.057, (BIN.inner_x / 2 - e[0] / 2 - 0.001, 0.0),
-                           0.0))
+    e = extents("dice", 0.023)
+    view = view_of(resting(1, "dice", 0.023, (BIN.inner_x / 2 - e[0] / 2 - 0.001, 0.0), 0.0))
     obs, mask = observation_and_mask(view)
     assert AntipodalGrasper(tilts_deg=(), generators=("slabs",)).estimate(obs, mask) == []
-    grasps = AntipodalGrasper().estimate(obs, mask)
+    grasps = AntipodalGrasper(generators=("slabs",)).estimate(obs, mask)
     assert grasps
-    best = grasps[0]
-    approach, closing = best.T_world_grasp[:3, 0], best.T_world_grasp[:3, 1]
-    assert 10.0 <= np.degrees(np.arccos(-approach[2])) <= 30.0 + 1e-6
-    assert abs(closing[0]) < 0.05 and approach[0] > 0  # along the wall; tips towards it
     bin_points = world_points(view, (0,))
     for g in grasps:
+        approach, closing = g.T_world_grasp[:3, 0], g.T_world_grasp[:3, 1]
+        assert 10.0 <= np.degrees(np.arccos(-approach[2])) <= 30.0 + 1e-6
+        assert abs(closing[0]) < 0.05 and approach[0] > 0  # along the wall; tips towards it
         hits = gripper_hits(g, bin_points)
         assert hits["fingers"] == 0 and hits["linkage"] == 0, hits
