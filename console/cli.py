@@ -673,6 +673,7 @@ def _cmd_bench_clutter(a: argparse.Namespace) -> None:
     for n, v in r["sizes"].items():
         sp = v["split_s"]
         print(f"  {n:>2s} objects: {v['picks']} picks, success {v['success_rate']:.2f}, "
+              f"no candidate on {v['no_candidate_rate']:.0%} of free objects tried, "
               f"wall/sim {v['wall_per_sim']:.2f} ({v['wall_s_per_pick']:.1f} s wall per "
               f"{v['sim_s_per_pick']:.1f} s simulated pick); physics {sp['physics']:.1f} s, "
               f"waking {sp['waking']:.1f} s, "

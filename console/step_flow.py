@@ -289,7 +289,7 @@ class StepFlow:
             self.proposal = replace(p, times=rec.times)
             self.plan = None
         if ctl.recorder is not None and self.step_id is not None:
-            from pipeline.episode import arm_width, expected_instance
+            from pipeline.episode import expected_instance
 
             extra: dict[str, Any] = {"expected_instance": expected_instance(p),
                                      "executed_by": getattr(ctl, "job_actor", None)}

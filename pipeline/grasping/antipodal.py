@@ -74,8 +74,7 @@ from typing import Any
 import numpy as np
 from scipy.ndimage import correlate1d, maximum_filter1d, minimum_filter1d
 
-from pipeline.grasping.clouds import (HeightMap, bin_wall_points, build_clouds,
-                                      voxel_representatives)
+from pipeline.grasping.clouds import HeightMap, bin_wall_points, build_clouds, voxel_representatives
 from pipeline.grasping.funnel import OBSTACLES, FunnelBuilder, GraspFunnel
 from pipeline.grasping.gripper_envelope import gripper_envelope
 from pipeline.grasping.gripper_model import PAD_LENGTH, GripperModel

@@ -23,6 +23,7 @@ few seconds); the package ships them (``pipeline/data/gripper_envelope.npz``, wr
 from __future__ import annotations
 
 import functools
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -131,7 +132,7 @@ class GripperEnvelope:
             hi = np.maximum(self.fingers.y_hi, self.linkage.y_hi)
             zh = np.maximum(self.fingers.z_half, self.linkage.z_half)
             out = np.zeros((4, n_w, len(edges) - 1))
-            for j, (near, far) in enumerate(zip(edges[:-1], edges[1:])):
+            for j, (near, far) in enumerate(itertools.pairwise(edges)):
                 back = self.tip[:, None] - x_mid[None, :]  # distance behind the tip
                 sel = (back >= near) & (back < far)
                 out[0, :, j] = np.where(sel, lo, np.inf).min(axis=1)
@@ -200,8 +201,12 @@ def build_envelope() -> GripperEnvelope:
     import yourdfpy
 
     from pipeline.records import R_GRASPNET_TCP
-    from robots.assets import (TCP_LINK, combined_urdf_path, combined_urdf_string,
-                               gripper_joint_positions)
+    from robots.assets import (
+        TCP_LINK,
+        combined_urdf_path,
+        combined_urdf_string,
+        gripper_joint_positions,
+    )
     from robots.gripper_geometry import angle_for_width, width_for_angle
 
     urdf = yourdfpy.URDF.load(str(combined_urdf_path()), build_scene_graph=False,

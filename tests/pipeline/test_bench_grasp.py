@@ -42,7 +42,7 @@ def test_ordinary_objects_are_picked_through_perception(cls: str, placement: str
 
 
 @pytest.mark.slow
-def test_a_cube_against_the_wall_is_picked_leaning_away_from_it() -> None:
-    r = run_one("rubik's cube", 0, "wall")
+def test_a_die_against_the_wall_is_picked_leaning_away_from_it() -> None:
+    r = run_one("dice", 0, "wall")
     assert r["success"], r["reason"]
     assert 10.0 <= r["tilt_deg"] <= 30.0 + 1e-6
