@@ -104,8 +104,13 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
                     "FOLDER/report.md)")
     rp.add_argument("--readme", type=Path, default=None, metavar="FILE",
                     help="also regenerate the section of FILE between the lines "
-                    "<!-- eval-report:begin --> and <!-- eval-report:end --> (the README's "
-                    "results)")
+                    "<!-- eval-report:begin --> and <!-- eval-report:end --> with the "
+                    "results tables (docs/evaluation.md's)")
+    rp.add_argument("--brief", type=Path, default=None, metavar="FILE",
+                    help="also regenerate the section of FILE between the lines "
+                    "<!-- eval-brief:begin --> and <!-- eval-brief:end --> with the short "
+                    "form: RSR per category, one line per backend set, and the episodes' "
+                    "SR (the README's)")
     rp.set_defaults(func=_cmd_report)
 
     al = s.add_parser("all", help="everything above on one dataset, then the report",
@@ -247,6 +252,8 @@ def _cmd_report(a: argparse.Namespace) -> None:
     print(f"wrote {path}")
     if a.readme is not None:
         print(f"updated {update_readme(a.readme, a.folder)}")
+    if a.brief is not None:
+        print(f"updated {update_readme(a.brief, a.folder, brief=True)}")
 
 
 def _cmd_all(a: argparse.Namespace) -> None:

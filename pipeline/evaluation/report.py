@@ -17,8 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.evaluation.episodes import PAPER_EPISODES, RETRIES, EpisodeResults
-from pipeline.evaluation.results import (PAPER_COLUMNS, PAPER_STATIC, StaticResults,
-                                         markdown_tables)
+from pipeline.evaluation.results import PAPER_COLUMNS, PAPER_STATIC, StaticResults, markdown_tables
 from scenes.errors import DatasetError
 from scenes.files import read_json_object
 

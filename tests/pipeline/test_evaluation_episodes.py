@@ -181,7 +181,8 @@ def test_stats_and_report_commands(small_dataset, tmp_path: Path, capsys) -> Non
     assert main(["eval", "report", str(runs), "--brief", str(readme)]) == 0
     text = readme.read_text()
     assert "old" not in text.split("eval-brief:begin")[1] and "| RSR | Easy |" in text
-    assert "FreeGrasp (paper), GT localization" in text and "episodes, SR" in text
+    assert "FreeGrasp (paper), GT localization" in text
+    assert "episodes, SR" not in text  # no episodes were run into this folder
     assert text.count("\n| ") < 20  # one line per backend set, not the full tables
     readme.write_text("no markers here\n")
     assert main(["eval", "report", str(runs), "--readme", str(readme)]) == 2
