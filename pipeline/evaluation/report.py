@@ -152,11 +152,9 @@ README_BEGIN = "<!-- eval-report:begin -->"
 README_END = "<!-- eval-report:end -->"
 
 
-def build_summary(folder: Path) -> str:
-    """The short form of the report for a README: where the numbers come from, the RSR and
-    SSR tables of the side-by-side runs (else the static run) with the paper's rows, the
-    episode table and the instruction statistics."""
-    folder = Path(folder)
+def _largest_static(folder: Path) -> tuple[Path, dict[str, Any], list[StaticResults]]:
+    """The results.json under ``folder`` with the most runs (the side-by-side baselines
+    over a lone static run), read."""
     static = []
     for path in _found(folder, "results.json"):
         doc = _load(path)
@@ -167,7 +165,15 @@ def build_summary(folder: Path) -> str:
     if not static:
         raise DatasetError(f"{folder}: no results.json here or below; run `freegrasp eval "
                            "all --out` into it first")
-    path, doc, runs = max(static, key=lambda t: len(t[2]))
+    return max(static, key=lambda t: len(t[2]))
+
+
+def build_summary(folder: Path) -> str:
+    """The short form of the report for a README: where the numbers come from, the RSR and
+    SSR tables of the side-by-side runs (else the static run) with the paper's rows, the
+    episode table and the instruction statistics."""
+    folder = Path(folder)
+    path, doc, runs = _largest_static(folder)
     with _reading(path):
         meta, spec = doc.get("meta", {}), runs[0].spec
         ds = spec.get("dataset_id", {})
@@ -201,17 +207,7 @@ def build_brief(folder: Path) -> str:
     and the paper's rows; SR of the simulated episodes under the paper's (P) protocol (and
     with retries, where run) beside the paper's real robot."""
     folder = Path(folder)
-    static = []
-    for path in _found(folder, "results.json"):
-        doc = _load(path)
-        with _reading(path):
-            runs = read_static(doc)
-        if runs:
-            static.append((path, doc, runs))
-    if not static:
-        raise DatasetError(f"{folder}: no results.json here or below; run `freegrasp eval "
-                           "all --out` into it first")
-    path, doc, runs = max(static, key=lambda t: len(t[2]))
+    path, doc, runs = _largest_static(folder)
     cols = [c.replace(" without ambiguity", "").replace(" with ambiguity", " (amb.)")
             for c in PAPER_COLUMNS]
     with _reading(path):
