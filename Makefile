@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 
 CHROMIUM := /usr/bin/chromium
 
-.PHONY: run test install lint clean browser
+.PHONY: run test test-fast install lint clean browser
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -43,6 +43,13 @@ TEST_WORKERS ?= 2
 test: $(STAMP) browser
 	FREEGRASP_REQUIRE_BROWSER=1 $(BIN)/python -m pytest -q --durations=15 \
 		-n $(TEST_WORKERS) --dist loadfile
+
+# The quick tier while working: no browser, Ray, training, console subprocesses, long
+# physics or dataset builds (the markers in pyproject.toml); make test runs everything.
+FAST := not slow and not browser and not ray and not training and not subprocess
+
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q --durations=5 -n $(TEST_WORKERS) --dist loadfile -m "$(FAST)"
 
 lint: $(STAMP)
 	$(BIN)/ruff check console pipeline scenes robots tests

@@ -17,6 +17,8 @@ import pytest
 
 from console.app import free_port
 
+pytestmark = pytest.mark.subprocess  # starts consoles in subprocesses (make test-fast skips it)
+
 EXE = str(Path(sys.executable).with_name("freegrasp"))
 
 

@@ -98,8 +98,9 @@ def gripper_hits(g: GraspCandidate, points: np.ndarray) -> dict[str, int]:
     hulls = _gripper_hits_hulls(g)
     T = np.linalg.inv(g.T_world_tcp)
     local = points @ T[:3, :3].T + T[:3, 3]
-    near = np.linalg.norm(local, axis=1) < 0.3
-    local = local[near]
+    corners = np.vstack([h.points for _, h in hulls])
+    near = np.all((local >= corners.min(axis=0)) & (local <= corners.max(axis=0)), axis=1)
+    local = local[near]  # only points inside the hulls' bounding box can be inside one
     inside = {kind: np.zeros(len(local), dtype=bool) for kind in ("fingers", "linkage", "pad")}
     for kind, hull in hulls:
         inside[kind] |= hull.find_simplex(local) >= 0

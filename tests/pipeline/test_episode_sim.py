@@ -4,11 +4,14 @@ ground-truth number of picks."""
 
 from __future__ import annotations
 
+import pytest
 from scene_builders import box_scene
 
 from pipeline.backends import BackendChoice
 from pipeline.episode import run_episode
 from robots.world import SimWorld
+
+pytestmark = pytest.mark.slow  # long physics or a dataset build (make test-fast skips it)
 
 
 def test_medium_scene_episode_in_simulation() -> None:

@@ -25,6 +25,8 @@ from pipeline.evaluation.stats import instruction_stats, pairwise_mean
 from scenes.errors import DatasetError
 from scenes.freegraspdata import Scenario
 
+pytestmark = pytest.mark.slow  # long physics or a dataset build (make test-fast skips it)
+
 SPM, PM, P = ("S", "P", "M"), ("P", "M"), ("P",)
 
 

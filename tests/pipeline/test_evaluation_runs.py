@@ -24,6 +24,8 @@ from pipeline.evaluation.runner import (
 )
 from scenes.errors import FreeGraspError
 
+pytestmark = pytest.mark.slow  # long physics or a dataset build (make test-fast skips it)
+
 EASY = "Easy without ambiguity"
 HARD_AMB = "Hard with ambiguity"
 

@@ -11,6 +11,8 @@ from pipeline.backends import BackendChoice
 from pipeline.evaluation import evaluate_static
 from scenes.distributed import RayError, connect
 
+pytestmark = pytest.mark.ray  # starts a Ray cluster (make test-fast skips it)
+
 
 @pytest.fixture(scope="module")
 def ray_cluster():

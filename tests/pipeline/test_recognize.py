@@ -22,6 +22,8 @@ from pipeline.records import Mark
 from scenes.generate import ObjectSpec, Pose, Scene
 from scenes.views import Observation, observe
 
+pytestmark = pytest.mark.training  # trains tiny recognizers (make test-fast skips it)
+
 TINY = dict(channels=(8, 16, 24), hidden=24, epochs=10, batch=32, lr=1e-2, threads=1,
             held_out=0.3)
 CLASSES = ("tennis ball", "banana", "rubik's cube", "mug")

@@ -11,6 +11,8 @@ from robots.freeze import Freezer, freezer
 from robots.pick_config import FREEZE_MODES
 from robots.world import SimWorld
 
+pytestmark = pytest.mark.slow  # long physics or a dataset build (make test-fast skips it)
+
 
 @pytest.fixture
 def world():

@@ -17,6 +17,8 @@ from scenes.generate import ObjectSpec
 from scenes.physics import random_quaternion
 from scenes.transforms import quat_wxyz_to_matrix
 
+pytestmark = pytest.mark.slow  # long physics or a dataset build (make test-fast skips it)
+
 FLOOR = 0.01
 PRESHAPE_MARGIN = 0.02  # robots.pick.PickConfig.preshape_margin
 

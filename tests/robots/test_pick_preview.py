@@ -15,6 +15,8 @@ from robots.pick import PARK_Q
 from robots.pick_preview import PickPreview, PreviewSamples
 from robots.world import SimWorld
 
+pytestmark = pytest.mark.slow  # long physics or a dataset build (make test-fast skips it)
+
 CAN, CUBE = 1, 2
 WALL_GRASP = top_grasp(0.50, 0.195, 0.04, math.pi / 2)
 """A finger on the red bin's +y wall (y = 0.20 m inside)."""

@@ -20,6 +20,8 @@ from scenes.scene_store import write_scene_folder
 from scenes.views import default_camera
 from scenes.workcell import Bin, Workcell
 
+pytestmark = pytest.mark.slow  # long physics or a dataset build (make test-fast skips it)
+
 CAN, CUBE, MARKER = 1, 2, 3
 
 
