@@ -102,7 +102,9 @@ class GripperEnvelope:
     pad_half: float
     fingers: BandTable
     linkage: BandTable
-    _bodies: dict[tuple, tuple] = field(
+    _zones: dict[tuple[float, ...], tuple[np.ndarray, ...]] = field(
+        default_factory=dict, init=False, repr=False, compare=False)
+    _bodies: dict[tuple[float, float], tuple[BandTable, BandTable]] = field(
         default_factory=dict, init=False, repr=False, compare=False)
 
     def opening_index(self, width: np.ndarray | float) -> np.ndarray:
@@ -124,8 +126,8 @@ class GripperEnvelope:
         ``y_lo``, ``y_hi``, ``z_half`` and ``front`` (W, J): the zone's span across the
         closing plane per side, its half extent along the binormal, and the x [m] of its
         front (its end nearest the tip). Empty zones have ``y_lo`` > ``y_hi``."""
-        key = ("zones", *map(float, edges))
-        if key not in self._bodies:
+        key = tuple(map(float, edges))
+        if key not in self._zones:
             n_w, n_b = self.fingers.y_lo.shape
             x_mid = self.x0 + (np.arange(n_b) + 0.5) * self.band
             lo = np.minimum(self.fingers.y_lo, self.linkage.y_lo)
@@ -139,8 +141,8 @@ class GripperEnvelope:
                 out[1, :, j] = np.where(sel, hi, -np.inf).max(axis=1)
                 out[2, :, j] = np.maximum(np.where(sel, zh, 0.0).max(axis=1), 0.0)
                 out[3, :, j] = self.tip - near
-            self._bodies[key] = tuple(out)  # type: ignore[assignment]
-        return self._bodies[key]  # type: ignore[return-value]
+            self._zones[key] = tuple(out)
+        return self._zones[key]
 
     def bodies(self, margin: float, sweep: float) -> tuple[BandTable, BandTable]:
         """(fingers, linkage and sweep): the fingers grown by ``margin`` [m] along the
