@@ -266,7 +266,8 @@ class ConsoleApp:
         on_mark = guarded(self.ctl, self._clicked_mark)
         self.draw.draw_marks(p.obs, p.marks, p.decision.mark_id, on_mark)
         self.draw.draw_grasps(p.grasps, state.grasp_index,
-                              guarded(self.ctl, self.ctl.select_grasp), p.refused_grasps)
+                              guarded(self.ctl, self.ctl.select_grasp), p.refused_grasps,
+                              p.pushes[0] if p.pushes else None)
         self.draw.highlight(p.mask.mask if p.mask is not None else None, self._overlay(state))
         self._draw_graph(state)
 

@@ -138,6 +138,9 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     gr.add_argument("--grasper", choices=graspers, default=default_grasper,
                     help=f"the grasp backend to measure (default {default_grasper}, the "
                     "pipeline's)")
+    gr.add_argument("--pushes", type=arg.non_negative_int, default=None,
+                    help="times an object without a grasp is dragged into the open and "
+                    "looked at again (default: the episode engine's, 1; 0: never)")
     gr.set_defaults(func=_cmd_bench_grasp)
     cl = s.add_parser("clutter", help="picks of free objects in bins of 4, 10 and 20 objects: speed and success",
                       description="In generated bins of each size, episodes of picks of free "
@@ -540,7 +543,7 @@ def _cmd_bench_grasp(a: argparse.Namespace) -> None:
     from pipeline.bench_grasp import bench_grasp
 
     r = bench_grasp(range(a.first_seed, a.first_seed + a.seeds), a.classes, a.placements,
-                    a.workers, progress=True, grasper=a.grasper)
+                    a.workers, progress=True, grasper=a.grasper, pushes=a.pushes)
     print(f"grasper {r['grasper']}, every class alone in the bin, {r['seeds']} seeds per class and "
           f"placement, {r['workers']} workers")
     print(f"{'class':<18}" + "".join(f" {p:>14}" for p in r["placements"]))
@@ -550,7 +553,8 @@ def _cmd_bench_grasp(a: argparse.Namespace) -> None:
     print(f"success {r['success']:.3f} (" + ", ".join(
         f"{p} {v:.3f}" for p, v in r["success_by_placement"].items()) + f"); no candidate "
           f"{r['no_candidate_rate']:.3f}; weakest class {r['min_class_success']:.2f}; "
-          f"{r['leaning_successes']} picks with a leaning grasp; grasp estimate "
+          f"{r['leaning_successes']} picks with a leaning grasp, {r['pushed_successes']} after "
+          f"a push ({r['pushes']} pushes); grasp estimate "
           f"{r['estimate_s_median'] * 1000:.0f} ms median; {r['bench_wall_s']:.0f} s")
     print(json.dumps(r))
 

@@ -275,10 +275,19 @@ class GraspPanel:
             self.text.content = (f"{len(grasps)} candidates; selected **{state.grasp_index + 1}** "
                                  f"at ({x:.3f}, {y:.3f}, {z:.3f}) m, width {g.width * 1000:.0f} mm")
         else:
-            self.text.content = "*No grasp candidates.*" if p is None or not p.decision.ok \
-                else (f"**No grasp candidate on the chosen object** "
-                      f"({printable(p.grasp_funnel.line()) if p.grasp_funnel else 'no reason given'}"
-                      "): override or re-run.")
+            why = printable(p.grasp_funnel.line()) if p is not None and p.grasp_funnel \
+                else "no reason given"
+            if p is None or not p.decision.ok:
+                self.text.content = "*No grasp candidates.*"
+            elif p.pushes:
+                self.text.content = (f"**No grasp candidate on the chosen object** ({why}). "
+                                     f"**Push first** (orange arrow): "
+                                     f"{printable(p.pushes[0].why)}; Approve and Execute to "
+                                     "push, then Run step to pick it.")
+            else:
+                no_push = f" No push either: {printable(p.push_why)}." if p.push_why else ""
+                self.text.content = (f"**No grasp candidate on the chosen object** ({why})."
+                                     f"{no_push} Override or re-run.")
 
 
 class ExecutePanel:

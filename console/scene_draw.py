@@ -6,7 +6,8 @@ world frame [m]; :class:`SceneDrawer` puts it into a viser scene under fixed nod
 ``/workcell/*`` table and bins · ``/cloud`` the observation's coloured points (the chosen
 object's mask recoloured) · ``/camera`` the camera frustum with its image · ``/marks/{id}``
 a clickable sphere per mark with its number as a label · ``/grasps/{k}`` a gripper outline
-per candidate (chosen bright, others dimmed) with a clickable knob · ``/graph`` occlusion
+per candidate (chosen bright, others dimmed) with a clickable knob, ``/grasps/push`` the
+drag Execute makes when no grasp reaches the object · ``/graph`` occlusion
 arrows between marks (a -> b: a lies on b) · ``/truth/*`` ground truth labels ·
 ``/sim_objects/{i}`` objects out of the red bin (held, or in the blue bin), drawn from the
 simulation since the camera does not see them.
@@ -24,6 +25,7 @@ import trimesh
 import viser
 from scipy.spatial.transform import Rotation
 
+from pipeline.grasping.push import PushCandidate
 from pipeline.records import GraspCandidate, Mark
 from scenes.views import Observation
 
@@ -35,6 +37,7 @@ CHOSEN_RGB = (40, 230, 60)
 GRASP_RGB = (120, 140, 210)
 GRASP_SELECTED_RGB = (40, 230, 60)
 REFUSED_GRASP_RGB = (150, 150, 150)  # a candidate the collision check refused
+PUSH_RGB = (240, 150, 30)  # the drag into the open when no grasp reaches the object
 GRASP_BEST_RGB = (255, 150, 40)
 BELIEVED_RGB = (255, 140, 0)  # an estimated occlusion edge
 CHAIN_RGB = (220, 20, 60)  # an edge of the chain from the pick to the target
@@ -112,6 +115,16 @@ def arrow_segments(p: np.ndarray, q: np.ndarray, lift: float = 0.02,
     tip = b - u * 0.008  # stop short of the mark's sphere
     return np.array([[a, tip], [tip, tip - head * u + 0.5 * head * side],
                      [tip, tip - head * u - 0.5 * head * side]])
+
+
+def push_arrow(c: PushCandidate, head: float = 0.015) -> np.ndarray:
+    """Segments (3, 2, 3) world [m] of an arrow along the push ``c``: from where the pads
+    press to where they stop, with a two-stroke head ``head`` long."""
+    a, b = np.asarray(c.start, dtype=float), np.asarray(c.end, dtype=float)
+    d = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
+    side = np.cross(d, [0.0, 0.0, 1.0])
+    return np.stack([[a, b], [b, b - head * d + 0.5 * head * side],
+                     [b, b - head * d - 0.5 * head * side]])
 
 
 def gripper_outline(g: GraspCandidate) -> tuple[np.ndarray, np.ndarray]:
@@ -254,9 +267,11 @@ class SceneDrawer:
 
     def draw_grasps(self, grasps: Sequence[GraspCandidate], selected: int,
                     on_click: Callable[[int], None] | None = None,
-                    refused: Sequence[GraspCandidate] = ()) -> None:
+                    refused: Sequence[GraspCandidate] = (),
+                    push: PushCandidate | None = None) -> None:
         """The candidates, best first (``selected`` highlighted, knobs clickable); with
-        none, the best ``refused`` ones in grey, to show where the grasper looked."""
+        none, the best ``refused`` ones in grey, to show where the grasper looked, and the
+        ``push`` Execute would make as an orange arrow (``/grasps/push``)."""
         with self._lock:
             for seg, knob in self._grasps:
                 seg.remove()
@@ -269,6 +284,10 @@ class SceneDrawer:
                 self._refused.append(self.server.scene.add_line_segments(
                     f"/grasps/refused_{k}", segs.astype(np.float32), REFUSED_GRASP_RGB,
                     thickness=0.0012))
+            if push is not None and not grasps:
+                self._refused.append(self.server.scene.add_line_segments(
+                    "/grasps/push", push_arrow(push).astype(np.float32), PUSH_RGB,
+                    thickness=0.004))
             for k, g in enumerate(grasps[:self.max_grasps]):
                 segs, knob_p = gripper_outline(g)
                 seg = self.server.scene.add_line_segments(

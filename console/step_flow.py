@@ -156,10 +156,15 @@ class StepFlow:
         if not d.ok:
             self.auto = False
             ctl.notify("warning", f"No object chosen ({d.status})", d.rationale)
+        elif not p.grasps and p.pushes:
+            ctl.notify("info", "No grasp candidate: push first",
+                       f"{p.no_grasp_reason} ({d.class_name}). {p.pushes[0].why}: Approve and "
+                       "Execute push it (the orange arrow), then the next step picks it")
         elif not p.grasps:
+            no_push = f"; no push either: {p.push_why}" if p.push_why else ""
             ctl.notify("warning", "No grasp candidate",
-                       f"{p.no_grasp_reason} ({d.class_name}): choose another mark or re-run "
-                       "with an edited instruction")
+                       f"{p.no_grasp_reason} ({d.class_name}){no_push}: choose another mark "
+                       "or re-run with an edited instruction")
 
     def _show(self, p: Proposal) -> None:
         ctl = self.ctl
@@ -276,6 +281,8 @@ class StepFlow:
         ctl.stop_event.clear()
         if p.grasps:
             ctl.progress(f"Step {ep.k + 1}: executing grasp {ep.grasp_index + 1} (planning)…")
+        elif p.pushes:
+            ctl.progress(f"Step {ep.k + 1}: pushing the object into the open (planning)…")
         ctl.playback.begin(w.joint_state().q)
         ctl.mark("execute")
         shown = self.plan
@@ -312,6 +319,9 @@ class StepFlow:
         if o.stopped:
             ctl.notify("warning", "Emergency stop", "The arm holds where it stopped. Press "
                        "Home arm to park it, or Reset scene.")
+        elif o.pushed and not rec.failure:
+            ctl.notify("info", f"Pushed the {name} into the open",
+                       f"{o.reason}." + ("" if self.auto else " Run step to pick it."))
         elif o.placed:
             fail = f" (failure {rec.failure})" if rec.failure else ""
             ctl.notify("info", f"Placed the {name} in the blue bin{fail}",

@@ -5,9 +5,13 @@ this picks through the default perception and grasper, as an episode does: for e
 seed and placement the object is settled in the red bin (``centre``: near the middle;
 ``wall``: pushed against one wall; ``corner``: into a corner, each drawn from the seed),
 the default pipeline marks it (oracle points, no labels) and plans grasps on its region
-with the default grasper (antipodal, Contact-GraspNet where it finds none; no truth), and the simulated UR5e + 2F-85 tries the candidates in
-order while the executor refuses them before any motion (``grasp_tries``), as the episode
-engine does. Success: the object held, kept and placed in the blue bin.
+with the default grasper (antipodal, Contact-GraspNet where it finds none; no truth), and
+the simulated UR5e + 2F-85 tries the candidates in order while the executor refuses them
+before any motion (``grasp_tries``), as the episode engine does. Where no grasp reaches the
+object, the pipeline's push (:mod:`pipeline.grasping.push`) drags it into the open and the
+bin is looked at again, up to ``pushes`` times (the engine's ``push_tries``); so is an
+object whose grasps the executor all refused. Success: the object held, kept and placed in
+the blue bin.
 
 Reported per class and placement: success rate, the episodes without a candidate and
 what removed their candidates (the grasp funnel, summed), seconds per grasp estimate;
@@ -67,12 +71,16 @@ def placed_scene(class_name: str, seed: int, placement: str) -> Any:
 
 
 def run_one(class_name: str, seed: int, placement: str, grasp_tries: int | None = None,
-            grasper: str | None = None) -> dict[str, Any]:
+            grasper: str | None = None, pushes: int | None = None) -> dict[str, Any]:
     """One benchmark pick; a JSON-able record. ``grasp_tries``: candidates tried while the
-    executor refuses them (default: the episode engine's, ``EpisodeConfig.grasp_tries``)."""
-    from pipeline.episode import EpisodeConfig, arm_width
+    executor refuses them (default: the episode engine's, ``EpisodeConfig.grasp_tries``);
+    ``pushes``: how many times an object without a grasp is dragged into the open and
+    looked at again (default: the engine's ``EpisodeConfig.push_tries``; 0: never)."""
+    from pipeline.episode import EpisodeConfig
 
-    grasp_tries = grasp_tries or EpisodeConfig().grasp_tries
+    defaults = EpisodeConfig()
+    grasp_tries = grasp_tries or defaults.grasp_tries
+    pushes = defaults.push_tries if pushes is None else pushes
     from pipeline.backends import BackendChoice
     from robots.world import SimWorld
 
@@ -81,33 +89,70 @@ def run_one(class_name: str, seed: int, placement: str, grasp_tries: int | None 
                              ).build()
     rec: dict[str, Any] = {"class": class_name, "seed": seed, "placement": placement,
                            "success": False, "candidates": 0, "tried": 0, "estimate_s": 0.0,
-                           "tilt_deg": 0.0,
+                           "tilt_deg": 0.0, "pushed": 0,
                            "funnel": None, "reason": ""}
     with SimWorld(scene, settle=0.3) as world:
-        obs = world.observe()
-        seen = pipeline.perceive(obs)
-        if not seen.marks:
-            rec["reason"] = "the localizer marked nothing"
-            return rec
-        mark = max(seen.marks, key=lambda m: int(seen.regions.get(m.id, np.zeros(1)).sum()))
-        p = pipeline.revise(_empty(obs, seen), mark.id, "benchmark: the only object")
-        rec["estimate_s"] = p.times.grasp
-        rec["candidates"] = len(p.grasps)
-        if p.grasp_funnel is not None:
-            rec["funnel"] = p.grasp_funnel.to_json()
-        if not p.grasps:
-            rec["reason"] = p.no_grasp_reason
-            return rec
-        for tried, g in enumerate(p.grasps[:grasp_tries], 1):
-            out = world.pick_and_place(g.T_world_tcp, arm_width(world, g), expected=1)
-            rec["tried"] = tried
-            rec["tilt_deg"] = float(np.degrees(np.arccos(np.clip(-g.T_world_grasp[2, 0], -1, 1))))
-            if not out.refused:
-                rec.update(success=bool(out.success), failure=out.failure, reason=out.reason)
+        for look in range(pushes + 1):
+            p = _look(world, pipeline)
+            if p is None:
+                rec["reason"] = "the localizer marked nothing"
                 return rec
-            rec["reason"] = f"refused: {out.reason}"
+            if look == 0:  # the grasper's own figures are those of the first look
+                rec["estimate_s"] = p.times.grasp
+                rec["candidates"] = len(p.grasps)
+                if p.grasp_funnel is not None:
+                    rec["funnel"] = p.grasp_funnel.to_json()
+            if not p.grasps:
+                rec["reason"] = p.no_grasp_reason
+            elif _pick(world, p, grasp_tries, rec):
+                return rec
+            else:  # the executor refused every grasp tried: push, as the engine does
+                p = pipeline.with_pushes(p)
+            if look == pushes or not _push(world, p, rec):
+                break
     rec["failure"] = "P"
     return rec
+
+
+def _pick(world: Any, p: Any, grasp_tries: int, rec: dict[str, Any]) -> bool:
+    """Try the best ``grasp_tries`` grasps of ``p`` while the executor refuses them;
+    whether one ran (its outcome goes into ``rec``)."""
+    from pipeline.episode import arm_width
+
+    for g in p.grasps[:grasp_tries]:
+        out = world.pick_and_place(g.T_world_tcp, arm_width(world, g), expected=1)
+        rec["tried"] += 1
+        rec["tilt_deg"] = float(np.degrees(np.arccos(np.clip(-g.T_world_grasp[2, 0], -1, 1))))
+        if not out.refused:
+            rec.update(success=bool(out.success), failure=out.failure, reason=out.reason)
+            return True
+        rec["reason"] = f"refused: {out.reason}"
+    return False
+
+
+def _look(world: Any, pipeline: Any) -> Any:
+    """Observe, perceive, and plan grasps on the largest marked region (None: no mark)."""
+    obs = world.observe()
+    seen = pipeline.perceive(obs)
+    if not seen.marks:
+        return None
+    mark = max(seen.marks, key=lambda m: int(seen.regions.get(m.id, np.zeros(1)).sum()))
+    return pipeline.revise(_empty(obs, seen), mark.id, "benchmark: the only object")
+
+
+def _push(world: Any, p: Any, rec: dict[str, Any]) -> bool:
+    """Drag the object of proposal ``p`` (no grasp) into the open: its pushes in turn while
+    the world refuses them; whether the arm pushed. Why not goes into ``rec``."""
+    if not p.pushes:
+        rec["reason"] += f"; no push: {p.push_why or 'none planned'}"
+        return False
+    for c in p.pushes:
+        out = world.push(c.start, c.end, c.yaw, c.lean, expected=1)
+        if not out.refused:
+            rec["pushed"] += 1
+            return bool(out.pushed)
+    rec["reason"] += f"; push refused: {out.reason}"
+    return False
 
 
 def _empty(obs: Any, seen: Any) -> Any:
@@ -120,16 +165,17 @@ def _empty(obs: Any, seen: Any) -> Any:
                     seen.recognitions)
 
 
-def _run_star(args: tuple[str, int, str, str]) -> dict[str, Any]:
-    class_name, seed, placement, grasper = args
-    return run_one(class_name, seed, placement, grasper=grasper)
+def _run_star(args: tuple[str, int, str, str, int | None]) -> dict[str, Any]:
+    class_name, seed, placement, grasper, pushes = args
+    return run_one(class_name, seed, placement, grasper=grasper, pushes=pushes)
 
 
 def bench_grasp(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None = None,
                 placements: Sequence[str] = PLACEMENTS, workers: int | None = None,
-                progress: bool = False, grasper: str | None = None) -> dict[str, Any]:
+                progress: bool = False, grasper: str | None = None,
+                pushes: int | None = None) -> dict[str, Any]:
     """Run the benchmark (see the module doc) with the ``grasper`` backend (default: the
-    pipeline's); per class and placement the figures."""
+    pipeline's) and ``pushes`` (:func:`run_one`); per class and placement the figures."""
     from pipeline.backends import BackendChoice
 
     grasper = grasper or BackendChoice().grasper
@@ -142,7 +188,7 @@ def bench_grasp(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None =
     for pl in placements:
         if pl not in PLACEMENTS:
             raise ValueError(f"placement must be one of {', '.join(PLACEMENTS)}, got {pl!r}")
-    jobs = [(n, s, pl, grasper) for n in names for pl in placements for s in seed_list]
+    jobs = [(n, s, pl, grasper, pushes) for n in names for pl in placements for s in seed_list]
     n_workers = workers if workers is not None else min(len(jobs), os.cpu_count() or 1)
     t0 = time.perf_counter()
 
@@ -173,6 +219,8 @@ def bench_grasp(seeds: int | Sequence[int] = 20, classes: Sequence[str] | None =
     est = [r["estimate_s"] for r in records if r["estimate_s"]]
     out.update(success=float(np.mean([r["success"] for r in records])),
                leaning_successes=sum(r["success"] and r["tilt_deg"] > 5.0 for r in records),
+               pushes=sum(r["pushed"] for r in records),
+               pushed_successes=sum(r["success"] and r["pushed"] > 0 for r in records),
                success_by_placement=by_place,
                no_candidate_rate=float(np.mean([not r["candidates"] for r in records])),
                min_class_success=min(float(np.mean([r["success"] for r in records

@@ -32,6 +32,7 @@ from typing import Protocol
 
 import numpy as np
 
+from pipeline.grasping.push import PushCandidate
 from pipeline.metrics import best_instance
 from pipeline.records import EpisodeRecord, GraspCandidate, Outcome, StepRecord
 from pipeline.stages import ReasonContext
@@ -82,17 +83,23 @@ class EpisodeConfig:
     ``pick_tries``: how many times one object is picked in a row while the gripper closes
     on nothing or loses it (the world's own P or M): before the last, such a failure does
     not end the episode, the next step observes the bin again and tries afresh (the
-    paper's protocol counts the first: ``pick_tries=1``)."""
+    paper's protocol counts the first: ``pick_tries=1``). ``push_tries``: how many times
+    an object that no grasp reaches is dragged into the open (the proposal's ``pushes``,
+    in a world that can push) before its step fails; a push is a step, not a failure, and
+    the next step looks again (0: never push)."""
 
     max_steps: int = 8
     stop_on: tuple[str, ...] = ("S", "P", "M")
     grasp_tries: int = 3
     pick_tries: int = 2
+    push_tries: int = 1
 
     def __post_init__(self) -> None:
         if self.max_steps < 1 or self.grasp_tries < 1 or self.pick_tries < 1:
             raise FreeGraspError(f"max_steps, grasp_tries and pick_tries must be >= 1, got "
                                  f"{self.max_steps}, {self.grasp_tries}, {self.pick_tries}")
+        if self.push_tries < 0:
+            raise FreeGraspError(f"push_tries must be >= 0, got {self.push_tries}")
 
 
 @dataclass(frozen=True)
@@ -132,6 +139,8 @@ def attribute(proposal: Proposal, outcome: Outcome, target: int | None) -> StepA
         masks_ok = False
     if not masks_ok:
         return StepAttribution("S", acceptable, chosen)
+    if outcome.pushed and outcome.failure is None:  # a push on the right object: no failure
+        return StepAttribution(None, acceptable, chosen)
     if outcome.failure == "P" or not outcome.executed or outcome.held not in acceptable:
         return StepAttribution("P", acceptable, chosen)
     if outcome.failure == "M":
@@ -175,6 +184,7 @@ class EpisodeStepper:
         self.oracle_steps: int | None = None
         self.last_pick: PickResult | None = None  # the world's answer to the last pick
         self.failed: list[FailedPick] = []  # objects not picked, that a step must not repeat
+        self.pushed: list[tuple[np.ndarray, np.ndarray]] = []  # pushes: from, to (world xy [m])
         self.retried = False  # the last step's failure was let pass for another try
         self.done = False
         self.success = False
@@ -279,11 +289,15 @@ class EpisodeStepper:
             return rec
         index = min(self.grasp_index, len(p.grasps) - 1) if p.grasps else None
         t0 = time.perf_counter()
-        if index is None:
-            outcome = Outcome(False, failure="P", reason=p.no_grasp_reason)
+        kw: dict[str, object] = {} if on_joint_state is None and stop is None else \
+            {"on_joint_state": on_joint_state, "stop": stop}
+        push: PushCandidate | None = None
+        if index is None and self._may_push(p):
+            push, outcome = self._push(p, kw)
+        elif index is None:
+            why = f"; no push: {p.push_why}" if p.push_why else ""
+            outcome = Outcome(False, failure="P", reason=p.no_grasp_reason + why)
         else:
-            kw: dict[str, object] = {} if on_joint_state is None and stop is None else \
-                {"on_joint_state": on_joint_state, "stop": stop}
             if plan is not None:
                 kw["plan"] = plan
             tries = max(1, self.config.grasp_tries) if operator == "auto" else 1
@@ -300,14 +314,25 @@ class EpisodeStepper:
             self.last_pick = r
             reason = r.reason if not refusals else f"{r.reason} (after {'; '.join(refusals)})"
             outcome = Outcome(not refused, r.held, r.placed, r.failure, reason, r.stopped)
+            if refused and operator == "auto":  # no grasp the world takes: push instead?
+                q = self.pipeline.with_pushes(p)
+                if self._may_push(q):
+                    kw.pop("plan", None)
+                    push, pushed = self._push(q, kw)
+                    if push is not None:
+                        p, index = q, None
+                        outcome = replace(pushed, reason=f"every grasp refused ({reason}); "
+                                                         f"{pushed.reason}")
         if outcome.placed:  # the bin changed: what failed before may not fail now
             self.failed = []
-        elif p.mask is not None:
+        elif p.mask is not None and not outcome.pushed:
             self.failed.append(FailedPick(p.mask.mask, p.no_grasp_why if index is None
                                           else outcome.reason, moved=outcome.executed))
         p = replace(p, times=replace(p.times, execute=time.perf_counter() - t0))
         rec = step_record(self.k, p, outcome, index, operator, self.target,
                           attribute(p, outcome, self.target))
+        if push is not None:
+            rec = replace(rec, notes={**rec.notes, "push": push.to_json()})
         self.context = remember_target(self.context, p, outcome)
         self._close_step(rec)
         self._judge(rec)
@@ -315,6 +340,42 @@ class EpisodeStepper:
             rec = replace(rec, notes={**rec.notes, "retry": True})
             self.steps[-1] = rec
         return rec
+
+    def _may_push(self, p: Proposal) -> bool:
+        """Whether the object of ``p`` (no grasp) is to be pushed: the proposal has pushes,
+        the world can push, and this object was pushed fewer than ``push_tries`` times
+        (an object counts as pushed when its region lies within 3 cm of where a push found
+        or sent one)."""
+        if not p.pushes or self.config.push_tries < 1 or not hasattr(self.world, "push"):
+            return False
+        xy = region_xy(p)
+        if xy is None:
+            return False
+        before = sum(min(float(np.linalg.norm(xy - q)) for q in ends) < 0.03
+                     for ends in self.pushed)
+        return before < self.config.push_tries
+
+    def _push(self, p: Proposal, kw: dict[str, object]) -> tuple[PushCandidate | None, Outcome]:
+        """Drag the object of ``p`` into the open: its pushes in turn while the world
+        refuses them (at most ``grasp_tries``). Returns the push made and the outcome."""
+        refusals = []
+        xy = region_xy(p)
+        for c in p.pushes[:max(1, self.config.grasp_tries)]:
+            r = self.world.push(c.start, c.end, c.yaw, c.lean,  # type: ignore[attr-defined]
+                                expected_instance(p), **kw)
+            if r.refused:
+                refusals.append(r.reason)
+                continue
+            self.last_pick = None
+            if xy is not None:
+                self.pushed.append((xy, xy + np.subtract(c.end[:2], c.start[:2])))
+            if r.stopped:
+                return c, Outcome(True, reason=r.reason, stopped=True, pushed=True)
+            done = "pushed" if r.pushed else f"push stopped short ({r.reason})"
+            return c, Outcome(True, reason=f"{done}: {c.why}; the next step looks again",
+                              pushed=True)
+        return None, Outcome(False, failure="P", reason=f"{p.no_grasp_reason}; every push "
+                             f"refused ({'; '.join(refusals)})")
 
     def record(self) -> EpisodeRecord:
         return EpisodeRecord(self.instruction, tuple(self.steps), self.success,
@@ -416,6 +477,19 @@ def arm_width(world: object, g: GraspCandidate) -> float:
     whose fingers it checked for collisions, so the margin comes off here."""
     margin = getattr(getattr(world, "config", None), "preshape_margin", 0.0)
     return max(float(g.width) - float(margin), 0.0)
+
+
+def region_xy(p: Proposal) -> np.ndarray | None:
+    """World xy [m] of the centroid of the chosen mask's depth points (None: none)."""
+    if p.mask is None or not p.mask.area:
+        return None
+    ys, xs = np.nonzero(p.mask.mask)
+    z = p.obs.depth[ys, xs]
+    ok = np.isfinite(z) & (z > 0)
+    if not ok.any():
+        return None
+    pts = p.obs.camera.deproject(np.stack([xs[ok], ys[ok]], axis=1), z[ok])
+    return np.asarray(pts[:, :2].mean(axis=0), dtype=float)
 
 
 def expected_instance(p: Proposal) -> int | None:

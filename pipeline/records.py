@@ -164,7 +164,9 @@ class GraspCandidate:
 @dataclass(frozen=True)
 class Outcome:
     """What execution did: ``held`` object (mark id or instance, per executor), ``placed``
-    in the blue bin, ``failure`` "S", "P", "M" or None, ``reason`` text."""
+    in the blue bin, ``failure`` "S", "P", "M" or None, ``reason`` text; ``pushed``: no
+    grasp reached the object, and the arm dragged it into the open instead of picking it
+    (``pipeline.grasping.push``)."""
 
     executed: bool
     held: int | None = None
@@ -172,6 +174,7 @@ class Outcome:
     failure: str | None = None
     reason: str = ""
     stopped: bool = False
+    pushed: bool = False
 
 
 @dataclass(frozen=True)

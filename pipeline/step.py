@@ -25,6 +25,7 @@ import numpy as np
 
 from pipeline.firewall import context_for, observation_for
 from pipeline.grasping.funnel import GraspFunnel
+from pipeline.grasping.push import PushCandidate, PushPlannerConfig, plan_pushes
 from pipeline.marks import draw_marks
 from pipeline.records import Decision, GraspCandidate, Mark, Mask, Recognition, StageTimes
 from pipeline.segment.watershed import (
@@ -77,6 +78,8 @@ class Proposal:
     model_calls: tuple[ModelCall, ...] = ()  # the model backends' requests and answers
     grasp_funnel: GraspFunnel | None = None  # why the grasper kept what it kept
     refused_grasps: tuple[GraspCandidate, ...] = ()  # the best the collision check refused
+    pushes: tuple[PushCandidate, ...] = ()  # without a grasp: drags into the open, best first
+    push_why: str = ""  # without a grasp or a push: why no push either
 
     @property
     def no_grasp_why(self) -> str:
@@ -103,6 +106,8 @@ class Pipeline:
     segmenter: Segmenter
     grasper: GraspEstimator
     recognizer: Recognizer | None = None
+    push_planner: PushPlannerConfig | None = field(default_factory=PushPlannerConfig)
+    """How an object without a grasp is dragged into the open (None: never)."""
 
     @property
     def region_config(self) -> WatershedConfig | None:
@@ -189,8 +194,20 @@ class Pipeline:
         t1 = time.perf_counter()
         grasps = tuple(self.grasper.estimate(observation_for(self.grasper, p.obs), mask)) \
             if mask.area else ()
-        t2 = time.perf_counter()
         funnel = getattr(self.grasper, "last_funnel", None) if mask.area else GraspFunnel()
         refused = tuple(getattr(self.grasper, "last_refused", ())) if mask.area else ()
-        return replace(p, mask=mask, grasps=grasps, grasp_funnel=funnel, refused_grasps=refused,
-                       times=replace(p.times, segment=t1 - t0, grasp=t2 - t1))
+        p = replace(p, mask=mask, grasps=grasps, grasp_funnel=funnel, refused_grasps=refused,
+                    pushes=(), push_why="")
+        if not grasps:
+            p = self.with_pushes(p)
+        return replace(p, times=replace(p.times, segment=t1 - t0,
+                                        grasp=time.perf_counter() - t1))
+
+    def with_pushes(self, p: Proposal) -> Proposal:
+        """``p`` with the drags that would bring its object into the open
+        (:func:`pipeline.grasping.push.plan_pushes`; none without a mask or a planner):
+        for an object without a grasp, or whose grasps the world all refused."""
+        if self.push_planner is None or p.mask is None or not p.mask.area:
+            return p
+        plan = plan_pushes(p.obs.depth, p.obs.camera, p.mask.mask, self.push_planner)
+        return replace(p, pushes=plan.pushes, push_why=plan.reason)

@@ -121,7 +121,7 @@ def pick_and_place(world: PickCell, T_world_tcp: ArrayLike, width: float | None 
     preview is refused again without planning. Anything planned again is named in
     ``plan_note``.
     """
-    run = _Run(world, on_joint_state, stop)
+    run = ArmRun(world, on_joint_state, stop)
     try:
         return run.pick(T_world_tcp, width, expected, plan)
     finally:
@@ -131,7 +131,7 @@ def pick_and_place(world: PickCell, T_world_tcp: ArrayLike, width: float | None 
 def go_home(world: PickCell, on_joint_state: JointStateCallback | None = None,
             stop: threading.Event | None = None) -> bool:
     """Open the gripper, back out straight up if the arm touches anything, plan to park."""
-    run = _Run(world, on_joint_state, stop)
+    run = ArmRun(world, on_joint_state, stop)
     try:
         run.home()
         return True
@@ -144,8 +144,9 @@ def go_home(world: PickCell, on_joint_state: JointStateCallback | None = None,
 # ------------------------------------------------------------------------------------ run
 
 
-class _Run:
-    """State of one call: timing, phases, the executor's callbacks."""
+class ArmRun:
+    """One call that moves the arm (a pick, a push, going home): its timing, phases and
+    the executor's callbacks, and the motions every such call is made of."""
 
     def __init__(self, world: PickCell, cb: JointStateCallback | None,
                  stop: threading.Event | None) -> None:
@@ -450,4 +451,4 @@ class _Run:
 
 
 
-__all__ = ["PARK_Q", "PickConfig", "PickOutcome", "Refusal", "go_home", "pick_and_place"]
+__all__ = ["PARK_Q", "ArmRun", "PickConfig", "PickOutcome", "Refusal", "go_home", "pick_and_place"]

@@ -37,6 +37,7 @@ from robots.kinematics import ArmKinematics
 from robots.pick import PickOutcome, go_home, pick_and_place
 from robots.pick_plan import PARK_Q, PickConfig
 from robots.pick_preview import PickPreview, preview_pick
+from robots.push import PushConfig, PushOutcome, push_object
 from robots.timing import CycleClock
 from scenes.bullet import pybullet
 from scenes.camera import Camera
@@ -308,6 +309,16 @@ class SimWorld:
         with self._lock:
             return pick_and_place(self, T_world_tcp, width, expected, on_joint_state, stop,
                                   plan)
+
+    def push(self, start: ArrayLike, end: ArrayLike, yaw: float | None = None,
+             lean: float = 0.0, expected: int | None = None, config: PushConfig | None = None,
+             on_joint_state: JointStateCallback | None = None,
+             stop: threading.Event | None = None) -> PushOutcome:
+        """Drag an object with the closed gripper's pads from ``start`` to ``end``; see
+        :func:`robots.push.push_object` for the convention, the checks and the outcome."""
+        with self._lock:
+            return push_object(self, start, end, yaw, lean, expected, config, on_joint_state,
+                               stop)
 
     def go_home(self, on_joint_state: JointStateCallback | None = None,
                 stop: threading.Event | None = None) -> bool:

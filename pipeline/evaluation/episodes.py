@@ -176,7 +176,8 @@ def _episode_worker(job: EpisodeJob) -> Callable[[str], dict[str, Any]]:
                 "steps": len(ep.steps), "stop_reason": ep.stop_reason,
                 "seconds": time.perf_counter() - t0,
                 "settled": {n: s.__dict__ for n, s in settled.items()},
-                "failures": [f.failure for f in facts]}
+                "failures": [f.failure for f in facts],
+                "pushes": sum(bool(s.outcome.pushed) for s in ep.steps)}
 
     return run_one
 
@@ -185,7 +186,7 @@ def _sheet_lines(rec: Any, placed_target: bool) -> list[str]:
     d, o = rec.decision, rec.outcome
     what = f"mark {d.mark_id} ({d.class_name}, {'target' if d.is_target else 'obstacle'})" \
         if d.ok else f"{d.status}"
-    got = "target placed" if placed_target else (
+    got = "target placed" if placed_target else "pushed into the open" if o.pushed else (
         f"held {o.held}, placed {o.placed}" if o.executed else "no motion")
     lines = [f"step {rec.index}: {what}", f"{got}; failure {rec.failure or '-'}"]
     if d.ok and not rec.grasps and rec.grasp_funnel:
@@ -321,6 +322,12 @@ class EpisodeResults:
                       f"is tried again (not the paper's protocol); {retried} episodes won by a "
                       f"retry; {sum(w['picks'] for w in won) / max(len(won), 1):.2f} picks per "
                       "success."]
+        pushed = [e for e in self.episodes if e.get("pushes")]
+        if pushed:
+            won = sum(1 for e in pushed if e["settled"]["P"]["success"])
+            lines += ["", f"Pushes: {len(pushed)} episodes dragged an object no grasp reached "
+                      f"into the open ({sum(e['pushes'] for e in pushed)} pushes, each a step); "
+                      f"{won} of them succeeded under (P)."]
         lines += ["", "Failures that ended episodes (kind/stage: count):", ""]
         for setting, counts in self.failures().items():
             lines.append(f"- {_setting_name(setting)}: " + (", ".join(

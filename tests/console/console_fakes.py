@@ -66,6 +66,7 @@ class FakeWorld:
         self.config = PickConfig()
         self.planned: list[PickPreview] = []  # plan_pick's answers
         self.ran: list[PickPreview | None] = []  # the plan each pick_and_place was given
+        self.pushes: list[tuple[Any, Any, int | None]] = []  # push's calls
 
     @functools.cached_property
     def kin(self) -> ArmKinematics:
@@ -159,6 +160,15 @@ class FakeWorld:
         self.scene = replace(self.scene, objects=objs,
                              poses={k: p for k, p in self.scene.poses.items() if k != held})
         return PickOutcome(held, True, True, None, "ok")
+
+    def push(self, start: Any, end: Any, yaw: float | None = None, lean: float = 0.0,
+             expected: int | None = None, on_joint_state: Any = None,
+             stop: threading.Event | None = None) -> Any:
+        """Records the push and moves nothing (the scene stays as it was)."""
+        from robots.push import PushOutcome
+
+        self.pushes.append((tuple(start), tuple(end), expected))
+        return PushOutcome(True, "ok", expected=expected, moved=0.0)
 
     def go_home(self, on_joint_state: Any = None, stop: threading.Event | None = None) -> bool:
         self.q = self.PARK.copy()

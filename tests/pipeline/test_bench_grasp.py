@@ -46,3 +46,14 @@ def test_a_die_against_the_wall_is_picked_leaning_away_from_it() -> None:
     r = run_one("dice", 0, "wall")
     assert r["success"], r["reason"]
     assert 10.0 <= r["tilt_deg"] <= 30.0 + 1e-6
+
+
+@pytest.mark.slow
+def test_an_eraser_in_a_corner_is_pushed_out_then_picked() -> None:
+    """No grasp reaches a flat eraser in a corner; without a push the pick fails, with
+    one it is dragged into the open and picked on the second look."""
+    r = run_one("eraser", 1, "corner", pushes=0)
+    assert not r["success"] and r["candidates"] == 0 and r["pushed"] == 0
+    r = run_one("eraser", 1, "corner")
+    assert r["candidates"] == 0 and r["pushed"] == 1
+    assert r["success"], r["reason"]

@@ -4,6 +4,7 @@ settings, failure attribution, approval hook, target memory, records on disk."""
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from pipeline.episode import Approval, EpisodeConfig, attribute, run_episode
 from pipeline.records import Outcome
 from pipeline.stages import ReasonContext
 from pipeline.storage import EpisodeWriter, read_episode
+from scenes.errors import FreeGraspError
 from scenes.generate import Scene
 from scenes.views import Observation, observe
 
@@ -286,3 +288,106 @@ def test_an_object_that_cannot_be_grasped_is_not_tried_again_and_again() -> None
                      config=EpisodeConfig(max_steps=8, stop_on=("P",)))
     assert world.picks == [2] and ep.success and len(ep.steps) == 2
     assert "could not be picked last step" in ep.steps[1].decision.rationale
+
+
+class PushingWorld(VanishingWorld):
+    """:class:`VanishingWorld` that can push: the object under the push's start slides by
+    the drag (``moves=False``: the push runs and nothing moves)."""
+
+    def __init__(self, scene: Scene, moves: bool = True):
+        super().__init__(scene)
+        self.moves = moves
+        self.pushes: list[tuple[int, np.ndarray]] = []
+
+    def push(self, start, end, yaw=None, lean=0.0, expected=None, **kw):
+        view = observe(self.scene)
+        uv, _ = view.camera.project(np.asarray(start, dtype=float)[None])
+        u, v = np.clip(np.round(uv[0]).astype(int), 0, [639, 479])
+        inst = int(view.instances[v, u])
+        shift = np.subtract(end, start)
+        self.pushes.append((inst, shift))
+        if self.moves and inst:
+            p = self.scene.poses[inst]
+            moved = (p.position[0] + shift[0], p.position[1] + shift[1], p.position[2])
+            self.scene = replace(self.scene, poses={**self.scene.poses,
+                                                    inst: replace(p, position=moved)})
+        return SimpleNamespace(pushed=True, refused=False, stopped=False, reason="ok")
+
+
+def _marker_against_the_wall() -> tuple[Scene, dict[int, tuple[float, float]]]:
+    from grasp_scenes import BIN, extents, resting
+
+    dx = BIN.inner_x / 2 - extents("marker", 0.15)[1] / 2 - 0.0005
+    marker, cube_obj = resting(1, "marker", 0.15, (dx, 0.0), 90.0), \
+        resting(2, "rubik's cube", 0.05, (-0.08, 0.05), 0.0)
+    scene = Scene(0, (marker[0], cube_obj[0]), {1: marker[1], 2: cube_obj[1]})
+    view = observe(scene)
+    return scene, {i: tuple(np.argwhere(view.instances == i).mean(axis=0)[::-1]) for i in (1, 2)}
+
+
+def test_an_object_no_grasp_reaches_is_pushed_into_the_open_then_picked() -> None:
+    scene, at = _marker_against_the_wall()
+    pipe = oracle_pipeline()
+    pipe.reasoner = FixedChoice(at[1])
+    world = PushingWorld(scene)
+    ep = run_episode(world, pipe, "the marker", target=1, config=EpisodeConfig(stop_on=("P",)))
+    first, second = ep.steps
+    assert ep.success and world.picks == [1] and len(world.pushes) == 1
+    assert world.pushes[0][0] == 1 and world.pushes[0][1][0] < -0.02  # away from the +x wall
+    assert not first.grasps and first.outcome.pushed and first.outcome.executed
+    assert first.failure is None and first.notes["push"]["why"].startswith("no grasp reaches")
+    assert "the next step looks again" in first.outcome.reason
+    assert second.grasps and second.outcome.placed
+    # push_tries=0: the old behaviour, a P failure without motion
+    world = PushingWorld(scene)
+    ep = run_episode(world, pipe, "the marker", target=1,
+                     config=EpisodeConfig(stop_on=("P",), push_tries=0))
+    assert not ep.success and world.pushes == [] and ep.steps[0].failure == "P"
+    assert "no grasp on mark" in ep.steps[0].outcome.reason
+
+
+def test_a_push_that_moves_nothing_is_not_made_again() -> None:
+    scene, at = _marker_against_the_wall()
+    pipe = oracle_pipeline()
+    pipe.reasoner = FixedChoice(at[1])
+    world = PushingWorld(scene, moves=False)
+    ep = run_episode(world, pipe, "the marker", target=1, config=EpisodeConfig(stop_on=("P",)))
+    assert len(world.pushes) == 1 and len(ep.steps) == 2 and not ep.success
+    assert ep.steps[0].outcome.pushed and ep.steps[1].failure == "P"
+    assert ep.stop_reason.startswith("failure P: no grasp on mark")
+    with pytest.raises(FreeGraspError, match="push_tries"):
+        EpisodeConfig(push_tries=-1)
+
+
+def test_when_the_world_refuses_every_grasp_the_object_is_pushed() -> None:
+    """Every grasp tried is refused before motion (a finger on a wall): in a step nobody
+    approved the engine pushes the object instead, once, and the next step picks it."""
+    from pipeline.grasping.push import PushCandidate
+
+    class Refuses3(PushingWorld):
+        def __init__(self, scene):
+            super().__init__(scene)
+            self.refused = 0
+
+        def pick_and_place(self, T_world_tcp, width=None, expected=None):
+            if self.refused < 3:
+                self.refused += 1
+                return SimpleNamespace(held=None, placed=False, failure="P", stopped=False,
+                                       reason="refused: finger hits red_bin wall", refused=True)
+            return super().pick_and_place(T_world_tcp, width, expected)
+
+    pipe = oracle_pipeline()
+    push = PushCandidate((0.5, 0.0, 0.05), (0.46, 0.0, 0.05), 0.0, 0.001, 0.04, "drag it 4 cm")
+    pipe.with_pushes = lambda p: replace(p, pushes=(push,))  # type: ignore[method-assign]
+    world = Refuses3(box_scene([cube(0.5, 0.0)]))
+    ep = run_episode(world, pipe, "the cube", target=1, config=EpisodeConfig(stop_on=("P",)))
+    first = ep.steps[0]
+    assert world.refused == 3 and len(world.pushes) == 1 and ep.success
+    assert first.outcome.pushed and first.failure is None and first.chosen_grasp is None
+    assert first.outcome.reason.startswith("every grasp refused (refused: finger hits")
+    assert first.notes["push"]["why"] == "drag it 4 cm" and first.grasps
+    # an operator's approved grasp that is refused stays a refusal: nothing is pushed
+    world = Refuses3(box_scene([cube(0.5, 0.0)]))
+    ep = run_episode(world, pipe, "the cube", target=1, config=EpisodeConfig(stop_on=("P",)),
+                     approve=lambda p: Approval())
+    assert world.pushes == [] and ep.steps[0].failure == "P"

@@ -36,8 +36,9 @@ One call (:meth:`ContactGraspNetGrasper.estimate`):
 5. **Filters** (as ``antipodal``): confidence at least ``min_confidence``; approach
    within ``max_approach_deg`` of straight down; TCP projecting inside the mask; on the
    ``max_checked`` best, :class:`~pipeline.grasping.gripper_model.GripperModel`'s
-   collision check against the voxelised crop (nothing in the fingers, linkage or the
-   approach sweep, nothing foreign between the pads, at least ``min_inner_points`` target
+   collision check against the voxelised crop and the red bin's known walls (``bin``: the
+   camera sees them at a grazing angle, or not at all beside an object against them;
+   nothing in the fingers, linkage or the approach sweep, nothing foreign between the pads, at least ``min_inner_points`` target
    points there); greedy suppression of near duplicates; best ``max_grasps``, highest
    confidence first. ``score`` is CGN's confidence.
 
@@ -66,11 +67,12 @@ from pipeline.grasping.antipodal import (
     in_mask,
     nms,
 )
-from pipeline.grasping.clouds import build_clouds, voxel_representatives
+from pipeline.grasping.clouds import bin_wall_points, build_clouds, voxel_representatives
 from pipeline.grasping.gripper_model import GripperModel
 from pipeline.records import GraspCandidate, Mask
 from scenes.camera import Camera
 from scenes.views import Observation
+from scenes.workcell import Bin, Workcell
 
 if TYPE_CHECKING:
     from pipeline.grasping.cgn.network import ContactGraspNet
@@ -142,6 +144,8 @@ class ContactGraspNetConfig:
     nms_angle_deg: float = 15.0
     max_grasps: int = 32
     seed: int = 0
+    bin: Bin = field(default_factory=lambda: Workcell.default().red_bin)
+    """The cell's red bin: its known walls join the collision check, as for ``antipodal``."""
 
     def __post_init__(self) -> None:
         problems = []
@@ -345,7 +349,13 @@ class ContactGraspNetGrasper:
         counts["in_mask"] = int(ok.sum())
         k = np.nonzero(ok)[0]
         k = k[np.argsort(-score[k], kind="stable")[: cfg.max_checked]]
-        pts, near = clouds.scene_points[vox], clouds.scene_near_mask[vox]
+        obj = clouds.object_points
+        walls = bin_wall_points(cfg.bin, obj[:, :2].min(axis=0) - cfg.crop_margin,
+                                obj[:, :2].max(axis=0) + cfg.crop_margin, cfg.voxel_size)
+        unseen = np.zeros(len(walls), dtype=bool)
+        pts = np.concatenate([clouds.scene_points[vox], walls])
+        near = np.concatenate([clouds.scene_near_mask[vox], unseen])
+        inside = np.concatenate([clouds.scene_in_mask[vox], unseen])
         o, width, fits = fit_opening(origin[k], R[k], pts[near], g, cfg.clearance,
                                      cfg.min_clearance, cfg.recentre)
         lift = fit_depth(o, R[k], width, pts, g, cfg.tip_clearance, cfg.collision_margin)
@@ -361,7 +371,7 @@ class ContactGraspNetGrasper:
         counts["checked"] = len(cand)
         lap("filters")
 
-        free = collision_free(cand, pts, near, clouds.scene_in_mask[vox], acfg)
+        free = collision_free(cand, pts, near, inside, acfg)
         cand = cand.take(np.nonzero(free)[0])
         counts["collision_free"] = len(cand)
         lap("collision")
