@@ -481,15 +481,22 @@ def arm_width(world: object, g: GraspCandidate) -> float:
 
 def region_xy(p: Proposal) -> np.ndarray | None:
     """World xy [m] of the centroid of the chosen mask's depth points (None: none)."""
-    if p.mask is None or not p.mask.area:
+    if p.mask is None:
         return None
-    ys, xs = np.nonzero(p.mask.mask)
-    z = p.obs.depth[ys, xs]
+    c = region_centroid(p.obs, p.mask.mask)
+    return None if c is None else c[:2]
+
+
+def region_centroid(obs: Observation, region: np.ndarray) -> np.ndarray | None:
+    """World point (3,) [m]: the centroid of the depth points under ``region`` (H, W)
+    bool (None: no valid depth there)."""
+    ys, xs = np.nonzero(region)
+    z = obs.depth[ys, xs]
     ok = np.isfinite(z) & (z > 0)
     if not ok.any():
         return None
-    pts = p.obs.camera.deproject(np.stack([xs[ok], ys[ok]], axis=1), z[ok])
-    return np.asarray(pts[:, :2].mean(axis=0), dtype=float)
+    pts = obs.camera.deproject(np.stack([xs[ok], ys[ok]], axis=1), z[ok])
+    return np.asarray(pts.mean(axis=0), dtype=float)
 
 
 def expected_instance(p: Proposal) -> int | None:
@@ -521,14 +528,9 @@ def remember_target(context: ReasonContext, p: Proposal, outcome: Outcome) -> Re
     if outcome.placed and d.mark_id is not None:
         removed = (*removed, d.class_name)
     tid = d.target_id if d.target_id is not None else (d.mark_id if d.is_target else None)
-    if tid is None or tid not in p.regions or not p.regions[tid].any():
+    centre = region_centroid(p.obs, p.regions[tid]) if tid in p.regions else None
+    if centre is None:
         return replace(context, removed=removed)
-    ys, xs = np.nonzero(p.regions[tid])
-    z = p.obs.depth[ys, xs]
-    ok = np.isfinite(z)
-    if not ok.any():
-        return replace(context, removed=removed)
-    pts = p.obs.camera.deproject(np.stack([xs[ok], ys[ok]], axis=1), z[ok])
     label = next((m.label for m in p.marks if m.id == tid), "") or d.class_name
-    return replace(context, removed=removed, remembered_target=tuple(pts.mean(axis=0).tolist()),
+    return replace(context, removed=removed, remembered_target=tuple(centre.tolist()),
                    remembered_class=label)

@@ -38,6 +38,7 @@ from __future__ import annotations
 import contextlib
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -178,7 +179,7 @@ class ArmRun:
                            phases=tuple(self.phases), plan_note="; ".join(self.notes),
                            **kw)  # type: ignore[arg-type]
 
-    def _timed(self, name: str, fn, *args, **kw):  # type: ignore[no-untyped-def]
+    def timed(self, name: str, fn, *args, **kw):  # type: ignore[no-untyped-def]
         t = self.w.sim_time
         try:
             return fn(*args, **kw)
@@ -189,19 +190,19 @@ class ArmRun:
 
     def move_joint_path(self, path: Array, phase: str) -> None:
         traj = retime_waypoints(path, self.cfg.limits, self.ex.dt)
-        self._timed(phase, self.ex.follow, traj, phase)
+        self.timed(phase, self.ex.follow, traj, phase)
 
     def move_line(self, path: Array, phase: str, speed: float,
                   every_tick=None) -> None:  # type: ignore[no-untyped-def]
         length = float(np.linalg.norm(self.w.kin.fk(path[-1])[:3, 3] - self.w.kin.fk(path[0])[:3, 3]))
         traj = retime_dense(path, self.cfg.limits, self.ex.dt,
                             min_duration=1.875 * length / max(speed, 1e-6))
-        self._timed(phase, self.ex.follow, traj, phase, every_tick)
+        self.timed(phase, self.ex.follow, traj, phase, every_tick)
 
     def home(self) -> None:
         """Open, back out if touching anything, then plan to park (may raise)."""
         w, cfg = self.w, self.cfg
-        self._timed("open", self.ex.open_gripper, None)
+        self.timed("open", self.ex.open_gripper, None)
         q = self.ex.q()
         with w.checker.probing():
             touching = w.checker.check(q, 0.0) is not None
@@ -275,14 +276,8 @@ class ArmRun:
             return self.outcome(held=None, placed=False, kept=False, failure="P",
                                 reason=f"refused: {err}", refused=True, expected=expected)
         try:
-            with freezer(w.client, w.robot, w.bodies) as fz:
-                self.freezer = fz if self.cfg.freeze != "off" else None
-                self.ex.after_tick = fz.wake_touched
-                try:
-                    return self._execute(plan, expected)
-                finally:
-                    self.ex.after_tick = None
-                    self.freezer = None
+            with self.frozen():
+                return self._execute(plan, expected)
         except Stopped as err:
             held = self._pinched(plan.target)
             return self._stopped(err, held, expected, plan)
@@ -318,17 +313,17 @@ class ArmRun:
         w, cfg, ex = self.w, self.cfg, self.ex
         common = dict(expected=expected, grasp=plan.T_grasp, depth_raise=plan.depth_raise)
         w.gripper.open(plan.preshape)
-        self._freeze()  # every object at rest static until the arm comes near
+        self.freeze()  # every object at rest static until the arm comes near
         self.move_joint_path(plan.approach, "approach")
         if self.cfg.freeze == "away":
-            self._thaw()  # in the bin: every object simulated
+            self.thaw()  # in the bin: every object simulated
         self.move_line(plan.descent, "descend", cfg.approach_speed)
-        self._timed("close", ex.close_gripper, cfg.close_timeout)
+        self.timed("close", ex.close_gripper, cfg.close_timeout)
         held = self._pinched(expected)
         if held is None:
             reason = (f"closed on nothing (gripper closed to {w.gripper.opening() * 1e3:.1f} mm "
                       "with no object between both fingers)")
-            self._timed("open", ex.open_gripper, None)
+            self.timed("open", ex.open_gripper, None)
             back = cartesian_path(None, w.kin, ex.q(), w.kin.fk(plan.descent[0]), what="retreat")
             self.move_line(back, "retreat", cfg.lift_speed)
             self.home()
@@ -360,7 +355,7 @@ class ArmRun:
 
         # transfer with the object attached (fallback: the path checked without it); what
         # is left in the red bin is at rest and out of reach from here on
-        self._freeze(keep={held})
+        self.freeze(keep={held})
         q = ex.q()
         T_tcp_body = np.linalg.inv(self._tcp()) @ self._body_pose(body)
         w.checker.attach(body, T_tcp_body, f"object {held}")
@@ -387,13 +382,13 @@ class ArmRun:
         drift = float(np.linalg.norm((np.linalg.inv(self._tcp()) @ self._body_pose(body)
                                       - T_tcp_body0)[:3, 3]))
         kept = self._pinched(held) == held
-        self._timed("release", ex.open_gripper, None)
+        self.timed("release", ex.open_gripper, None)
 
         def at_rest() -> bool:
             v, _ = w.client.getBaseVelocity(body)
             return float(np.linalg.norm(v)) < 0.02
 
-        self._timed("drop", ex.wait, cfg.release_timeout, "drop", at_rest, 0.25)
+        self.timed("drop", ex.wait, cfg.release_timeout, "drop", at_rest, 0.25)
         placed = w.in_blue_bin(held)
         final = tuple(float(v) for v in w.object_pose(held)[:3, 3])
         note = ""
@@ -431,11 +426,25 @@ class ArmRun:
                           f"with the {held} held ({bad[1]})")
         return None
 
-    def _freeze(self, keep: set[int] = frozenset()) -> None:  # type: ignore[assignment]
+    @contextlib.contextmanager
+    def frozen(self) -> Iterator[None]:
+        """Within: objects at rest can be made static (:meth:`freeze`, :mod:`robots.freeze`,
+        unless ``PickConfig.freeze`` is "off"), each woken when the arm touches it."""
+        w = self.w
+        with freezer(w.client, w.robot, w.bodies) as fz:
+            self.freezer = fz if self.cfg.freeze != "off" else None
+            self.ex.after_tick = fz.wake_touched
+            try:
+                yield
+            finally:
+                self.ex.after_tick = None
+                self.freezer = None
+
+    def freeze(self, keep: set[int] = frozenset()) -> None:  # type: ignore[assignment]
         if self.freezer is not None:
             self.freezer.freeze(keep)
 
-    def _thaw(self) -> None:
+    def thaw(self) -> None:
         if self.freezer is not None:
             self.freezer.thaw()
 

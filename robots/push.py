@@ -35,7 +35,6 @@ from numpy.typing import ArrayLike, NDArray
 from robots.cell import PickCell
 from robots.errors import RobotError
 from robots.executor import JointStateCallback, Stopped
-from robots.freeze import freezer
 from robots.gripper_geometry import pad_reach
 from robots.kinematics import HOME_Q
 from robots.pick import ArmRun
@@ -226,20 +225,14 @@ def push_object(world: PickCell, start: ArrayLike, end: ArrayLike, yaw: float | 
         except (Refusal, PlanningError) as err:
             return _outcome(run, False, f"refused: {err}", refused=True, expected=expected)
         try:
-            with freezer(w.client, w.robot, w.bodies) as fz:
-                run.freezer = fz if w.config.freeze != "off" else None
-                run.ex.after_tick = fz.wake_touched
-                try:
-                    run._freeze()
-                    run._timed("close", run.ex.close_gripper, w.config.close_timeout)
-                    run.move_joint_path(plan.approach, "approach")
-                    run._thaw()
-                    run.move_line(plan.descent, "descend", w.config.approach_speed)
-                    run.move_line(plan.drag, "push", cfg.speed)
-                    run.move_line(plan.lift, "lift", w.config.lift_speed)
-                finally:
-                    run.ex.after_tick = None
-                    run.freezer = None
+            with run.frozen():
+                run.freeze()
+                run.timed("close", run.ex.close_gripper, w.config.close_timeout)
+                run.move_joint_path(plan.approach, "approach")
+                run.thaw()  # the drag moves the object and whatever it meets
+                run.move_line(plan.descent, "descend", w.config.approach_speed)
+                run.move_line(plan.drag, "push", cfg.speed)
+                run.move_line(plan.lift, "lift", w.config.lift_speed)
             moved = _moved(w, expected, before)
             note = ""
             try:
