@@ -233,10 +233,14 @@ def test_emergency_stop_from_the_page(console: Any, tabs: Any, tmp_path: Path) -
     _click(page, "Run step")  # the instruction is still there
     _wait(lambda: ctl.state.can_approve, 120.0)
     _click(page, "Approve")
-    _click(page, "Execute")
-    _wait(lambda: "first_motion" in [n for n, _ in list(ctl.timeline)[-50:]], 120.0)
-    page.get_by_role("button", name="Emergency stop").click(timeout=30_000)  # never disabled
-    _wait(lambda: not ctl.is_busy, 120.0)
+    ctl.set_speed(1.0)  # real time: the pick lasts seconds, longer than a click takes to land
+    try:
+        _click(page, "Execute")
+        _wait(lambda: "first_motion" in [n for n, _ in list(ctl.timeline)[-50:]], 120.0)
+        page.get_by_role("button", name="Emergency stop").click(timeout=30_000)  # never disabled
+        _wait(lambda: not ctl.is_busy, 120.0)
+    finally:
+        ctl.set_speed(0.0)
     assert ctl.last_outcome.stopped and not ctl.last_outcome.placed
     _wait_text(page, "The arm holds where it stopped", 20)
     _shot(page, tmp_path, "console_stopped.png")
