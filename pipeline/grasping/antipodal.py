@@ -241,25 +241,29 @@ class AntipodalGrasper:
 @dataclass(frozen=True)
 class Candidates:
     """N grasps as arrays: TCP ``origin`` (N, 3), ``R`` (N, 3, 3) columns approach,
-    closing, binormal; ``width`` opening, ``depth`` tip beyond the TCP, ``score``."""
+    closing, binormal; ``width`` opening, ``depth`` tip beyond the TCP, ``score``;
+    ``centre`` (N, 3) the point between the pads where they close on the object (world
+    [m]; what the paper's in-mask filter tests: the TCP can lie centimetres above the
+    object and, seen from an oblique ray, beside its mask)."""
 
     origin: np.ndarray
     R: np.ndarray
     width: np.ndarray
     depth: np.ndarray
     score: np.ndarray
+    centre: np.ndarray
 
     @classmethod
     def empty(cls) -> Candidates:
         z = np.zeros(0)
-        return cls(np.zeros((0, 3)), np.zeros((0, 3, 3)), z, z, z)
+        return cls(np.zeros((0, 3)), np.zeros((0, 3, 3)), z, z, z, np.zeros((0, 3)))
 
     def __len__(self) -> int:
         return len(self.score)
 
     def take(self, idx: np.ndarray) -> Candidates:
         return Candidates(self.origin[idx], self.R[idx], self.width[idx], self.depth[idx],
-                           self.score[idx])
+                          self.score[idx], self.centre[idx])
 
     @staticmethod
     def concat(parts: list[Candidates]) -> Candidates:
@@ -483,8 +487,9 @@ def _slab_candidates(obj: np.ndarray, fp: _Footprint, hmap: HeightMap, cfg: Anti
     funnel.drop("fingers meet a neighbour before reaching down beside the object",
                 int((blocked & ~by_wall & ~flat).sum()))
     origin = np.column_stack([mid_xy, z_tip + depth])
+    centre = np.column_stack([mid_xy, 0.5 * (zt + z_tip)])
     straight = Candidates(origin[ok], _topdown_rotations(Ck[ok]), width[ok], depth[ok],
-                          score[ok])
+                          score[ok], centre[ok])
     lean = blocked & ~flat  # leaning does not take the fingertips below the floor
     if not cfg.tilts_deg or not lean.any():
         return straight
@@ -501,8 +506,10 @@ def _tilted_slabs(cfg: AntipodalConfig, mid_xy: np.ndarray, closing_xy: np.ndarr
     again leaning about their closing axis by each of ``cfg.tilts_deg`` either way, at
     each of ``cfg.tilt_insertions`` below the slab's top. The closing axis stays
     horizontal, so the contacts and their friction are the slab's; the collision check
-    decides which lean and depth the scene allows. ``score`` is the slab's before its
-    insertion factor, times cos^2 of the lean; the best ``cfg.max_tilted`` are kept."""
+    decides which lean and depth the scene allows. The TCP moves against the lean so
+    that the stretch of the pads below the slab's top stays on the slab's row. ``score``
+    is the slab's before its insertion factor, times cos^2 of the lean; the best
+    ``cfg.max_tilted`` are kept."""
     ins = np.asarray(cfg.tilt_insertions, dtype=float)
     thetas = np.radians(np.concatenate([[t, -t] for t in cfg.tilts_deg]))
     n, nt, ni = len(mid_xy), len(thetas), len(ins)
@@ -519,10 +526,16 @@ def _tilted_slabs(cfg: AntipodalConfig, mid_xy: np.ndarray, closing_xy: np.ndarr
     z_tcp = top[k] - insertion + drop
     above_floor = z_tcp - drop >= cfg.bin.floor_z + cfg.tip_clearance
     sc = (score[k] * np.clip(insertion / cfg.good_insertion, 0.0, 1.0) * np.cos(th) ** 2)
-    origin = np.column_stack([mid_xy[k], z_tcp])
+    # along the pads' centre line: from where it passes the slab's top to the tips
+    d_top = np.clip((z_tcp - top[k]) / np.cos(th), 0.0, depth[k])
+    d_mid = 0.5 * (d_top + depth[k])
+    tilted_a = R[:, :, 0]
+    centre = np.column_stack([mid_xy[k], z_tcp + d_mid * tilted_a[:, 2]])
+    origin = centre - d_mid[:, None] * tilted_a
     keep = np.nonzero(above_floor & (insertion >= cfg.min_insertion))[0]
     keep = keep[np.argsort(-sc[keep], kind="stable")[: cfg.max_tilted]]
-    return Candidates(origin[keep], R[keep], width[k][keep], depth[k][keep], sc[keep])
+    return Candidates(origin[keep], R[keep], width[k][keep], depth[k][keep], sc[keep],
+                      centre[keep])
 
 
 def _pair_candidates(obj: np.ndarray, fp: _Footprint, cfg: AntipodalConfig,
@@ -595,14 +608,14 @@ def _pair_candidates(obj: np.ndarray, fp: _Footprint, cfg: AntipodalConfig,
     depth = g.tip_offset(extent)
     # seeds close together find the same pair: keep the best of each (finer than the
     # final suppression, so collision-free neighbours of a colliding pair survive)
-    first = Candidates(mid, R, width, depth, base)
+    first = Candidates(mid, R, width, depth, base, mid)
     order = np.argsort(-base, kind="stable")
     keep = order[nms(first.take(order), 0.5 * cfg.nms_distance, 0.5 * cfg.nms_angle_deg)]
     mid, R, a, width, depth, base = mid[keep], R[keep], a[keep], width[keep], depth[keep], base[keep]
     parts = []
     for lift in cfg.pair_lifts:
         m_d = np.clip((depth - lift) / cfg.good_insertion, 0.0, 1.0)
-        parts.append(Candidates(mid - lift * a, R, width, depth, base * m_d))
+        parts.append(Candidates(mid - lift * a, R, width, depth, base * m_d, mid))
     return Candidates.concat(parts), t_normals
 
 
@@ -833,7 +846,7 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     funnel.drop("scored zero", int((upright & (cand.score <= 0)).sum()))
     ok = (cand.score > 0) & upright
     n_ok = int(ok.sum())
-    ok[ok] = in_mask(camera, mask, cand.origin[ok])
+    ok[ok] = in_mask(camera, mask, cand.centre[ok])
     funnel.drop("centre outside the mask", n_ok - int(ok.sum()))
     cand = cand.take(np.nonzero(ok)[0])
     order = np.argsort(-cand.score, kind="stable")[: cfg.max_checked]

@@ -27,14 +27,16 @@ SPONGE = 0.095  # sponge size [m]: 95 x 62 x 36 mm, one side under the stroke, o
 
 def _check_filters(grasps: list[GraspCandidate], mask: Mask, obs) -> None:
     """The paper's filters, on every candidate: approach within 30 degrees of straight
-    down, centre projecting inside the mask; and a proper graspnet frame."""
+    down, the grasp's centre (somewhere between the TCP and the fingertips, on the
+    approach axis) projecting inside the mask; and a proper graspnet frame."""
     for g in grasps:
         R = g.T_world_grasp[:3, :3]
         assert np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0.999
         assert angle_deg(R[:, 0], DOWN, unsigned=False) <= 30.0 + 1e-6
-        uv, _ = obs.camera.project(g.T_world_grasp[:3, 3])
-        u, v = uv[0]
-        assert mask.mask[int(round(v)), int(round(u))]
+        axis = g.T_world_grasp[:3, 3] + np.linspace(0.0, g.depth, 20)[:, None] * R[:, 0]
+        uv, _ = obs.camera.project(axis)
+        ui, vi = np.rint(uv).astype(int).T
+        assert mask.mask[vi, ui].any()
         assert np.allclose(g.T_cam_grasp, obs.camera.T_cam_world @ g.T_world_grasp)
         assert 0 < g.width <= 0.085 + 1e-9
     scores = [g.score for g in grasps]
@@ -284,3 +286,37 @@ def test_an_object_against_the_wall_is_grasped_leaning_away_from_it() -> None:
         assert abs(closing[0]) < 0.05 and approach[0] > 0  # along the wall; tips towards it
         hits = gripper_hits(g, bin_points)
         assert hits["fingers"] == 0 and hits["linkage"] == 0, hits
+
+
+def test_a_leaning_slab_holds_the_object_on_its_row() -> None:
+    """A slab leaning 15 or 25 degrees about its closing axis: the stretch of the pads'
+    centre line below the object's top (sampled from the TCP to the fingertips) is
+    centred on the slab's row, and the candidate's centre lies on that stretch; an
+    upright TCP above the row would put the stretch depth x sin(lean), 5-9 mm, off it."""
+    from pipeline.grasping.antipodal import _tilted_slabs
+
+    cfg = AntipodalConfig()
+    g = cfg.gripper
+    mid, top, width = np.array([[0.5, 0.02]]), np.array([0.06]), np.array([0.05])
+    depth = np.atleast_1d(g.tip_offset(width))
+    cand = _tilted_slabs(cfg, mid, np.array([[1.0, 0.0]]), top, width, depth, np.ones(1))
+    assert len(cand) == 2 * len(cfg.tilts_deg) * len(cfg.tilt_insertions)
+    for k in range(len(cand)):
+        a = cand.R[k][:, 0]
+        line = cand.origin[k] + np.linspace(0.0, cand.depth[k], 2001)[:, None] * a
+        below = line[line[:, 2] < top[0]]
+        assert len(below) > 0
+        assert np.linalg.norm(below[:, :2].mean(axis=0) - mid[0]) < 5e-4
+        assert np.linalg.norm(cand.centre[k] - below.mean(axis=0)) < 5e-4
+
+
+def test_a_thin_object_by_the_far_wall_is_judged_where_the_pads_hold_it() -> None:
+    """A 14 mm battery 3 mm from the -y wall, 0.19 m off the camera's axis: its leaning
+    candidates hold it a few millimetres under its top, but their TCPs lie above it and
+    project beside its 14 px wide mask. The in-mask filter tests the grasp's centre, so
+    none is removed for its centre lying outside the mask (all 128 were, with the TCP)."""
+    view = view_of(resting(1, "battery", 0.05, (0.0, -0.19), 0.0))
+    obs, mask = observation_and_mask(view)
+    plan = plan_grasps(obs.depth, obs.camera, mask.mask)
+    assert dict(plan.funnel.generated)["tilted slabs"] > 0
+    assert "centre outside the mask" not in dict(plan.funnel.removed)

@@ -367,7 +367,7 @@ class ContactGraspNetGrasper:
         if len(o):
             fits &= in_mask(camera, mask, o)
         cand = Candidates(o[fits], R[k][fits], width[fits], g.tip_offset(width[fits]),
-                           score[k][fits])
+                          score[k][fits], o[fits])
         counts["checked"] = len(cand)
         lap("filters")
 
