@@ -156,6 +156,11 @@ class StepFlow:
         if not d.ok:
             self.auto = False
             ctl.notify("warning", f"No object chosen ({d.status})", d.rationale)
+        elif ep.making_way is not None:
+            blocked, first = ep.making_way
+            ctl.notify("info", f"Mark {blocked} has no grasp: mark {first} first",
+                       f"Mark {first} is in the way of every grasp on mark {blocked}: Approve "
+                       f"and Execute pick it, then the next step looks again")
         elif not p.grasps and p.pushes:
             ctl.notify("info", "No grasp candidate: push first",
                        f"{p.no_grasp_reason} ({d.class_name}). {p.pushes[0].why}: Approve and "

@@ -32,6 +32,7 @@ from typing import Protocol
 
 import numpy as np
 
+from pipeline.clearing import marks_in_the_way
 from pipeline.grasping.push import PushCandidate
 from pipeline.metrics import best_instance
 from pipeline.records import EpisodeRecord, GraspCandidate, Outcome, StepRecord
@@ -86,13 +87,17 @@ class EpisodeConfig:
     paper's protocol counts the first: ``pick_tries=1``). ``push_tries``: how many times
     an object that no grasp reaches is dragged into the open (the proposal's ``pushes``,
     in a world that can push) before its step fails; a push is a step, not a failure, and
-    the next step looks again (0: never push)."""
+    the next step looks again (0: never push). ``clear_the_way``: an object with neither
+    a grasp nor a push makes way for the neighbour whose absence would give it a grasp
+    (:func:`pipeline.clearing.marks_in_the_way`); that neighbour is picked first, and the
+    next step looks again."""
 
     max_steps: int = 8
     stop_on: tuple[str, ...] = ("S", "P", "M")
     grasp_tries: int = 3
     pick_tries: int = 2
     push_tries: int = 1
+    clear_the_way: bool = True
 
     def __post_init__(self) -> None:
         if self.max_steps < 1 or self.grasp_tries < 1 or self.pick_tries < 1:
@@ -185,6 +190,7 @@ class EpisodeStepper:
         self.last_pick: PickResult | None = None  # the world's answer to the last pick
         self.failed: list[FailedPick] = []  # objects not picked, that a step must not repeat
         self.pushed: list[tuple[np.ndarray, np.ndarray]] = []  # pushes: from, to (world xy [m])
+        self.making_way: tuple[int, int] | None = None  # (mark without a grasp, its neighbour)
         self.retried = False  # the last step's failure was let pass for another try
         self.done = False
         self.success = False
@@ -208,8 +214,9 @@ class EpisodeStepper:
                 and self.target is not None and self.target in obs.truth.graph.ids:
             self.oracle_steps = len(obs.truth.graph.grasp_sequence(self.target))
         self.context = replace(self.context, step=self.k)
-        self.pending = self._not_again(self.pipeline.propose(obs, self.instruction,
-                                                              self.context))
+        self.making_way = None
+        self.pending = self._clear_the_way(self._not_again(
+            self.pipeline.propose(obs, self.instruction, self.context)))
         self.grasp_index, self.operator = 0, "pending"
         return self.pending
 
@@ -241,6 +248,25 @@ class EpisodeStepper:
                   "else to try (override the mark, or move the object)")
         raise EpisodeError(self.stop_reason)
 
+    def _clear_the_way(self, p: Proposal) -> Proposal:
+        """``p``, or, when its object has no grasp and will not be pushed, the same step
+        on the neighbour in the way of its grasps (one that has grasps itself and has not
+        failed before)."""
+        if not self.config.clear_the_way or not p.decision.ok or p.mask is None \
+                or p.grasps or self._may_push(p):
+            return p
+        k = p.decision.mark_id
+        for b in marks_in_the_way(self.pipeline, p):
+            q = self.pipeline.revise(p, b.mark_id, f"{p.decision.rationale}; but mark {k} has "
+                                     f"no grasp ({p.no_grasp_why}) and mark {b.mark_id} is in "
+                                     f"the way of its grasps (without it: {b.grasps}), so "
+                                     f"mark {b.mark_id} first")
+            if q.grasps and not any(f.same_object(q.mask.mask if q.mask else None)
+                                    for f in self.failed):
+                self.making_way = (k, b.mark_id)
+                return q
+        return p
+
     def override(self, mark_id: int) -> Proposal:
         """The pending step with another mark chosen by the operator."""
         p = self._require_pending()
@@ -248,6 +274,7 @@ class EpisodeStepper:
             raise EpisodeError(f"no mark {mark_id}; marks: {[m.id for m in p.marks]}")
         self.pending = self.pipeline.revise(p, mark_id)
         self.grasp_index, self.operator = 0, "overridden"
+        self.making_way = None
         return self.pending
 
     def select_grasp(self, index: int) -> None:
@@ -333,6 +360,8 @@ class EpisodeStepper:
                           attribute(p, outcome, self.target))
         if push is not None:
             rec = replace(rec, notes={**rec.notes, "push": push.to_json()})
+        if self.making_way is not None:
+            rec = replace(rec, notes={**rec.notes, "making_way_for": self.making_way[0]})
         self.context = remember_target(self.context, p, outcome)
         self._close_step(rec)
         self._judge(rec)

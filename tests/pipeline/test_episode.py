@@ -391,3 +391,54 @@ def test_when_the_world_refuses_every_grasp_the_object_is_pushed() -> None:
     ep = run_episode(world, pipe, "the cube", target=1, config=EpisodeConfig(stop_on=("P",)),
                      approve=lambda p: Approval())
     assert world.pushes == [] and ep.steps[0].failure == "P"
+
+
+def _die_boxed_in() -> tuple[Scene, dict[int, tuple[float, float]]]:
+    """A 23 mm die 1 mm from the -y wall with a 60 mm toy block 3 mm beside it: the wall
+    blocks closing across the wall, the block closing along it; alone, the die is grasped
+    leaning away from the wall (two candidates), and the block has grasps of its own."""
+    from grasp_scenes import BIN, extents, resting
+
+    die, block = extents("dice", 0.023), extents("toy block", 0.06)
+    y = -(BIN.inner_y / 2 - die[1] / 2 - 0.001)
+    objs = (resting(1, "dice", 0.023, (0.0, y), 0.0),
+            resting(2, "toy block", 0.06, (die[0] / 2 + 0.003 + block[0] / 2,
+                                           y + (block[1] - die[1]) / 2), 0.0))
+    scene = Scene(0, tuple(o for o, _ in objs), {o.instance: p for o, p in objs})
+    view = observe(scene)
+    return scene, {i: tuple(np.argwhere(view.instances == i).mean(axis=0)[::-1]) for i in (1, 2)}
+
+
+def test_a_neighbour_in_the_way_of_every_grasp_is_picked_first() -> None:
+    """The die has no grasp and no push (the closed gripper does not fit beside the
+    block either); without the block's pixels the grasper finds the die's grasps, so the
+    block (found by the pipeline's own watershed masks, no truth) is picked first and the
+    next step has grasps on the die. With ``clear_the_way`` off the step fails as before."""
+    from pipeline.clearing import marks_in_the_way
+
+    scene, at = _die_boxed_in()
+    pipe = BackendChoice("oracle", "oracle", "watershed", "antipodal", recognizer="none").build()
+    pipe.reasoner = FixedChoice(at[1])
+    alone = Observation.from_view(observe(replace(scene, objects=scene.objects[:1],
+                                                  poses={1: scene.poses[1]})))
+    p_alone = pipe.propose(alone, "the die", ReasonContext())
+    assert p_alone.grasps  # the brute-force answer: without the block the die has grasps
+
+    p = pipe.propose(Observation.from_view(observe(scene)), "the die", ReasonContext())
+    assert not p.grasps and not p.pushes
+    block_mark = min(p.marks, key=lambda m: float(np.linalg.norm(np.subtract(m.uv, at[2])))).id
+    found = marks_in_the_way(pipe, p)
+    assert [b.mark_id for b in found] == [block_mark] and found[0].grasps > 0
+
+    world = VanishingWorld(scene)
+    ep = run_episode(world, pipe, "the die", target=1, config=EpisodeConfig(stop_on=("P",)))
+    first = ep.steps[0]
+    assert world.picks[0] == 2 and first.decision.mark_id == block_mark
+    assert f"mark {block_mark} is in the way of its grasps" in first.decision.rationale
+    assert first.notes["making_way_for"] == p.decision.mark_id
+    assert len(ep.steps) >= 2 and ep.steps[1].grasps and ep.steps[1].chosen_instance == 1
+
+    world = VanishingWorld(scene)
+    ep = run_episode(world, pipe, "the die", target=1,
+                     config=EpisodeConfig(stop_on=("P",), clear_the_way=False))
+    assert world.picks == [] and len(ep.steps) == 1 and ep.steps[0].failure == "P"
