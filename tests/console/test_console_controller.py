@@ -126,7 +126,9 @@ def test_emergency_stop_halts_the_motion(make_controller) -> None:
     ctl.approve()
     ctl.wait(30)
     ctl.execute()
-    time.sleep(0.2)
+    deadline = time.monotonic() + 10
+    while "first_motion" not in [n for n, _ in ctl.timeline] and time.monotonic() < deadline:
+        time.sleep(0.01)  # poll: the stop must land while the arm moves
     ctl.stop()
     assert ctl.wait(10)
     assert ctl.last_outcome.stopped and not ctl.world.in_blue_bin(4)
