@@ -309,9 +309,16 @@ def _press_start(obj: np.ndarray, xy: np.ndarray, yaw: float, half_t: float, hal
 
 def _hits(gripper: GripperModel, pts: np.ndarray, origin: np.ndarray, R: np.ndarray,
           sweep: float, margin: float) -> bool:
+    """Whether any of ``pts`` (world [m]) lies in the gripper's fingers or body at the
+    grasp frame ``origin``, ``R`` (approach first). Points farther from the approach
+    axis, at their height, than the gripper reaches sideways are skipped unchecked."""
     if len(pts) == 0:
         return False
-    near = pts[np.linalg.norm(pts[:, :2] - origin[:2], axis=1) < 0.12]
+    a = R[:, 0]
+    slope = float(np.hypot(a[0], a[1]) / max(abs(a[2]), 1e-6))  # axis drift per metre up
+    rise = max(0.0, float(pts[:, 2].max()) - float(origin[2]))
+    reach = math.hypot(gripper.side_reach, gripper.binormal_reach) + rise * slope + margin
+    near = pts[np.linalg.norm(pts[:, :2] - origin[:2], axis=1) < reach]
     if len(near) == 0:
         return False
     fingers, behind, _ = gripper.parts((near - origin) @ R, 0.0, sweep, margin)
