@@ -2,7 +2,11 @@
 
 Modules (imported on demand; this package imports nothing heavy):
 
-* :mod:`console.cli` — the ``freegrasp`` command line;
+* :mod:`console.cli` — the ``freegrasp`` command line (its entry point, and the small
+  groups: run, robot, doctor, annotations); one module per larger group:
+  :mod:`console.cli_scenes`, :mod:`console.cli_bench`, :mod:`console.cli_eval`,
+  :mod:`console.cli_console`, :mod:`console.cli_train`; :mod:`console.cli_args` the
+  argument checks and what the groups share;
 * :mod:`console.controller` — the console's actions without a browser (one action at a
   time, worker thread, errors as notifications); :mod:`console.state` its data (the
   snapshot views read, annotations); :mod:`console.worlds` how worlds are made;

@@ -4,7 +4,8 @@ The ``argparse`` types (:func:`seed`, :func:`positive_int`, :func:`workers`, ...
 bad value into ``freegrasp ...: error: argument --seed: ...`` with exit status 2; the
 ``--out`` checks (:func:`output_folder`, :func:`output_file`) make sure a path can be
 written before minutes of work are spent on what would land there, and leave nothing
-behind when it cannot.
+behind when it cannot. Also what the command groups share: the stop settings' names and
+the warning lines for damaged input left out.
 """
 
 from __future__ import annotations
@@ -12,11 +13,13 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from console.terminal import printable
 from scenes.errors import FreeGraspError
 
 if TYPE_CHECKING:
@@ -163,3 +166,13 @@ def add_call_flags(p: argparse.ArgumentParser) -> None:
     g.add_argument("--replay", type=Path, default=None, metavar="DIR",
                    help="answer the model backends from DIR/model_calls.jsonl instead of "
                    "calling the model (no key, no network)")
+
+
+STOP_KEYS = ("SPM", "PM", "P")
+"""The episode stop settings a run may name (pipeline.episode.STOP_SETTINGS' keys)."""
+
+
+def warn_skipped(warnings: Sequence[str]) -> None:
+    """One ``freegrasp: warning:`` line on stderr per damaged line or file left out."""
+    for w in warnings:
+        print(f"freegrasp: warning: {printable(w)}", file=sys.stderr, flush=True)

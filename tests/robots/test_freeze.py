@@ -150,6 +150,6 @@ def test_an_unknown_freeze_mode_is_refused() -> None:
 
 
 def test_the_cli_offers_the_same_freeze_modes() -> None:
-    from console.cli import FREEZE_MODES as CLI_MODES
+    from console.cli_bench import FREEZE_MODES as CLI_MODES
 
     assert CLI_MODES == FREEZE_MODES
