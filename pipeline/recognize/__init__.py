@@ -6,7 +6,9 @@ colour is it" (a VLM reasoner does this by itself).
 * :mod:`~pipeline.recognize.recognizer` — the ``learned`` stage (and ``none``);
 * :mod:`~pipeline.recognize.weights` — the safetensors file and its calibration;
 * :mod:`~pipeline.recognize.training_data` / :mod:`~pipeline.recognize.train` —
-  ``freegrasp train recognizer``.
+  ``freegrasp train recognizer``; :mod:`~pipeline.recognize.calibration` what its
+  calibration computes, :mod:`~pipeline.recognize.model_card` what it writes beside the
+  weights.
 
 The shipped weights, their model card, report and confusion matrix are in
 ``pipeline/recognize/weights/``.

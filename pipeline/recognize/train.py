@@ -38,6 +38,14 @@ import numpy as np
 import torch
 from torch import nn
 
+from pipeline.recognize.calibration import (
+    centroid_distance,
+    class_centroids,
+    feature_density,
+    fit_temperature,
+    predict,
+    top1,
+)
 from pipeline.recognize.checkpoint import (
     TrainingState,
     crops_fingerprint,
@@ -53,7 +61,8 @@ from pipeline.recognize.crop_store import (
     split_seeds,
 )
 from pipeline.recognize.crops import dihedral, to_tensor
-from pipeline.recognize.model import NetConfig, RecognizerNet, forward_views
+from pipeline.recognize.model import NetConfig, RecognizerNet
+from pipeline.recognize.model_card import model_card, write_outputs
 from pipeline.recognize.recognizer import mahalanobis_to_nearest
 from pipeline.recognize.training_data import CropSet
 from pipeline.recognize.weights import (
@@ -62,7 +71,6 @@ from pipeline.recognize.weights import (
     RecognizerWeights,
     file_sha256,
     load_weights,
-    save_weights,
 )
 
 Progress = Callable[[int, int, str], None]
@@ -234,77 +242,6 @@ def _augment(images: np.ndarray, scalars: np.ndarray, rng: np.random.Generator
     return torch.from_numpy(x), torch.from_numpy(s)
 
 
-@torch.no_grad()
-def predict(net: RecognizerNet, data: CropSet, views: int = 1, batch: int = 512
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(class logits, colour logits, features) of every crop, in eval mode, each averaged
-    over ``views`` turns of the crop (:func:`~pipeline.recognize.model.forward_views`)."""
-    net.eval()
-    outs: list[list[np.ndarray]] = [[], [], []]
-    for k in range(0, len(data), batch):
-        x = torch.from_numpy(to_tensor(data.images[k:k + batch]))
-        s = torch.from_numpy(data.scalars[k:k + batch].astype(np.float32))
-        for o, t in zip(outs, forward_views(net, x, s, views)):
-            o.append(t.numpy())
-    return tuple(np.concatenate(o) if o else np.zeros((0, 0)) for o in outs)  # type: ignore[return-value]
-
-
-def top1(net: RecognizerNet, data: CropSet, views: int) -> dict[str, float]:
-    """Top-1 of ``net`` on ``data`` (classes and colours, ``views`` turns averaged) and
-    the number of crops."""
-    lc, lk, _ = predict(net, data, views)
-    return {"class_top1": float((lc.argmax(1) == data.classes).mean()),
-            "colour_top1": float((lk.argmax(1) == data.colours).mean()), "crops": len(data)}
-
-
-def fit_temperature(logits: np.ndarray, labels: np.ndarray) -> float:
-    """The softmax temperature in [0.5, 5] that minimises the negative log-likelihood."""
-    if not len(labels):
-        return 1.0
-    best, best_nll = 1.0, float("inf")
-    for t in np.exp(np.linspace(np.log(0.5), np.log(5.0), 61)):
-        z = logits / t
-        z = z - z.max(1, keepdims=True)
-        nll = float(np.mean(np.log(np.exp(z).sum(1)) - z[np.arange(len(z)), labels]))
-        if nll < best_nll:
-            best, best_nll = float(t), nll
-    return best
-
-
-def class_centroids(features: np.ndarray, labels: np.ndarray, n: int) -> np.ndarray:
-    """(n, F) unit mean of the unit features of each class (zero for absent classes)."""
-    f = features / np.maximum(np.linalg.norm(features, axis=1, keepdims=True), 1e-9)
-    out = np.zeros((n, f.shape[1]), np.float32)
-    for c in range(n):
-        sel = labels == c
-        if sel.any():
-            m = f[sel].mean(0)
-            out[c] = m / max(float(np.linalg.norm(m)), 1e-9)
-    return out
-
-
-def feature_density(features: np.ndarray, labels: np.ndarray, n: int
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """The Gaussian model of the trained classes' raw features: class means (n, F) (zero
-    for absent classes) and the precision (F, F) of the shared covariance of the features
-    about their class means, shrunk by Ledoit-Wolf (scikit-learn) so it inverts."""
-    from sklearn.covariance import LedoitWolf
-
-    f = features.astype(np.float64)
-    means = np.zeros((n, f.shape[1]))
-    for c in range(n):
-        if (labels == c).any():
-            means[c] = f[labels == c].mean(0)
-    precision = LedoitWolf(assume_centered=True).fit(f - means[labels.astype(int)]).precision_
-    return means.astype(np.float32), precision.astype(np.float32)
-
-
-def centroid_distance(features: np.ndarray, centroids: np.ndarray, predicted: np.ndarray) -> np.ndarray:
-    """Cosine distance of each feature to the centroid of its predicted class."""
-    f = features / np.maximum(np.linalg.norm(features, axis=1, keepdims=True), 1e-9)
-    return 1.0 - np.einsum("ij,ij->i", f, centroids[predicted])
-
-
 def train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None = None,
                      progress: Progress | None = None, command: str = "") -> tuple[RecognizerWeights, TrainReport]:
     """Train on ``data``; write the weights, report and model card to ``out_dir`` (if
@@ -451,144 +388,6 @@ def _calibrate_and_report(net: RecognizerNet, data: CropSet, tr: CropSet, cal_ma
 
 
 # ----------------------------------------------------------------------------- outputs
-
-
-def write_outputs(out: Path, weights: RecognizerWeights, report: TrainReport) -> None:
-    """``recognizer.safetensors``, ``report.json``, ``confusion.png``, ``MODEL_CARD.md``."""
-    from scenes.files import atomic_write_bytes, atomic_write_json, atomic_write_text
-
-    out.mkdir(parents=True, exist_ok=True)
-    save_weights(out / "recognizer.safetensors", weights)
-    atomic_write_json(out / "report.json", report.to_json())
-    atomic_write_bytes(out / "confusion.png", confusion_png(report))
-    atomic_write_text(out / "MODEL_CARD.md", model_card(report))
-
-
-def confusion_png(report: TrainReport, cell: int = 14) -> bytes:
-    """The class confusion matrix (rows: truth, columns: prediction), each row normalised,
-    class names on the left, as PNG bytes."""
-    import cv2
-
-    M = np.asarray(report.confusion, float)
-    n = len(M)
-    rows = M / np.maximum(M.sum(1, keepdims=True), 1)
-    left, top = 130, 20
-    img = np.full((top + n * cell + 10, left + n * cell + 10, 3), 255, np.uint8)
-    for i in range(n):
-        for j in range(n):
-            v = rows[i, j]
-            colour = (int(255 * (1 - v)), int(255 * (1 - v)), 255) if i != j else \
-                (int(255 * (1 - v)), 255, int(255 * (1 - v)))
-            cv2.rectangle(img, (left + j * cell, top + i * cell),
-                          (left + (j + 1) * cell - 1, top + (i + 1) * cell - 1), colour, -1)
-        cv2.putText(img, report.classes[i][:18], (4, top + i * cell + cell - 3),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.33, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, f"held-out top-1 {report.class_top1:.3f} (rows: truth, columns: predicted)",
-                (left, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    ok, buf = cv2.imencode(".png", img[..., ::-1])
-    assert ok
-    return buf.tobytes()
-
-
-def model_card(r: TrainReport) -> str:
-    c = r.config
-    worst = sorted(r.per_class.items(), key=lambda kv: kv[1]["top1"])[:5]
-    lines = [
-        "# FreeGrasp recognizer", "",
-        "A small CNN (plain torch) that names the object under a mark: one of the "
-        f"{len(r.classes)} catalog classes and one of {len(r.colours)} colour names, from "
-        "the RGB, region and height crop of the mark's region and its size in metres "
-        "(`pipeline/recognize/`).", "",
-        "## How it was made", "",
-        f"- Command: `{r.command or 'freegrasp train recognizer'}`"
-        + (" (calibration and report redone later with the same arguments and "
-           "`--calibrate-only`)" if r.recalibrated else ""),
-        *([_init_line(r.init_training, r.init_test, c.seeds)] if r.init_training else []),
-        f"- {_seed_words(c)} (4-20 objects, both camera presets, "
-        "depth noise on), crops from the oracle points with watershed regions, the depth "
-        "localizer's segments and the true visible masks",
-        f"- Crops: {r.crops['total']} ({r.crops['train']} train from {r.crops['train_scenes']} "
-        f"scenes; {r.crops['calibration']} calibration and {r.crops['test']} test from "
-        f"{r.crops['held_out_scenes']} held-out scenes); the depth segments' parts in them were "
-        f"joined by the recognizer shipped when they were rendered, {_joined_words(r)} "
-        "(the same command run with other shipped weights renders other crops)",
-        f"- {c.epochs} epochs" + (" of fine-tuning" if r.init_training else "")
-        + f", batch {c.batch}, AdamW lr {c.lr} (one-cycle), {c.threads} CPU threads",
-        f"- Time on this machine (2 CPU cores): rendering the crops "
-        f"{r.seconds.get('render', r.seconds.get('data', 0)):.0f} s"
-        + (" (once, into the crop cache of `--data`; this run read them from it in "
-           f"{r.seconds.get('data', 0):.0f} s)"
-           if r.seconds.get("render", 0) > r.seconds.get("data", 0) + 1 else "")
-        + f", training {r.seconds.get('train', 0):.0f} s "
-        f"({r.seconds.get('total', 0):.0f} s with calibration)", "",
-        "## Held-out results (test scenes, never trained or calibrated on)", "",
-        f"- Class top-1: **{r.class_top1:.3f}**; colour top-1: **{r.colour_top1:.3f}**"
-        + (f" (outputs averaged over {_view_words(c.views)}, as the recognizer does)"
-           if c.views > 1 else ""),
-        f"- Softmax temperature {r.temperature:.2f}; unseen-object thresholds (the "
-        f"{100 * c.ood_quantile:.1f} % quantile on the calibration crops): cosine distance to "
-        f"the class centroid {r.ood_threshold:.3f}, squared Mahalanobis distance to the "
-        f"nearest class mean {r.ood_mahalanobis_threshold:.0f}; together they flag "
-        f"{100 * r.unknown_rate_held_out:.1f} % of held-out crops",
-        "- Weakest classes: " + ", ".join(f"{k} {v['top1']:.2f} (n={v['n']})" for k, v in worst),
-        "", "| class | n | top-1 |", "| --- | --- | --- |",
-        *[f"| {k} | {v['n']} | {v['top1']:.3f} |" for k, v in r.per_class.items()],
-        "", "| colour | n | top-1 |", "| --- | --- | --- |",
-        *[f"| {k} | {v['n']} | {v['top1']:.3f} |" for k, v in r.per_colour.items()],
-        "", "`confusion.png` shows the class confusion matrix; `report.json` has every figure "
-        "and the per-epoch history.", ""]
-    return "\n".join(lines)
-
-
-def _seed_words(c: TrainConfig) -> str:
-    if not c.add_seeds:
-        return f"Seed {c.seed}; {c.scenes} generated scenes"
-    return (f"Seeds {_and(c.seeds)}, each its own held-out scenes; "
-            f"{c.scenes} generated scenes each ({c.scenes * len(c.seeds)})")
-
-
-def _and(items: tuple[Any, ...]) -> str:
-    """``1``, ``1 and 2``, ``1, 2 and 3``."""
-    words = [str(i) for i in items]
-    return words[0] if len(words) == 1 else f"{', '.join(words[:-1])} and {words[-1]}"
-
-
-def _joined_words(r: TrainReport) -> str:
-    def sha(digest: str) -> str:
-        return f"sha256 {digest[:12]}" if digest else "not recorded"
-
-    if len(r.crops_joined_by_seed) > 1:
-        return ", ".join(f"seed {k}'s {sha(v)}" for k, v in r.crops_joined_by_seed.items())
-    return sha(r.crops_joined_by)
-
-
-def _view_words(views: int) -> str:
-    return {2: "each crop and its half turn",
-            4: "each crop's four quarter turns"}.get(views, f"{views} turns of each crop")
-
-
-def _init_line(t: dict[str, Any], on_test: dict[str, float], seeds: tuple[int, ...]) -> str:
-    """The model card's line on the weights a fine-tuning run started from: their own
-    held-out figures (``t``, their training record: on their run's test crops, which for
-    another seed are other scenes) and, where measured, theirs on this run's test crops
-    (``on_test``), the figures this run's are comparable with."""
-    def f(d: dict[str, Any], key: str) -> str:
-        v = d.get(key)
-        return f"{v:.3f}" if isinstance(v, float) else "?"
-
-    theirs = (t.get("seed", "?"), *t.get("add_seeds", ()))
-    if theirs == seeds:
-        own = "the same seed" if len(seeds) == 1 else "the same seeds"
-    else:
-        own = f"seed {theirs[0]}" if len(theirs) == 1 else f"seeds {_and(theirs)}"
-    here = (f"on this run's test crops, before fine-tuning, {f(on_test, 'class_top1')} on "
-            f"classes and {f(on_test, 'colour_top1')} on colours" if on_test
-            else "not measured on this run's test crops")
-    return (f"- Fine-tuned from `{t.get('path')}` (sha256 {str(t.get('sha256', ''))[:12]}), "
-            f"weights made by `{t.get('command', '?')}` ({t.get('epochs', '?')} epochs): "
-            f"held-out top-1 {f(t, 'held_out_class_top1')} on classes and "
-            f"{f(t, 'held_out_colour_top1')} on colours on their own run's test crops "
-            f"({own}); {here}")
 
 
 def _trained_config(d: dict[str, Any]) -> TrainConfig:

@@ -213,7 +213,8 @@ def test_fine_tuning_starts_from_the_given_weights(tiny_crops: CropSet, tiny_tra
     gives that figure beside the file's own held-out ones."""
     from dataclasses import replace
 
-    from pipeline.recognize.train import model_card, predict
+    from pipeline.recognize.calibration import predict
+    from pipeline.recognize.model_card import model_card
     from pipeline.recognize.weights import file_sha256
 
     w0, r0 = tiny_trained
@@ -511,7 +512,8 @@ def test_recalibrating_with_other_views_keeps_the_training_record(tiny_crops: Cr
     scenes or seed, or a folder without a report, are refused."""
     from dataclasses import replace
 
-    from pipeline.recognize.train import recalibrate_command, write_outputs
+    from pipeline.recognize.model_card import write_outputs
+    from pipeline.recognize.train import recalibrate_command
 
     w0, r0 = tiny_trained
     trained = replace(r0, command="freegrasp train recognizer --out w --scenes 30 --seed 3",
