@@ -180,8 +180,7 @@ class EpisodeStepper:
         self.instruction = instruction
         self.target = target
         self.config = config or EpisodeConfig()
-        self.context = ReasonContext(extra={"target_instance": target} if target is not None
-                                     else {})
+        self.context = ReasonContext(target_instance=target)
         self.steps: list[StepRecord] = []
         self.pending: Proposal | None = None
         self.grasp_index = 0

@@ -1,7 +1,7 @@
 """The truth firewall: only backends whose name starts with ``oracle`` see simulator truth.
 
 Every other backend gets the observation without ``truth`` (:meth:`Observation.without_truth`)
-and a reasoning context without the target instance (``extra["target_instance"]``), so a
+and a reasoning context without the target instance (``ReasonContext.target_instance``), so a
 decision backend cannot read the answer, directly or through what the pipeline hands it.
 The executor's "which body did we grasp" check stays on the simulator side, outside it.
 """
@@ -14,8 +14,8 @@ from typing import Any
 from pipeline.stages import ReasonContext
 from scenes.views import Observation
 
-TRUTH_KEYS = ("target_instance",)
-"""Keys of ``ReasonContext.extra`` that hold simulator truth."""
+TRUTH_FIELDS = ("target_instance",)
+"""Fields of :class:`ReasonContext` that hold simulator truth."""
 
 
 def sees_truth(backend: Any) -> bool:
@@ -28,6 +28,6 @@ def observation_for(backend: Any, obs: Observation) -> Observation:
 
 
 def context_for(backend: Any, context: ReasonContext) -> ReasonContext:
-    if sees_truth(backend) or not any(k in context.extra for k in TRUTH_KEYS):
+    if sees_truth(backend) or all(getattr(context, f) is None for f in TRUTH_FIELDS):
         return context
-    return replace(context, extra={k: v for k, v in context.extra.items() if k not in TRUTH_KEYS})
+    return replace(context, **{f: None for f in TRUTH_FIELDS})

@@ -1,7 +1,7 @@
 """``oracle`` reasoner: simulator truth. Picks the target if it is free, else a free
 object on its occluder chain (the first of the ground-truth grasp sequence). For
 ablations (the paper's upper bound on reasoning) and tests; needs ``obs.truth`` and the
-target instance in ``context.extra["target_instance"]``."""
+target instance in ``context.target_instance``."""
 
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ class OracleReasoner:
 
     def decide(self, obs: Observation, marked: np.ndarray, marks: Sequence[Mark], instruction: str,
                context: ReasonContext) -> Decision:
-        target = context.extra.get("target_instance")
+        target = context.target_instance
         if obs.truth is None or not isinstance(target, int):
             raise FreeGraspError("the oracle reasoner needs simulator truth and the target "
                                  "instance; use --reasoner geometric")

@@ -21,16 +21,21 @@ class ReasonContext:
     position in the world [m] and class), so a relation to a removed object still works,
     and what the recognizer made of each mark (``recognitions``, by mark id).
 
-    ``extra`` carries per-step data between stages (``"regions"``); its key
-    ``"target_instance"`` is simulator truth and reaches only ``oracle`` backends
-    (:mod:`pipeline.firewall`)."""
+    ``regions``: the perception's region of each mark ((H, W) bool, by mark id), which the
+    pipeline hands the reasoner with each step. ``occlusion_graph``: an occlusion graph a
+    caller already has, as (occluder mark, occluded mark) pairs or a ``networkx.DiGraph``
+    (edge a -> b: a lies on b), for a reasoner's occlusion hint. ``target_instance`` is
+    simulator truth (the requested object's instance) and reaches only ``oracle``
+    backends (:mod:`pipeline.firewall`)."""
 
     step: int = 0
     remembered_target: tuple[float, float, float] | None = None
     remembered_class: str | None = None
     removed: tuple[str, ...] = ()
-    extra: dict[str, object] = field(default_factory=dict)
     recognitions: Mapping[int, Recognition] = field(default_factory=dict)
+    regions: Mapping[int, np.ndarray] | None = None
+    occlusion_graph: object | None = None
+    target_instance: int | None = None
 
 
 @runtime_checkable

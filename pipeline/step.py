@@ -7,7 +7,7 @@ Per-mark regions (a watershed seeded by all marks, each with its depth segment: 
 segmenting localizer found it in, or the one under a point alone in it; else a disc at the
 point) are computed once per step; the
 recognizer names the object in each, and the reasoner gets both
-(``context.extra["regions"]``, ``context.recognitions``): its colour and occlusion
+(``context.regions``, ``context.recognitions``): its colour and occlusion
 estimates need the regions whatever segmenter is chosen.
 
 The truth firewall (:mod:`pipeline.firewall`) is applied here: every backend whose name
@@ -149,8 +149,7 @@ class Pipeline:
                context: ReasonContext | None = None) -> Decision:
         """The reasoner's decision on a perceived step (behind the truth firewall)."""
         context = context or ReasonContext()
-        ctx = replace(context, extra={**context.extra, "regions": seen.regions},
-                      recognitions=seen.recognitions)
+        ctx = replace(context, regions=seen.regions, recognitions=seen.recognitions)
         return self.reasoner.decide(observation_for(self.reasoner, obs), seen.marked,
                                     seen.marks, instruction, context_for(self.reasoner, ctx))
 

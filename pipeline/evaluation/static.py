@@ -167,7 +167,7 @@ def _static_worker(job: StaticJob) -> Callable[[str], dict[str, Any]]:
         for k in rows:
             row = ds[k]
             t0 = time.perf_counter()
-            ctx = ReasonContext(extra={"target_instance": row.target_instance})
+            ctx = ReasonContext(target_instance=row.target_instance)
             decision = pipeline.decide(obs, seen, row.annotation, ctx)
             t1 = time.perf_counter()
             predicted, ssr = None, False

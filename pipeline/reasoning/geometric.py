@@ -6,7 +6,7 @@ One decision:
 1. parse the instruction (``parse_instruction``); an unusable one (empty, too long,
    injection, not English, asking for everything, naming nothing) -> "invalid_instruction";
 2. find the bin floor (positions are normalised to it), take a region per mark (the
-   segmenter's ``context.extra["regions"]`` when given, else a watershed estimate);
+   segmenter's ``context.regions`` when given, else a watershed estimate);
 3. estimate the occlusion graph from depth along shared region borders;
 4. ground the referent (noun by embedding, colour from pixels, position, relation,
    ordinal, size): none fits -> "not_found" with the reason; several tie -> "ambiguous"
@@ -190,7 +190,7 @@ class GeometricReasoner:
 
     def _regions(self, obs: Observation, marks: Sequence[Mark], context: ReasonContext,
                  frame: BinFrame) -> tuple[dict[int, np.ndarray], str]:
-        given = context.extra.get("regions") if context.extra else None
+        given = context.regions
         shape = obs.depth.shape
         out: dict[int, np.ndarray] = {}
         if isinstance(given, Mapping):

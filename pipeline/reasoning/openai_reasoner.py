@@ -21,10 +21,10 @@ request, answer, tokens, latency) for the step record. A call that fails (no key
 down, timeout ...) raises :class:`~pipeline.vlm.ModelCallError`.
 
 ``occlusion_hint=True`` adds an estimated occlusion graph to the prompt as text: the one
-in ``context.extra["occlusion_graph"]`` (:data:`~pipeline.reasoning.vlm_prompt.OCCLUSION_KEY`)
+in ``context.occlusion_graph``
 when given, else one estimated from ``obs.depth`` and the per-mark regions in
-``context.extra["regions"]`` (:func:`~pipeline.reasoning.obstruction.estimate_occlusion`).
-``obs.truth`` and ``context.extra["target_instance"]`` are never read.
+``context.regions`` (:func:`~pipeline.reasoning.obstruction.estimate_occlusion`).
+``obs.truth`` and ``context.target_instance`` are never read.
 """
 
 from __future__ import annotations
@@ -37,7 +37,6 @@ import numpy as np
 
 from pipeline.reasoning.vlm_answer import DECISION_SCHEMA, ParsedAnswer, check_answer, parse_answer
 from pipeline.reasoning.vlm_prompt import (
-    OCCLUSION_KEY,
     AnswerFormat,
     ReasonerPrompt,
     context_lines,
@@ -212,16 +211,15 @@ class OpenAIReasoner:
                    context: ReasonContext) -> list[tuple[int, int]] | None:
         """The estimated occlusion graph over the marks (see the module docstring)."""
         ids = {m.id for m in marks}
-        extra = context.extra or {}
-        given = extra.get(OCCLUSION_KEY)
+        given = context.occlusion_graph
         if given is not None:
             edges = getattr(given, "edges", None)
             pairs = list(edges()) if callable(edges) else given
             return _valid_edges(pairs, ids)
-        regions = extra.get("regions")
+        regions = context.regions
         if not isinstance(regions, Mapping) or obs.depth is None:
-            log.debug("occlusion hint asked, but the context has neither %r nor regions",
-                      OCCLUSION_KEY)
+            log.debug("occlusion hint asked, but the context has neither an occlusion graph "
+                      "nor regions")
             return None
         from pipeline.reasoning.obstruction import estimate_occlusion
 

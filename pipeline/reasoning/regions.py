@@ -2,7 +2,7 @@
 positions normalised to the bin like ``scenes.instructions`` does (x 0..1 left to right,
 y 0..1 top to bottom of the bin's inner floor in the image).
 
-Regions: a segmenter may already have them (``ReasonContext.extra["regions"]``); else
+Regions: a segmenter may already have them (``ReasonContext.regions``); else
 ``estimate_regions`` runs a marker-controlled watershed seeded at the marks on the depth
 gradient, restricted to pixels above the bin floor.
 """

@@ -57,11 +57,6 @@ OUTPUT_BRACKET = (
     "If no numbered object fits the description, answer \"not found\"; if several fit "
     "equally, answer \"ambiguous\".")
 
-OCCLUSION_KEY = "occlusion_graph"
-"""``ReasonContext.extra`` key of an estimated occlusion graph: (occluder_mark,
-occluded_mark) pairs, or a ``networkx.DiGraph`` over mark ids (edge a -> b: a lies on b)."""
-
-
 @dataclass(frozen=True)
 class ReasonerPrompt:
     """The system prompt's sections (see the module docstring); :meth:`system` joins them

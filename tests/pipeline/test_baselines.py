@@ -32,7 +32,7 @@ def decide(obs: Observation, reasoner: str, **options: object):
                            options={"reasoner": options} if options else {})
     p = choice.build()
     # the marks are numbered like the instances (the localizer's order)
-    return p.propose(obs, "the rubik's cube", ReasonContext(extra={"target_instance": CUBE}))
+    return p.propose(obs, "the rubik's cube", ReasonContext(target_instance=CUBE))
 
 
 @pytest.mark.parametrize("reasoner, pick, is_target", [

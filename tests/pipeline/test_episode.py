@@ -114,7 +114,7 @@ def test_wrong_object_is_a_p_or_s_failure() -> None:
 def test_attribution_rules() -> None:
     world = VanishingWorld(medium_scene())
     pipe = oracle_pipeline()
-    p = pipe.propose(world.observe(), "x", ReasonContext(extra={"target_instance": 1}))
+    p = pipe.propose(world.observe(), "x", ReasonContext(target_instance=1))
     assert attribute(p, Outcome(True, 2, True), 1).failure is None
     assert attribute(p, Outcome(True, 3, True), 1).failure == "P"  # grasped another object
     assert attribute(p, Outcome(True, None, False, "P"), 1).failure == "P"

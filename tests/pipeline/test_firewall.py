@@ -54,7 +54,7 @@ def test_non_oracle_backends_give_the_same_answer_without_truth(obs: Observation
     for reasoner, text in itertools.product(
             [make("reasoner", n) for n in ("geometric", "thinkgrasp-style", "random-free")],
             ("the mug", "the thing on the left", "the red object at the top")):
-        ctx = ReasonContext(extra={"regions": regions}, recognitions=with_truth)
+        ctx = ReasonContext(regions=regions, recognitions=with_truth)
         a = reasoner.decide(obs, marked, marks, text, ctx)
         b = reasoner.decide(blind, marked, marks, text, ctx)
         assert (a.mark_id, a.status, a.rationale, a.target_id) == \
@@ -77,7 +77,7 @@ class Spy:
     saw: list[tuple[bool, bool]] = field(default_factory=list)
 
     def _seen(self, obs: Observation, context: Any = None) -> None:
-        target = bool(context is not None and "target_instance" in context.extra)
+        target = bool(context is not None and context.target_instance is not None)
         self.saw.append((obs.truth is not None, target))
 
     def locate(self, obs: Observation) -> list[Mark]:
@@ -112,7 +112,7 @@ def test_the_pipeline_hands_truth_only_to_oracle_backends(obs: Observation, pref
     spies = [Spy(prefix + n) for n in ("loc", "reason", "seg", "grasp", "recognize")]
     loc, rea, seg, gra, rec = spies
     p = Pipeline(loc, rea, seg, gra, rec)
-    p.propose(obs, "anything", ReasonContext(extra={"target_instance": 3}))
+    p.propose(obs, "anything", ReasonContext(target_instance=3))
     seen = {s.name: s.saw for s in spies}
     sees = bool(prefix)
     for s in (loc, seg, rec):

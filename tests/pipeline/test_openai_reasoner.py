@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Iterator
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -15,7 +16,7 @@ from fake_openai_server import FAST_RETRY, FakeOpenAIServer, chat_reply, error_r
 
 from pipeline.marks import draw_marks
 from pipeline.reasoning.openai_reasoner import OpenAIReasoner, OpenAIReasonerConfig
-from pipeline.reasoning.vlm_prompt import OCCLUSION_KEY, ReasonerPrompt
+from pipeline.reasoning.vlm_prompt import ReasonerPrompt
 from pipeline.records import Mark
 from pipeline.stages import ReasonContext, Reasoner
 from pipeline.vlm import ModelCallError, VlmSettings
@@ -38,16 +39,13 @@ class NoTruth:
         raise AssertionError("the reasoner tested obs.truth")
 
 
-class GuardedExtra(dict):
-    """A context ``extra`` whose simulator-truth key may not be read."""
+@dataclass(frozen=True)
+class GuardedContext(ReasonContext):
+    """A reasoning context whose simulator-truth field may not be read."""
 
-    def __getitem__(self, key: object) -> object:
-        assert key != "target_instance", "the reasoner read extra['target_instance']"
-        return super().__getitem__(key)
-
-    def get(self, key: object, default: object = None) -> object:
-        assert key != "target_instance", "the reasoner read extra['target_instance']"
-        return super().get(key, default)
+    def __getattribute__(self, name: str) -> object:
+        assert name != "target_instance", "the reasoner read context.target_instance"
+        return super().__getattribute__(name)
 
 
 def observation(truth: object = None) -> Observation:
@@ -260,9 +258,8 @@ def test_an_edited_prompt_is_sent(server, obs, marked) -> None:
 
 def test_the_occlusion_hint_reads_the_given_graph_only_when_asked(server, marked) -> None:
     obs = observation(truth=NoTruth())
-    extra = GuardedExtra({OCCLUSION_KEY: [(3, 5), (2, 5), (4, 2), (9, 1), (1, 1), "junk"],
-                          "target_instance": 17})
-    ctx = ReasonContext(extra=extra)
+    ctx = GuardedContext(occlusion_graph=[(3, 5), (2, 5), (4, 2), (9, 1), (1, 1), "junk"],
+                         target_instance=17)
     server.script(chat_reply(answer(4)), chat_reply(answer(4)))
     reasoner(server, OpenAIReasonerConfig(occlusion_hint=True)).decide(obs, marked, MARKS,
                                                                        "the mug", ctx)
@@ -278,11 +275,11 @@ def test_the_occlusion_hint_estimates_from_depth_and_regions(server, marked) -> 
     obs = observation(truth=NoTruth())
     left = np.zeros((H, W), bool)
     left[:, : W // 2] = True
-    extra = GuardedExtra({"regions": {1: left, 3: ~left}, "target_instance": 17})
+    ctx = GuardedContext(regions={1: left, 3: ~left}, target_instance=17)
     server.script(chat_reply(answer(1)))
     r = OpenAIReasoner(VlmSettings(base_url=server.base_url, api_key=FAKE_KEY, timeout_s=2.0),
                        occlusion_hint=True)
-    r.decide(obs, marked, MARKS, "the mug", ReasonContext(extra=extra))
+    r.decide(obs, marked, MARKS, "the mug", ctx)
     assert "1 lies on 3" in server.requests[0].texts()[1]
 
 

@@ -112,11 +112,11 @@ def test_dataset_instructions_end_to_end(views: list[SceneView], truth_regions: 
         loc = OracleLocalizer(labelled=True)
         marks = loc.locate(obs)
         inst = loc.last_instances
-        extra = {"regions": {k: v.instances == i for k, i in inst.items()}} if truth_regions else {}
+        regions = {k: v.instances == i for k, i in inst.items()} if truth_regions else None
         for sc in scenario_candidates(v, np.random.default_rng(v.scene.seed)):
             for text in sc["instructions"]:
                 t0 = time.perf_counter()
-                d = reasoner.decide(obs, obs.rgb, marks, text, ReasonContext(extra=extra))
+                d = reasoner.decide(obs, obs.rgb, marks, text, ReasonContext(regions=regions))
                 times.append(time.perf_counter() - t0)
                 n += 1
                 grounded += inst.get(d.target_id) == sc["target"]

@@ -42,7 +42,7 @@ TRUE = {1: "mug", 2: "rubik's cube", 3: "banana", 4: "sponge"}
 
 
 def run(r: GeometricReasoner, c: Case, text: str, recs: dict[int, Recognition]):
-    ctx = ReasonContext(extra={"regions": c.regions}, recognitions=recs)
+    ctx = ReasonContext(regions=c.regions, recognitions=recs)
     return r.decide(c.obs.without_truth(), c.obs.rgb, c.marks, text, ctx)
 
 

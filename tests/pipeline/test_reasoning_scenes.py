@@ -78,8 +78,7 @@ class Case:
     regions: dict[int, np.ndarray]  # mark id -> truth mask
 
     def ctx(self, truth_regions: bool = True, **kw) -> ReasonContext:
-        extra = {"regions": self.regions} if truth_regions else {}
-        return ReasonContext(extra=extra, **kw)
+        return ReasonContext(regions=self.regions if truth_regions else None, **kw)
 
 
 def case(puts: list[Put], labels: bool = True) -> Case:
