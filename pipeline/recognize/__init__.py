@@ -6,7 +6,8 @@ colour is it" (a VLM reasoner does this by itself).
 * :mod:`~pipeline.recognize.recognizer` — the ``learned`` stage (and ``none``);
 * :mod:`~pipeline.recognize.weights` — the safetensors file and its calibration;
 * :mod:`~pipeline.recognize.training_data` / :mod:`~pipeline.recognize.train` —
-  ``freegrasp train recognizer``; :mod:`~pipeline.recognize.calibration` what its
+  ``freegrasp train recognizer``; :mod:`~pipeline.recognize.train_records` a run's
+  settings and report, :mod:`~pipeline.recognize.calibration` what its
   calibration computes, :mod:`~pipeline.recognize.model_card` what it writes beside the
   weights.
 

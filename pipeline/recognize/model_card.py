@@ -14,7 +14,7 @@ from pipeline.recognize.weights import (
 )
 
 if TYPE_CHECKING:
-    from pipeline.recognize.train import TrainConfig, TrainReport
+    from pipeline.recognize.train_records import TrainConfig, TrainReport
 
 
 def write_outputs(out: Path, weights: RecognizerWeights, report: TrainReport) -> None:
