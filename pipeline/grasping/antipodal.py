@@ -74,7 +74,13 @@ from typing import Any
 import numpy as np
 from scipy.ndimage import correlate1d, maximum_filter1d, minimum_filter1d
 
-from pipeline.grasping.clouds import HeightMap, bin_wall_points, build_clouds, voxel_representatives
+from pipeline.grasping.clouds import (
+    HeightMap,
+    bin_wall_points,
+    build_clouds,
+    collision_points,
+    voxel_representatives,
+)
 from pipeline.grasping.funnel import OBSTACLES, FunnelBuilder, GraspFunnel
 from pipeline.grasping.gripper_envelope import gripper_envelope
 from pipeline.grasping.gripper_model import PAD_LENGTH, GripperModel
@@ -815,11 +821,7 @@ def plan_grasps(depth: np.ndarray, camera: Camera, mask: np.ndarray,
                                lo, hi, cfg.cell)
     others_map = HeightMap.build(np.concatenate([clouds.scene_points[~clouds.scene_near_mask],
                                                  walls]), lo, hi, cfg.cell)
-    vox = voxel_representatives(clouds.scene_points, cfg.voxel_size)
-    seen = np.zeros(len(walls), dtype=bool)
-    check_points = np.concatenate([clouds.scene_points[vox], walls])
-    near = np.concatenate([clouds.scene_near_mask[vox], seen])
-    inside = np.concatenate([clouds.scene_in_mask[vox], seen])
+    check_points, near, inside, vox = collision_points(clouds, cfg.voxel_size, walls)
     labels = np.concatenate([scene_labels[vox], np.zeros(len(walls), dtype=np.int8)])
     counts.update(object_points=len(obj), scene_points=len(clouds.scene_points),
                   collision_points=len(check_points), wall_points=len(walls))

@@ -169,3 +169,16 @@ def bin_wall_points(bin_: Bin, lo: np.ndarray, hi: np.ndarray, spacing: float) -
                 pts = pts[:, [1, 0, 2]]
             out.append(pts)
     return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+def collision_points(clouds: GraspClouds, voxel: float, walls: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What a collision check tests: one scene point per ``voxel`` [m] cell and the
+    bin's known ``walls`` (:func:`bin_wall_points`). Returns the points (K, 3), which of
+    them are near the mask and inside it (no wall point is either), and the indices of
+    the scene points kept (for their labels)."""
+    vox = voxel_representatives(clouds.scene_points, voxel)
+    unseen = np.zeros(len(walls), dtype=bool)
+    return (np.concatenate([clouds.scene_points[vox], walls]),
+            np.concatenate([clouds.scene_near_mask[vox], unseen]),
+            np.concatenate([clouds.scene_in_mask[vox], unseen]), vox)

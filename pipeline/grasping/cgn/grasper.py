@@ -67,7 +67,7 @@ from pipeline.grasping.antipodal import (
     in_mask,
     nms,
 )
-from pipeline.grasping.clouds import bin_wall_points, build_clouds, voxel_representatives
+from pipeline.grasping.clouds import bin_wall_points, build_clouds, collision_points
 from pipeline.grasping.gripper_model import GripperModel
 from pipeline.records import GraspCandidate, Mask
 from scenes.camera import Camera
@@ -328,9 +328,8 @@ class ContactGraspNetGrasper:
         if clouds is None or len(clouds.object_points) < cfg.min_object_points:
             counts["object_points"] = 0 if clouds is None else len(clouds.object_points)
             return GraspPlan((), clock.finish(), counts)
-        vox = voxel_representatives(clouds.scene_points, cfg.voxel_size)
         counts.update(object_points=len(clouds.object_points),
-                      scene_points=len(clouds.scene_points), collision_points=len(vox))
+                      scene_points=len(clouds.scene_points))
         lap("clouds")
 
         rng = np.random.default_rng(cfg.seed)
@@ -352,10 +351,8 @@ class ContactGraspNetGrasper:
         obj = clouds.object_points
         walls = bin_wall_points(cfg.bin, obj[:, :2].min(axis=0) - cfg.crop_margin,
                                 obj[:, :2].max(axis=0) + cfg.crop_margin, cfg.voxel_size)
-        unseen = np.zeros(len(walls), dtype=bool)
-        pts = np.concatenate([clouds.scene_points[vox], walls])
-        near = np.concatenate([clouds.scene_near_mask[vox], unseen])
-        inside = np.concatenate([clouds.scene_in_mask[vox], unseen])
+        pts, near, inside, vox = collision_points(clouds, cfg.voxel_size, walls)
+        counts["collision_points"] = len(vox)
         o, width, fits = fit_opening(origin[k], R[k], pts[near], g, cfg.clearance,
                                      cfg.min_clearance, cfg.recentre)
         lift = fit_depth(o, R[k], width, pts, g, cfg.tip_clearance, cfg.collision_margin)
