@@ -17,7 +17,7 @@ Modules (imported on demand; this package imports nothing heavy):
   UR5e + 2F-85;
 * :mod:`console.session` / :mod:`console.annotations` — session records (JSONL + images)
   and their export as FreeGraspData rows (``freegrasp annotations export``);
-* :mod:`console.bench` — ``freegrasp bench console``;
+* :mod:`console.tools.bench_console` — ``freegrasp bench console``;
 * :mod:`console.run_episode` — ``freegrasp run``, one headless episode.
 """
 

@@ -99,7 +99,7 @@ def _add_doctor(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_doctor(a: argparse.Namespace) -> None:
-    from pipeline.doctor import diagnose
+    from pipeline.tools.doctor import diagnose
 
     statuses = diagnose(arg.backend_choice(a) if a.config else None)
     for st in statuses:

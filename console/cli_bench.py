@@ -12,10 +12,10 @@ from console import cli_args as arg
 from console.terminal import printable
 from scenes.limits import MAX_SCENE_OBJECTS as MAX_OBJECTS
 
-FUZZ_TARGETS = ("scene.json", "instruction", "recordings")  # pipeline.fuzz's, and ours
+FUZZ_TARGETS = ("scene.json", "instruction", "recordings")  # pipeline.tools.fuzz's, and ours
 
 
-GRASP_PLACEMENTS = ("centre", "wall", "corner")  # pipeline.bench_grasp.PLACEMENTS, unimported
+GRASP_PLACEMENTS = ("centre", "wall", "corner")  # pipeline.tools.bench_grasp.PLACEMENTS, unimported
 
 
 FREEZE_WORDS = {"idle": "until something comes near or moves under them",
@@ -184,7 +184,7 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_bench_scenes(a: argparse.Namespace) -> None:
-    from scenes.bench import bench_scenes
+    from scenes.tools.bench_scenes import bench_scenes
 
     r = bench_scenes(a.scenes, a.objects, a.dataset_scenarios, a.workers)
     print(f"scene with {r['objects']} objects at {r['resolution']} (median of {r['scenes']}):")
@@ -197,7 +197,7 @@ def _cmd_bench_scenes(a: argparse.Namespace) -> None:
 
 
 def _cmd_bench_step(a: argparse.Namespace) -> None:
-    from pipeline.bench import STAGES, bench_all
+    from pipeline.tools.bench_step import STAGES, bench_all
 
     r = bench_all(a.scenes, a.objects)
     for loc in ("oracle", "depth"):
@@ -219,7 +219,7 @@ def _graspers() -> tuple[tuple[str, ...], str]:
 
 
 def _cmd_bench_grasp(a: argparse.Namespace) -> None:
-    from pipeline.bench_grasp import bench_grasp
+    from pipeline.tools.bench_grasp import bench_grasp
 
     r = bench_grasp(range(a.first_seed, a.first_seed + a.seeds), a.classes, a.placements,
                     a.workers, progress=True, grasper=a.grasper, pushes=a.pushes)
@@ -239,13 +239,18 @@ def _cmd_bench_grasp(a: argparse.Namespace) -> None:
 
 
 def _cmd_bench_pick(a: argparse.Namespace) -> None:
-    from robots.bench_pick import main_bench_pick
+    from robots.tools.bench_pick import main_bench_pick
 
     main_bench_pick(seeds=a.seeds, classes=a.classes)
 
 
 def _cmd_bench_grounding(a: argparse.Namespace) -> None:
-    from pipeline.handwritten import SETTLED, grounding_report, load_handwritten, record_settled
+    from pipeline.tools.handwritten import (
+        SETTLED,
+        grounding_report,
+        load_handwritten,
+        record_settled,
+    )
 
     if a.record_settled:
         print(f"recorded the settled positions of the set's scenes in {record_settled()}")
@@ -290,8 +295,8 @@ def _cmd_bench_localize(a: argparse.Namespace) -> None:
 
 
 def _cmd_bench_fuzz(a: argparse.Namespace) -> None:
-    from console.fuzz_recordings import fuzz_recordings
-    from pipeline.fuzz import bench_fuzz
+    from console.tools.fuzz_recordings import fuzz_recordings
+    from pipeline.tools.fuzz import bench_fuzz
 
     reports = bench_fuzz(a.examples, a.seed, [t for t in a.targets if t != "recordings"])
     if "recordings" in a.targets:
@@ -305,7 +310,7 @@ def _cmd_bench_fuzz(a: argparse.Namespace) -> None:
 
 def _cmd_bench_clutter(a: argparse.Namespace) -> None:
     from console.progress import ProgressPrinter
-    from pipeline.bench_clutter import bench_clutter
+    from pipeline.tools.bench_clutter import bench_clutter
 
     bar = ProgressPrinter("clutter")
     r = bench_clutter(tuple(a.sizes), a.scenes, a.picks, a.seed, freeze=a.freeze,
@@ -325,13 +330,13 @@ def _cmd_bench_clutter(a: argparse.Namespace) -> None:
 
 
 def _cmd_bench_ik(a: argparse.Namespace) -> None:
-    from robots.bench import main_bench_ik
+    from robots.tools.bench_ik import main_bench_ik
 
     main_bench_ik(n=a.poses, seed=a.seed)
 
 
 def _cmd_bench_console(a: argparse.Namespace) -> None:
-    from console.bench import bench_console, format_bench
+    from console.tools.bench_console import bench_console, format_bench
 
     r = bench_console(seed=a.seed, n_objects=a.objects, instruction=a.instruction,
                       repeats=a.repeats, new_tab=not a.no_browser)

@@ -448,7 +448,7 @@ class BackendPanel:
 
     def __init__(self, gui: viser.GuiApi, ctl: Controller) -> None:
         from pipeline.backends import REGISTRY
-        from pipeline.doctor import diagnose, usable_names
+        from pipeline.tools.doctor import diagnose, usable_names
 
         self.ctl = ctl
         self.stages: dict[str, viser.GuiDropdownHandle] = {}

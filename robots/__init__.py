@@ -1,8 +1,8 @@
 """UR5e + Robotiq 2F-85: assets, kinematics, motion, PyBullet executor.
 
-The motion and simulation names (``SimWorld``, ``PickOutcome``, planners, trajectories, the
-pick benchmark) are imported lazily on first use, so ``import robots`` stays light (they pull
-in PyBullet worlds, OMPL and the renderer).
+The motion and simulation names (``SimWorld``, ``PickOutcome``, planners, trajectories)
+are imported lazily on first use, so ``import robots`` stays light (they pull in PyBullet
+worlds, OMPL and the renderer). The benchmarks live in :mod:`robots.tools`.
 """
 
 from robots.assets import (
@@ -21,7 +21,6 @@ from robots.assets import (
     gripper_joint_positions,
     write_combined_urdf,
 )
-from robots.bench import bench_ik, main_bench_ik
 from robots.dh import ur5e_dh_fk, ur5e_dh_fk_base_link_tool0
 from robots.errors import AssetError, InvalidPose, RobotError, Unreachable
 from robots.kinematics import HOME_Q, ArmKinematics, IkResult
@@ -59,8 +58,6 @@ _LAZY = {
     "retime_waypoints": "robots.trajectory",
     "TopDownGrasp": "robots.grasp_oracle",
     "top_down_grasps": "robots.grasp_oracle",
-    "bench_pick": "robots.bench_pick",
-    "main_bench_pick": "robots.bench_pick",
 }
 
 
@@ -92,11 +89,9 @@ __all__ = [
     "InvalidPose",
     "RobotError",
     "Unreachable",
-    "bench_ik",
     "combined_urdf_path",
     "combined_urdf_string",
     "gripper_joint_positions",
-    "main_bench_ik",
     "matrix_to_pose",
     "matrix_to_pybullet_pose",
     "pose_error",

@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from pipeline.fuzz import check_scene_json, fuzz_instructions, fuzz_scene_json
+from pipeline.tools.fuzz import check_scene_json, fuzz_instructions, fuzz_scene_json
 
 
 @pytest.fixture(scope="module")

@@ -61,3 +61,35 @@ def test_no_two_modules_import_each_other() -> None:
     cycles = sorted((a, b) for a, deps in mods.items() for b in deps
                     if b in mods and a < b and a in mods[b] and not a.endswith("__init__"))
     assert cycles == []
+
+
+def _top_level_imports(path: Path) -> set[str]:
+    """Modules imported when ``path`` is imported: module-level statements only (an
+    import inside a function runs when it is called)."""
+    out = set()
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.add(node.module)
+    return out
+
+
+def test_the_core_never_imports_a_tool_at_import_time() -> None:
+    """Benchmarks and tools sit in each package's ``tools`` subpackage; no module outside
+    one (the command line's included) imports one when it is imported."""
+    tools = {p for p in ("scenes", "robots", "pipeline", "console")
+             if (ROOT / p / "tools" / "__init__.py").is_file()}
+    assert tools == {"scenes", "robots", "pipeline", "console"}
+    bad = {}
+    for package in sorted(tools):
+        for f in (ROOT / package).rglob("*.py"):
+            if "tools" in f.relative_to(ROOT).parts:
+                continue
+            hits = sorted(m for m in _top_level_imports(f)
+                          if any(m == f"{t}.tools" or m.startswith(f"{t}.tools.") for t in tools))
+            if hits:
+                bad[str(f.relative_to(ROOT))] = hits
+    assert bad == {}
+    top = {f.stem for p in tools for f in (ROOT / p).glob("*.py")}
+    assert not {n for n in top if n.startswith(("bench", "fuzz"))}, top

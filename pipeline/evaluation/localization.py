@@ -8,7 +8,7 @@ generated bins, with the pipeline's own perception (marks, watershed regions, le
 recognitions), so a change to the localizer is measured here, on scenes of its own seeds
 or on the stored views of a dataset build (whose ambiguous scenarios put objects of one
 class side by side, which random bins rarely do), and never tuned on the frozen
-hand-written instructions (:mod:`pipeline.handwritten`).
+hand-written instructions (:mod:`pipeline.tools.handwritten`).
 
 Truth is read only to judge, after perception ran behind the firewall.
 

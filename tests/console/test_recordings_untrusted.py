@@ -279,7 +279,7 @@ def test_session_rows_skip_a_step_without_touching_the_rest(copied_session) -> N
 
 
 def test_the_recordings_fuzz_finds_no_traceback_and_no_read_outside() -> None:
-    from console.fuzz_recordings import fuzz_recordings
+    from console.tools.fuzz_recordings import fuzz_recordings
 
     r = fuzz_recordings(examples=250, seed=0)
     assert r.examples == 250

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from pipeline.bench_clutter import bench_clutter
+from pipeline.tools.bench_clutter import bench_clutter
 
 
 @pytest.mark.slow
@@ -31,7 +31,7 @@ def test_clutter_plans_on_the_region_the_pipeline_perceived() -> None:
     import numpy as np
 
     from pipeline.backends import BackendChoice
-    from pipeline.bench_clutter import pick_free_object
+    from pipeline.tools.bench_clutter import pick_free_object
     from scenes.generate import generate_scene
     from scenes.views import Observation, observe
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.bench_grasp import placed_scene, run_one
+from pipeline.tools.bench_grasp import placed_scene, run_one
 from scenes.transforms import quat_wxyz_to_matrix
 
 

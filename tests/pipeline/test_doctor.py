@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from pipeline.backends import REGISTRY, BackendChoice
-from pipeline.doctor import diagnose, usable_names
+from pipeline.tools.doctor import diagnose, usable_names
 
 
 def _status(statuses, stage: str, name: str):

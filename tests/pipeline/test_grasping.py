@@ -16,9 +16,9 @@ from grasp_scenes import (
 )
 
 from pipeline.grasping import AntipodalConfig, AntipodalGrasper, GripperModel, plan_grasps
-from pipeline.grasping.bench import benchmark_grasping
 from pipeline.records import GraspCandidate, Mask
 from pipeline.stages import GraspEstimator
+from pipeline.tools.bench_grasp_estimate import benchmark_grasping
 from scenes.errors import FreeGraspError
 
 DOWN = np.array([0.0, 0.0, -1.0])

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.handwritten import (
+from pipeline.tools.handwritten import (
     grounding_report,
     load_handwritten,
     load_settled,

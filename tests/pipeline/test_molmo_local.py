@@ -242,7 +242,7 @@ def test_float16_on_the_cpu_and_unknown_options_are_refused() -> None:
 
 
 def test_doctor_lists_molmo_with_what_it_needs(monkeypatch, tmp_path: Path) -> None:
-    from pipeline.doctor import diagnose
+    from pipeline.tools.doctor import diagnose
 
     monkeypatch.setenv("HF_HUB_CACHE", str(tmp_path))
     (status,) = [s for s in diagnose() if (s.stage, s.name) == ("localizer", "molmo")]

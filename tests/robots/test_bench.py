@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from robots.bench import bench_ik, format_table, main_bench_ik
+from robots.tools.bench_ik import bench_ik, format_table, main_bench_ik
 
 
 def test_bench_ik_small_run_reports_all_figures() -> None:

@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from robots.bench_pick import main_bench_pick, single_object_scene
 from robots.grasp_oracle import top_down_grasps
 from robots.gripper_geometry import pad_reach
+from robots.tools.bench_pick import main_bench_pick, single_object_scene
 
 
 def test_main_bench_pick_ends_with_one_json_line(capsys: pytest.CaptureFixture[str]) -> None:

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from robots.bench_pick import single_object_scene
 from robots.grasp_oracle import FRICTION_SAFETY, grasp_cost, surface_points, top_down_grasps
 from robots.gripper import PAD_FRICTION
 from robots.gripper_geometry import pad_corners
+from robots.tools.bench_pick import single_object_scene
 from scenes.catalog import ObjectModel, get_class
 from scenes.generate import ObjectSpec
 from scenes.physics import random_quaternion

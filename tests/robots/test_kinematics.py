@@ -17,7 +17,6 @@ from robots.assets import (
     combined_urdf_path,
     gripper_joint_positions,
 )
-from robots.bench import sample_reachable
 from robots.dh import (
     T_BASE_LINK_DH0,
     T_DH6_TOOL0,
@@ -26,6 +25,7 @@ from robots.dh import (
 )
 from robots.errors import InvalidPose, RobotError, Unreachable
 from robots.kinematics import HOME_Q, ArmKinematics, IkResult
+from robots.tools.bench_ik import sample_reachable
 from scenes.transforms import pose_error, pybullet_pose_to_matrix, rot_z, translation
 
 POS_TOL = 1e-3  # [m]

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from pipeline.bench_grasp import placed_scene
+from pipeline.tools.bench_grasp import placed_scene
 from robots.gripper_geometry import pad_corners
 from robots.push import push_pose
 from robots.world import SimWorld

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from robots.bench_pick import run_jobs
+from robots.tools.bench_pick import run_jobs
 
 PLACEMENTS = ("centre", "wall", "corner")
 
@@ -37,7 +37,7 @@ PLACEMENTS = ("centre", "wall", "corner")
 def placed_scene(class_name: str, seed: int, placement: str) -> Any:
     """A settled one-object scene of ``class_name`` at ``placement`` (see the module doc);
     the wall or corner is drawn from ``seed``."""
-    from robots.bench_pick import single_object_scene
+    from robots.tools.bench_pick import single_object_scene
     from scenes.generate import Pose, Scene
     from scenes.physics import BinPhysics
     from scenes.transforms import quat_wxyz_to_matrix

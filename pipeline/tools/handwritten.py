@@ -36,8 +36,8 @@ from scenes.errors import DatasetError
 if TYPE_CHECKING:
     from scenes.generate import Scene
 
-HANDWRITTEN = Path(__file__).resolve().parent / "data" / "handwritten_instructions.json"
-SETTLED = Path(__file__).resolve().parent / "data" / "handwritten_settled.json"
+HANDWRITTEN = Path(__file__).resolve().parents[1] / "data" / "handwritten_instructions.json"
+SETTLED = Path(__file__).resolve().parents[1] / "data" / "handwritten_settled.json"
 SETTLED_TOLERANCE_M = 0.01
 """How far [m] an object may lie from its recorded settled position before its scene is
 reported as settled otherwise."""
@@ -105,7 +105,7 @@ def load_settled(path: Path = SETTLED) -> dict[int, dict[int, list[float]]]:
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
         raise DatasetError(f"{path}: not a settled-positions file ({err}); rewrite it with "
                            "`freegrasp bench grounding --record-settled` "
-                           "(pipeline.handwritten.record_settled)") from err
+                           "(pipeline.tools.handwritten.record_settled)") from err
 
 
 def record_settled(path: Path = SETTLED, instructions: Path = HANDWRITTEN) -> Path:

@@ -48,7 +48,7 @@ def bench_step(n_scenes: int = 10, seed: int = 100, localizer: str = "oracle",
 
 
 def bench_all(n_scenes: int = 10, n_objects: int = 20) -> dict[str, Any]:
-    from pipeline.grasping.bench import benchmark_grasping
+    from pipeline.tools.bench_grasp_estimate import benchmark_grasping
 
     out: dict[str, Any] = {}
     for loc in ("oracle", "depth"):

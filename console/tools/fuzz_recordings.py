@@ -117,7 +117,7 @@ def recording_strategy(session_lines: list[dict[str, Any]],
     """Inputs for :func:`check_recording`: ``{"kind", "index", "extra"}``, ``index`` the
     damaged ``steps.jsonl`` (bytes) or ``episode.json`` (bytes), ``extra`` the other
     files' bytes."""
-    from pipeline.fuzz import damaged_documents, hypothesis_module, json_values
+    from pipeline.tools.fuzz import damaged_documents, hypothesis_module, json_values
 
     st = hypothesis_module().strategies
     names = st.sampled_from(hostile_names(folder_hint))
@@ -258,7 +258,7 @@ class RecordingFuzz:
 
 def fuzz_recordings(examples: int = 300, seed: int = 0) -> Any:
     """Fuzz the recording readers, the export and the replay (see the module doc)."""
-    from pipeline.fuzz import run_fuzz
+    from pipeline.tools.fuzz import run_fuzz
 
     with tempfile.TemporaryDirectory(prefix="freegrasp-fuzz-") as tmp:
         fuzz = RecordingFuzz(Path(tmp))

@@ -1,0 +1,2 @@
+"""Benchmarks of the arm: ``freegrasp bench ik`` and ``freegrasp bench pick``. Nothing in the
+core imports them."""
