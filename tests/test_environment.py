@@ -83,6 +83,7 @@ def test_the_cpu_is_named_from_cpuinfo(tmp_path: Path) -> None:
     assert machine_description().startswith(cpu_model())
 
 
+@pytest.mark.slow
 def test_a_build_records_the_machine_it_ran_on(tmp_path: Path) -> None:
     from scenes.dataset_build import build_dataset
     from scenes.environment import machine_description

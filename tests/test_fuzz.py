@@ -21,6 +21,7 @@ def scene_doc(tmp_path_factory: pytest.TempPathFactory) -> dict:
     return json.loads((folder / "scene.json").read_text())
 
 
+@pytest.mark.slow
 def test_scene_json_fuzz_gives_scenes_or_dataset_errors(scene_doc: dict) -> None:
     r = fuzz_scene_json(scene_doc, examples=300, seed=0)
     assert r.examples == 300

@@ -26,6 +26,7 @@ def _ws(app, origin: str | None):
                    open_timeout=10)
 
 
+@pytest.mark.slow
 def test_a_websocket_from_another_origin_is_refused_and_presses_nothing(
         make_app, caplog: pytest.LogCaptureFixture) -> None:
     app = make_app()
@@ -199,6 +200,7 @@ def test_a_console_with_a_token_refuses_requests_without_it(tmp_path: Path) -> N
         app.close()
 
 
+@pytest.mark.slow
 def test_remote_mode_makes_and_prints_a_token(tmp_path: Path) -> None:
     """``--allow-remote`` without ``--token``: a fresh token in the printed address."""
     from console.app import free_port

@@ -197,6 +197,7 @@ def test_written_files_follow_the_umask(umask: int, tmp_path: Path) -> None:
     assert json.loads(path.read_text()) == {"a": 1}
 
 
+@pytest.mark.slow
 def test_a_generated_scene_is_readable_by_others_under_umask_022(tmp_path: Path) -> None:
     exe = Path(sys.executable).with_name("freegrasp")
     subprocess.run([str(exe), "scenes", "generate", "--seed", "1", "--objects", "4", "--out",
@@ -213,6 +214,7 @@ def _make_session(args: tuple[str, str]) -> str:
     return str(new_session_folder(root, dt.datetime.fromisoformat(when)))
 
 
+@pytest.mark.slow
 def test_two_consoles_in_the_same_second_get_two_session_folders(tmp_path: Path) -> None:
     when = "2026-12-16T10:20:30"
     with mp.get_context("spawn").Pool(2) as pool:

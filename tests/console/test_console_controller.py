@@ -183,6 +183,7 @@ def test_new_scene_reset_and_annotation(make_controller) -> None:
     assert not ctl.world.placed and ctl.proposal is None
 
 
+@pytest.mark.slow
 def test_close_does_not_wait_for_a_slow_backend_warm_up(tmp_path) -> None:
     release = threading.Event()
     p = fake_pipeline()

@@ -6,6 +6,7 @@ import urllib.request
 from pathlib import Path
 
 import numpy as np
+import pytest
 from console_fakes import click, fake_scene
 
 from console.app import ConsoleApp
@@ -261,6 +262,7 @@ def test_annotate_panel_saves_with_the_step(make_app) -> None:
     assert "(annotated)" in app.annotate.step.value
 
 
+@pytest.mark.slow
 def test_robot_view_animates_from_joint_states(make_app) -> None:
     app = make_app(robot=True, dt=0.02)
     assert app.robot.actuated[:6] == ("shoulder_pan_joint", "shoulder_lift_joint",

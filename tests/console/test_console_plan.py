@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import pytest
 
 from console.plan_panel import NO_PLAN, plan_markdown
 from console.plan_view import PHASE_RGB, grasp_fraction, path_segments
@@ -79,6 +80,7 @@ def test_a_refused_plan_warns_and_execute_records_it_without_motion(make_control
     assert ctl.world.picks == [] and len(rec.joint_states) <= streamed + 1  # the final state
 
 
+@pytest.mark.slow
 def test_the_plan_panel_and_the_ghost(make_app) -> None:
     app = make_app(robot=True)
     ctl = app.ctl

@@ -146,6 +146,7 @@ def test_bad_recordings_are_clear_errors(tmp_path: Path, capsys) -> None:
         open_recording(ep)
 
 
+@pytest.mark.slow
 def test_console_session_of_a_recorded_folder_opens_the_review(make_controller) -> None:
     """``freegrasp console --session DIR`` on a folder holding a session serves the
     read-only review (no simulation starts) and stops on Ctrl+C."""

@@ -93,6 +93,7 @@ def test_export_of_a_session_without_answers_fails_clearly(make_controller, tmp_
                  str(tmp_path / "y.parquet")]) == 2
 
 
+@pytest.mark.slow
 def test_export_a_selection_of_sessions_as_a_folder_with_masks(make_controller, tmp_path: Path,
                                                               capsys: pytest.CaptureFixture[str]
                                                               ) -> None:

@@ -39,6 +39,7 @@ def test_the_meter_counts_what_is_queued_and_a_new_tab_gets_the_state(server) ->
     assert m3.bytes < 500 and gone - before < 500  # a new tab is not sent removed nodes
 
 
+@pytest.mark.slow
 def test_the_robot_is_sent_with_a_fifth_of_its_triangles(server) -> None:
     import yourdfpy
 

@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from console.progress import ProgressPrinter
 
 
@@ -40,6 +42,7 @@ def test_a_log_is_rate_limited() -> None:
     assert log.getvalue().count("\n") == 1
 
 
+@pytest.mark.slow
 def test_no_pybullet_banner_in_the_output(tmp_path: Path) -> None:
     exe = Path(sys.executable).with_name("freegrasp")
     r = subprocess.run([str(exe), "scenes", "generate", "--seed", "1", "--objects", "4",

@@ -55,6 +55,7 @@ def _ways_out(folder: Path, secret: Path) -> dict[str, str]:
             "symlink": "innocent.png"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("way", ["relative", "absolute", "symlink"])
 def test_a_file_outside_the_session_reaches_no_output(copied_session, tmp_path: Path, way: str,
                                                       capsys: pytest.CaptureFixture[str]) -> None:
@@ -278,6 +279,7 @@ def test_session_rows_skip_a_step_without_touching_the_rest(copied_session) -> N
     assert r.step_ids == [0] and len(r.warnings) == 1 and r.rows[0].image_png != secret_png
 
 
+@pytest.mark.slow
 def test_the_recordings_fuzz_finds_no_traceback_and_no_read_outside() -> None:
     from console.tools.fuzz_recordings import fuzz_recordings
 

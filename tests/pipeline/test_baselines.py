@@ -38,6 +38,7 @@ def decide(obs: Observation, reasoner: str, **options: object):
 @pytest.mark.parametrize("reasoner, pick, is_target", [
     ("geometric", BLOCK, False), ("oracle-graph", BLOCK, False), ("oracle", BLOCK, False),
     ("thinkgrasp-style", CUBE, True)])
+@pytest.mark.slow
 def test_each_rule_s_choice_on_a_buried_target(obs, reasoner, pick, is_target) -> None:
     d = decide(obs, reasoner).decision
     assert (d.status, d.mark_id, d.is_target) == ("ok", pick, is_target), d.rationale
@@ -45,6 +46,7 @@ def test_each_rule_s_choice_on_a_buried_target(obs, reasoner, pick, is_target) -
         assert "no obstruction reasoning; under [2]" in d.rationale
 
 
+@pytest.mark.slow
 def test_random_free_draws_free_objects_repeatably(obs) -> None:
     picks = [decide(obs, "random-free", seed=s).decision.mark_id for s in range(12)]
     assert set(picks) <= {BLOCK, BANANA, MUG} and len(set(picks)) >= 2

@@ -354,6 +354,7 @@ def sample_scene():
 
 @pytest.mark.filterwarnings("ignore:index_reduce:UserWarning",
                             "ignore:Using torch.cross without:UserWarning")
+@pytest.mark.slow
 def test_forward_matches_cgn_pytorch_code_on_its_sample_scene(network, original_cgn,
                                                              sample_scene, capsys) -> None:
     """The published inference (``cgn_pytorch.inference``: its CGN module, its FPS call,
@@ -375,6 +376,7 @@ def test_forward_matches_cgn_pytorch_code_on_its_sample_scene(network, original_
     assert np.abs(out.poses.numpy() - poses).max() <= 1e-5
 
 
+@pytest.mark.slow
 def test_confident_contacts_lie_on_the_sample_scenes_labelled_contacts(network,
                                                                       sample_scene) -> None:
     """Faithful weights, right frame: the 100 most confident contacts are within 1 cm of a
@@ -417,6 +419,7 @@ def box_on_plane(size: tuple[float, float, float], yaw_deg: float,
     return Observation(rgb, depth, cam), Mask(on_box.reshape(k.height, k.width), 1), centre
 
 
+@pytest.mark.slow
 def test_box_on_a_plane_is_grasped_from_above(network) -> None:
     size = (0.06, 0.04, 0.03)
     obs, mask, centre = box_on_plane(size, 40.0)

@@ -81,6 +81,7 @@ def test_medium_scene_takes_exactly_the_oracle_number_of_picks() -> None:
     assert not ep.steps[0].decision.is_target and ep.steps[1].decision.is_target
 
 
+@pytest.mark.slow
 def test_lost_object_stops_only_under_m_settings() -> None:
     """Under the paper's protocol (one try per pick) a lost object ends an (S,P,M) episode;
     with the default two tries the engine observes again and goes on."""
@@ -208,6 +209,7 @@ class SlippingWorld(VanishingWorld):
         return super().pick_and_place(T_world_tcp, width, expected)
 
 
+@pytest.mark.slow
 def test_a_slip_is_retried_and_the_paper_protocol_counts_it() -> None:
     """A pick that loses the object is retried after a fresh observation (pick_tries=2):
     the target ends placed; with one try it is the episode's P failure."""
@@ -258,6 +260,7 @@ class FixedChoice:
         return Decision(pick, "marker", True, "it is the marker", raw=raw, target_id=pick)
 
 
+@pytest.mark.slow
 def test_an_object_that_cannot_be_grasped_is_not_tried_again_and_again() -> None:
     """The chosen object has no grasp: the next step does not repeat the same failure;
     it takes another free object the reasoner named, or ends at once saying why."""
@@ -325,6 +328,7 @@ def _marker_against_the_wall() -> tuple[Scene, dict[int, tuple[float, float]]]:
     return scene, {i: tuple(np.argwhere(view.instances == i).mean(axis=0)[::-1]) for i in (1, 2)}
 
 
+@pytest.mark.slow
 def test_an_object_no_grasp_reaches_is_pushed_into_the_open_then_picked() -> None:
     scene, at = _marker_against_the_wall()
     pipe = oracle_pipeline()
@@ -346,6 +350,7 @@ def test_an_object_no_grasp_reaches_is_pushed_into_the_open_then_picked() -> Non
     assert "no grasp on mark" in ep.steps[0].outcome.reason
 
 
+@pytest.mark.slow
 def test_a_push_that_moves_nothing_is_not_made_again() -> None:
     scene, at = _marker_against_the_wall()
     pipe = oracle_pipeline()
@@ -359,6 +364,7 @@ def test_a_push_that_moves_nothing_is_not_made_again() -> None:
         EpisodeConfig(push_tries=-1)
 
 
+@pytest.mark.slow
 def test_when_the_world_refuses_every_grasp_the_object_is_pushed() -> None:
     """Every grasp tried is refused before motion (a finger on a wall): in a step nobody
     approved the engine pushes the object instead, once, and the next step picks it."""
@@ -409,6 +415,7 @@ def _die_boxed_in() -> tuple[Scene, dict[int, tuple[float, float]]]:
     return scene, {i: tuple(np.argwhere(view.instances == i).mean(axis=0)[::-1]) for i in (1, 2)}
 
 
+@pytest.mark.slow
 def test_a_neighbour_in_the_way_of_every_grasp_is_picked_first() -> None:
     """The die has no grasp and no push (the closed gripper does not fit beside the
     block either); without the block's pixels the grasper finds the die's grasps, so the

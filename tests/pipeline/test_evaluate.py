@@ -35,6 +35,7 @@ def test_oracle_everything_scores_one(small_dataset) -> None:
     assert "Hard with ambiguity" in r.format()
 
 
+@pytest.mark.slow
 def test_depth_localizer_and_watershed_are_imperfect_but_sane(small_dataset) -> None:
     out, _ = small_dataset
     r = evaluate_dataset(out, "depth", "oracle", "watershed", limit=18)

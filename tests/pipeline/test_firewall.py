@@ -37,6 +37,7 @@ def test_every_registered_backend_is_classified() -> None:
             assert sees_truth(backend) == name.startswith("oracle"), (stage, name)
 
 
+@pytest.mark.slow
 def test_non_oracle_backends_give_the_same_answer_without_truth(obs: Observation) -> None:
     blind = obs.without_truth()
     assert blind.truth is None and obs.truth is not None

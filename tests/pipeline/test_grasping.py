@@ -77,6 +77,7 @@ def test_box_with_depth_noise_and_dropout() -> None:
     assert angle_deg(grasps[0].T_world_grasp[:3, 1], short_axis) <= 10.0
 
 
+@pytest.mark.slow
 def test_mug_candidates_are_collision_free() -> None:
     view = view_of(resting(1, "mug", 0.095, (0.02, 0.03), 20.0))
     obs, mask = observation_and_mask(view)
@@ -163,6 +164,7 @@ def test_neighbours_never_inside_the_gripper() -> None:
     assert tip[2] > book_top
 
 
+@pytest.mark.slow
 def test_pair_generator_alone_gives_valid_grasps() -> None:
     """Two-contact pairs (no top-down slabs) on a ball: horizontal-ish closing axes
     through the ball, collision free."""

@@ -60,6 +60,7 @@ def test_hand_made_marks_get_the_outcomes_they_were_made_to_have(view) -> None:
     assert min(j.region_purity) < 1.0 == max(j.region_purity)  # the neighbour's region
 
 
+@pytest.mark.slow
 def test_the_real_localizers_are_judged_on_shared_scenes() -> None:
     reports = localization_reports(("depth", "oracle"), n_scenes=2, seed=9000, n_objects=10)
     depth, oracle = reports["depth"].summary(), reports["oracle"].summary()
@@ -72,6 +73,7 @@ def test_the_real_localizers_are_judged_on_shared_scenes() -> None:
     assert "| all |" in md and "least usable classes" in md
 
 
+@pytest.mark.slow
 def test_a_builds_stored_views_are_judged_with_their_truth(small_dataset, tmp_path) -> None:
     """On a dataset build the views come from its scenes/ folders, spread over its scene
     ids; each object's judgement is the one judge_view gives on that stored view, and a

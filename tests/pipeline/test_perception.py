@@ -91,6 +91,7 @@ def test_label_boxes_avoid_points_and_each_other(size: tuple[int, int]) -> None:
     assert img.shape == (H, W, 3) and (img[..., 0] > 200).sum() > 100  # yellow digits drawn
 
 
+@pytest.mark.slow
 def test_segmenters_recover_true_masks(views) -> None:
     ious = []
     for v in views:
@@ -118,6 +119,7 @@ def test_segmenter_unknown_mark(views) -> None:
         OracleSegmenter().segment(obs, Decision(99, "x", True, ""), [Mark(1, (10.0, 10.0))])
 
 
+@pytest.mark.slow
 def test_marks_legible_at_d415_resolution() -> None:
     scene = generate_scene(11, n_objects=6)
     v = observe(scene, default_camera(intrinsics=Intrinsics.realsense_d415_1280x720()))
@@ -138,6 +140,7 @@ def test_depth_marks_name_parts_with_the_pipeline_s_recognizer() -> None:
     assert alone.recognizer is None and alone.localizer.recognizer is None
 
 
+@pytest.mark.slow
 def test_depth_marks_regions_grow_from_their_segments(views) -> None:
     """The depth localizer hands each mark its segment; the pipeline's regions are the
     watershed seeded by those segments: disjoint, each holding its mark and its segment,
@@ -170,6 +173,7 @@ def test_depth_marks_regions_grow_from_their_segments(views) -> None:
     assert np.mean(seeded_iou) > np.mean(disc_iou) + 0.025, (np.mean(seeded_iou), np.mean(disc_iou))
 
 
+@pytest.mark.slow
 def test_points_grow_their_regions_from_the_depth_segment_they_are_alone_in(views) -> None:
     """Oracle points (as Molmo's) carry no segment: each is seeded with the depth segment
     under it when no other point shares it. A second point on the same segment leaves

@@ -47,6 +47,7 @@ def _pooled(results: list[dict]) -> tuple[float, float]:
     return tp / max(1, sum(r["estimated"] for r in results)), tp / max(1, sum(r["true"] for r in results))
 
 
+@pytest.mark.slow
 def test_graph_from_true_masks_matches_the_truth(views: list[SceneView]) -> None:
     results = []
     for v in views:
@@ -59,6 +60,7 @@ def test_graph_from_true_masks_matches_the_truth(views: list[SceneView]) -> None
     assert precision >= 0.75 and recall >= 0.7  # measured 0.85 / 0.87 (0.90 / 0.87 on 48 scenes)
 
 
+@pytest.mark.slow
 def test_graph_from_estimated_regions_is_still_useful(views: list[SceneView]) -> None:
     results = []
     for v in views:
@@ -74,6 +76,7 @@ def test_graph_from_estimated_regions_is_still_useful(views: list[SceneView]) ->
     assert precision >= 0.6 and recall >= 0.3  # measured 0.78 / 0.68
 
 
+@pytest.mark.slow
 def test_bin_floor_is_found(views: list[SceneView]) -> None:
     v = views[0]
     frame = estimate_bin(v.rgb, v.depth)
@@ -98,6 +101,7 @@ def test_plan_prefers_the_strongest_chain() -> None:
     assert plan_pick(g, 4).free and plan_pick(g, 99).free
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("truth_regions", [True, False])
 def test_dataset_instructions_end_to_end(views: list[SceneView], truth_regions: bool) -> None:
     """Instructions written by the dataset generator for its scenarios: the grounded target
@@ -130,6 +134,7 @@ def test_dataset_instructions_end_to_end(views: list[SceneView], truth_regions: 
     assert rsr / n >= (0.7 if truth_regions else 0.45)
 
 
+@pytest.mark.slow
 def test_decide_is_fast_once_the_model_is_loaded(views: list[SceneView]) -> None:
     v = max(views, key=lambda x: len(x.scene.objects))
     obs = Observation.from_view(v)

@@ -34,6 +34,7 @@ def _recognize_regions(recognizer: LearnedRecognizer, obs: Observation,
     return recognizer.recognize(obs, marks, regions)
 
 
+@pytest.mark.slow
 def test_it_names_most_objects_of_a_bin_it_never_saw(recognizer: LearnedRecognizer) -> None:
     """Seeds 5001-5002 (plain scene seeds; training draws its scenes from its own seed
     stream): the top class of every object at least half visible, against the simulator's

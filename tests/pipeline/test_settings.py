@@ -130,6 +130,7 @@ def test_the_reasoner_refuses_an_unknown_grounding_threshold() -> None:
         make("reasoner", "geometric", grounding={"recognised_full": 0.2})
 
 
+@pytest.mark.slow
 def test_bench_localize_gives_the_judged_localizer_its_settings() -> None:
     """Without joining, the depth localizer marks each depth segment once: as many marks
     as the segmentation alone finds. The oracle peer gets no localizer settings (it has

@@ -272,6 +272,7 @@ def test_a_missing_openai_package_says_what_to_install(server, rgb, monkeypatch)
     assert any("freegrasp[models]" in p for p in settings(server).problems())
 
 
+@pytest.mark.slow
 def test_the_model_backends_import_without_the_openai_package() -> None:
     code = ("import sys; sys.modules['openai'] = None\n"
             "import pipeline.vlm, pipeline.localize.molmo_points\n"

@@ -13,6 +13,7 @@ from robots.gripper_geometry import pad_reach
 from robots.tools.bench_pick import main_bench_pick, single_object_scene
 
 
+@pytest.mark.slow
 def test_main_bench_pick_ends_with_one_json_line(capsys: pytest.CaptureFixture[str]) -> None:
     r = main_bench_pick(seeds=1, classes=["rubik's cube"], workers=1)
     captured = capsys.readouterr()
@@ -37,6 +38,7 @@ def test_single_object_scene_is_settled_near_the_bin_centre() -> None:
     assert single_object_scene("soda can", 3, draw=1).objects == a.objects  # same instance
 
 
+@pytest.mark.slow
 def test_oracle_grasps_point_down_fit_the_gripper_and_clear_the_floor() -> None:
     scene = single_object_scene("marker", 0)
     model, T = scene.objects[0].model(), scene.poses[1].matrix()
@@ -54,6 +56,7 @@ def test_oracle_grasps_point_down_fit_the_gripper_and_clear_the_floor() -> None:
     assert abs(R[:, 0] @ long_axis) < 0.3
 
 
+@pytest.mark.slow
 def test_upright_bowl_is_grasped_by_its_rim_with_the_line_through_its_centre() -> None:
     """A 15 cm bowl is wider than the stroke: the only top-down grasps pinch its wall, the
     closing line radial (through the bowl's axis), the inner pad inside the bowl."""

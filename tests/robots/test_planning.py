@@ -128,6 +128,7 @@ print(plan_joint_path(chk, kin, HOME_Q - step, HOME_Q + step, time_limit=5.0).ro
 """
 
 
+@pytest.mark.slow
 def test_the_planner_plans_the_same_path_in_every_process() -> None:
     """OMPL is seeded on import (``PLANNER_SEED``): two fresh processes planning around the
     box return the same path (unseeded, OMPL seeds from the clock)."""

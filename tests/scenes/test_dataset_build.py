@@ -31,6 +31,7 @@ def test_quotas_split_evenly() -> None:
         quotas(0)
 
 
+@pytest.mark.slow
 def test_every_category_is_filled_with_consistent_ground_truth(built) -> None:
     out, report = built
     ds = FreeGraspDataset(out)

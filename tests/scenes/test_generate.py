@@ -18,6 +18,7 @@ def scene():
     return generate_scene(7, n_objects=12)
 
 
+@pytest.mark.slow
 def test_same_seed_rebuilds_identically(scene) -> None:
     again = generate_scene(7, n_objects=12)
     assert again.objects == scene.objects and again.poses == scene.poses
