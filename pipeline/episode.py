@@ -33,7 +33,7 @@ from typing import Protocol
 import numpy as np
 
 from pipeline.clearing import marks_in_the_way
-from pipeline.grasping.push import PushCandidate
+from pipeline.grasping.push import PushCandidate, first_accepted_push
 from pipeline.metrics import best_instance
 from pipeline.records import EpisodeRecord, GraspCandidate, Outcome, StepRecord
 from pipeline.stages import ReasonContext
@@ -386,24 +386,20 @@ class EpisodeStepper:
     def _push(self, p: Proposal, kw: dict[str, object]) -> tuple[PushCandidate | None, Outcome]:
         """Drag the object of ``p`` into the open: its pushes in turn while the world
         refuses them (at most ``grasp_tries``). Returns the push made and the outcome."""
-        refusals = []
         xy = region_xy(p)
-        for c in p.pushes[:max(1, self.config.grasp_tries)]:
-            r = self.world.push(c.start, c.end, c.yaw, c.lean,  # type: ignore[attr-defined]
-                                expected_instance(p), **kw)
-            if r.refused:
-                refusals.append(r.reason)
-                continue
-            self.last_pick = None
-            if xy is not None:
-                self.pushed.append((xy, xy + np.subtract(c.end[:2], c.start[:2])))
-            if r.stopped:
-                return c, Outcome(True, reason=r.reason, stopped=True, pushed=True)
-            done = "pushed" if r.pushed else f"push stopped short ({r.reason})"
-            return c, Outcome(True, reason=f"{done}: {c.why}; the next step looks again",
-                              pushed=True)
-        return None, Outcome(False, failure="P", reason=f"{p.no_grasp_reason}; every push "
-                             f"refused ({'; '.join(refusals)})")
+        attempt = first_accepted_push(self.world, p.pushes, expected_instance(p),
+                                      max(1, self.config.grasp_tries), **kw)
+        c, r = attempt.made, attempt.result
+        if c is None:
+            return None, Outcome(False, failure="P", reason=f"{p.no_grasp_reason}; every push "
+                                 f"refused ({'; '.join(attempt.refusals)})")
+        self.last_pick = None
+        if xy is not None:
+            self.pushed.append((xy, xy + np.subtract(c.end[:2], c.start[:2])))
+        if r.stopped:
+            return c, Outcome(True, reason=r.reason, stopped=True, pushed=True)
+        done = "pushed" if r.pushed else f"push stopped short ({r.reason})"
+        return c, Outcome(True, reason=f"{done}: {c.why}; the next step looks again", pushed=True)
 
     def record(self) -> EpisodeRecord:
         return EpisodeRecord(self.instruction, tuple(self.steps), self.success,

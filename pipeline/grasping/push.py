@@ -34,7 +34,9 @@ none with the reason.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -178,6 +180,32 @@ def plan_pushes(depth: np.ndarray, camera: Camera, mask: np.ndarray,
                               float(before), float(after), why, float(lean))
                 for s, e, y, lean in pushes[:cfg.max_pushes])
     return PushPlan(out)
+
+
+@dataclass(frozen=True)
+class PushAttempt:
+    """What :func:`first_accepted_push` did: ``made`` the push the world took (None if it
+    refused every one), ``result`` the world's answer to it (or to the last refusal),
+    ``refusals`` why each refused push was refused, in order."""
+
+    made: PushCandidate | None
+    result: Any
+    refusals: tuple[str, ...]
+
+
+def first_accepted_push(world: Any, pushes: Sequence[PushCandidate], expected: int | None,
+                        tries: int | None = None, **kw: object) -> PushAttempt:
+    """Hand ``pushes`` (best first, at most ``tries``) to ``world.push`` in turn until the
+    world does not refuse one (``result.refused`` false). ``expected`` is the instance
+    the world judges the push by; ``kw`` go to ``world.push`` (callbacks, stop event)."""
+    refusals: list[str] = []
+    result: Any = None
+    for c in pushes[:tries]:
+        result = world.push(c.start, c.end, c.yaw, c.lean, expected=expected, **kw)
+        if not result.refused:
+            return PushAttempt(c, result, tuple(refusals))
+        refusals.append(str(result.reason))
+    return PushAttempt(None, result, tuple(refusals))
 
 
 def _compass(shift: np.ndarray) -> str:

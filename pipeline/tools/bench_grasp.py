@@ -146,13 +146,14 @@ def _push(world: Any, p: Any, rec: dict[str, Any]) -> bool:
     if not p.pushes:
         rec["reason"] += f"; no push: {p.push_why or 'none planned'}"
         return False
-    for c in p.pushes:
-        out = world.push(c.start, c.end, c.yaw, c.lean, expected=1)
-        if not out.refused:
-            rec["pushed"] += 1
-            return bool(out.pushed)
-    rec["reason"] += f"; push refused: {out.reason}"
-    return False
+    from pipeline.grasping.push import first_accepted_push
+
+    attempt = first_accepted_push(world, p.pushes, expected=1)
+    if attempt.made is None:
+        rec["reason"] += f"; push refused: {attempt.refusals[-1]}"
+        return False
+    rec["pushed"] += 1
+    return bool(attempt.result.pushed)
 
 
 def _empty(obs: Any, seen: Any) -> Any:

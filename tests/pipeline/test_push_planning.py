@@ -21,7 +21,12 @@ from grasp_scenes import (
 )
 
 from pipeline.grasping.clouds import bin_wall_points
-from pipeline.grasping.push import PushCandidate, PushPlannerConfig, plan_pushes
+from pipeline.grasping.push import (
+    PushCandidate,
+    PushPlannerConfig,
+    first_accepted_push,
+    plan_pushes,
+)
 from robots.push import push_pose
 from scenes.errors import FreeGraspError
 
@@ -132,3 +137,37 @@ def test_push_records_round_trip_and_bad_settings_are_refused() -> None:
         PushPlannerConfig(distances=())
     with pytest.raises(FreeGraspError, match="max_pushes"):
         PushPlannerConfig(max_pushes=0)
+
+
+class _RefusingWorld:
+    """Refuses the first ``refuse`` pushes it is handed, then makes every one."""
+
+    def __init__(self, refuse: int) -> None:
+        self.refuse, self.calls = refuse, []
+
+    def push(self, start, end, yaw=None, lean=0.0, expected=None, **kw):  # type: ignore[no-untyped-def]
+        self.calls.append((tuple(start), expected, kw))
+        n = len(self.calls)
+        refused = n <= self.refuse
+        return SimpleNamespace(refused=refused, pushed=not refused,
+                               reason=f"refusal {n}" if refused else "ok")
+
+
+def _candidates(n: int) -> list[PushCandidate]:
+    return [PushCandidate((0.01 * k, 0.0, 0.1), (0.01 * k + 0.05, 0.0, 0.1), 0.0, 0.01, 0.03,
+                          f"push {k}") for k in range(n)]
+
+
+def test_the_first_push_the_world_takes_is_made_and_the_refusals_say_why() -> None:
+    pushes = _candidates(4)
+    world = _RefusingWorld(refuse=2)
+    attempt = first_accepted_push(world, pushes, expected=7, stop="event")
+    assert attempt.made is pushes[2] and attempt.result.pushed
+    assert attempt.refusals == ("refusal 1", "refusal 2")
+    assert [c[0] for c in world.calls] == [p.start for p in pushes[:3]]
+    assert all(c[1] == 7 and c[2] == {"stop": "event"} for c in world.calls)
+
+    world = _RefusingWorld(refuse=10)
+    attempt = first_accepted_push(world, pushes, expected=7, tries=2)
+    assert attempt.made is None and len(world.calls) == 2
+    assert attempt.refusals == ("refusal 1", "refusal 2") and attempt.result.refused
