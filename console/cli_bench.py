@@ -102,6 +102,19 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
                     "near or moves under them, 'away' only while the arm is out of the bin, "
                     "'off' never (to compare)")
     cl.set_defaults(func=_cmd_bench_clutter)
+    rp = s.add_parser("replay", help="an episode run's recorded picks executed again in fresh "
+                      "worlds: which failures an executor or physics change turns into picks",
+                      description="Execute the grasps an 'eval episodes' run recorded, step by "
+                      "step, in a fresh world of each episode's scene (the simulation is "
+                      "deterministic, so an unchanged arm reproduces the run). Lines marked + "
+                      "are picks the current code places and the run did not, - the reverse; "
+                      "after a changed step the bin differs (diverged). Then one JSON line.")
+    rp.add_argument("run", type=Path, help="the run folder of 'eval episodes --out'")
+    rp.add_argument("--dataset", type=Path, default=None,
+                    help="the dataset folder (default: the one the run's run.json names)")
+    rp.add_argument("--rows", nargs="+", default=None,
+                    help="episode rows to replay (default all), e.g. 15 24")
+    rp.set_defaults(func=_cmd_bench_replay)
     ik = s.add_parser("ik", help="our IK vs PyBullet's calculateInverseKinematics on the same poses",
                       description="Solve the same reachable UR5e TCP poses with our pinocchio IK "
                       "and with PyBullet's calculateInverseKinematics; print median time per "
@@ -326,6 +339,19 @@ def _cmd_bench_clutter(a: argparse.Namespace) -> None:
               f"waking {sp['waking']:.1f} s, "
               f"planning {sp['planning']:.1f} s (checks {sp['checks']:.1f} s); episode of "
               f"{a.picks} picks {v['episode_wall_median_s']:.1f} s median")
+    print(json.dumps(r))
+
+
+def _cmd_bench_replay(a: argparse.Namespace) -> None:
+    from pipeline.tools.replay_picks import replay_run, summary
+
+    picks = replay_run(a.run, a.dataset, a.rows, progress=lambda line: print(printable(line)))
+    r = summary(picks)
+    b = r["before_divergence"]
+    print(f"{r['picks']} picks: placed {r['placed']['recorded']} recorded, {r['placed']['now']} "
+          f"now; lost in the lift or transfer {r['lost']['recorded']} recorded, "
+          f"{r['lost']['now']} now; before any divergence {b['won']} won and {b['lost']} lost "
+          f"of {b['picks']}")
     print(json.dumps(r))
 
 
