@@ -7,7 +7,15 @@ deciding what a phrase may claim is :mod:`scenes.referents`."""
 
 from __future__ import annotations
 
-GENERIC_NOUNS = ("thing", "one", "object")
+GENERIC_NOUNS = frozenset({
+    "thing", "things", "one", "ones", "object", "objects", "item", "items", "something",
+    "it", "stuff", "piece",
+})
+"""Words that stand for an object without naming its class: the parser reads them as no
+noun (:mod:`pipeline.reasoning.parse`), the generator writes some of them."""
+
+WRITTEN_GENERIC_NOUNS = ("thing", "one", "object")
+"""The generic nouns the generator's annotators use ("the red thing")."""
 
 REGION_PHRASES: dict[str, tuple[str, ...]] = {
     "top_left": ("in the top left corner", "in the top-left corner", "in the upper left corner",

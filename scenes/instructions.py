@@ -50,13 +50,13 @@ from scenes.instruction_words import (
     BASIC_COLOURS,
     EXTREME_ADJECTIVES,
     EXTREME_PHRASES,
-    GENERIC_NOUNS,
     ORDINAL_WORDS,
     REGION_ADJECTIVES,
     REGION_PHRASES,
     RELATION_PHRASES,
     STOPWORDS,
     WRAPPERS,
+    WRITTEN_GENERIC_NOUNS,
 )
 from scenes.referents import (
     CONE,
@@ -436,7 +436,7 @@ def _noun_phrase(ins: Instruction, scene: _Scene, lex: _Lexicon, rng: np.random.
         noun = _description(lex.descriptions(_norm(ins.class_name), colour), rng)
         return noun, noun, None
     if ins.class_name is None:
-        noun = _pick(rng, GENERIC_NOUNS)
+        noun = _pick(rng, WRITTEN_GENERIC_NOUNS)
     else:
         noun = _class_noun(lex.nouns(_norm(ins.class_name), colour, ins.colour is not None), rng)
     drop = 0.0 if generic else 0.3 if bare else 0.12 if ins.style == "name" else 0.0

@@ -222,7 +222,8 @@ class GeometricReasoner:
         su, sv = np.bincount(flat, uu, minlength=n), np.bincount(flat, vv, minlength=n)
         for m in marks:
             label = normalise(m.label or "")
-            cls, conf = label_class(label, self.matcher if label else None)
+            cls, conf = label_class(label, self.matcher if label else None,
+                                    self.config.grounding)
             area = int(area_of[m.id]) if 0 < m.id < n else 0
             if area >= MIN_REGION_PIXELS:
                 c = (float(su[m.id] / area), float(sv[m.id] / area))

@@ -38,7 +38,6 @@ from pipeline.reasoning.vocabulary import (
     EXTREME_PATTERNS,
     FOREIGN,
     FROM_DIR,
-    GENERIC_NOUNS,
     INJECTION,
     LEAD,
     OPPOSITE,
@@ -50,6 +49,7 @@ from pipeline.reasoning.vocabulary import (
     SIZE_WORDS,
     TRAIL,
 )
+from scenes.instruction_words import GENERIC_NOUNS
 
 MAX_CHARS = 300
 """Longest instruction accepted [characters]; people write 2-15 words."""

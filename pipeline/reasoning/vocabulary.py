@@ -31,10 +31,6 @@ SIZE_WORDS: dict[str, str] = {
     "tiny": "small", "mini": "small",
 }
 
-GENERIC_NOUNS = frozenset({
-    "thing", "things", "one", "ones", "object", "objects", "item", "items", "something",
-    "it", "stuff", "piece",
-})
 
 DETERMINERS = frozenset({
     "the", "a", "an", "this", "that", "these", "those", "my", "your", "some", "any",

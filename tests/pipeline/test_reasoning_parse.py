@@ -280,3 +280,14 @@ def test_region_profile_ignores_everything_outside_the_region() -> None:
     assert colour_score(prof, "blue") > 0.9 and colour_score(prof, "red") < 0.05
     assert colour_score({"silver": 1.0}, "grey") == 1.0
     assert 0 < colour_score({"silver": 1.0}, "white") < 1.0
+
+
+def test_the_generators_generic_nouns_are_the_parsers() -> None:
+    """One vocabulary: every generic noun the generator writes is one the parser reads as
+    naming no class."""
+    from scenes.instruction_words import GENERIC_NOUNS, WRITTEN_GENERIC_NOUNS
+
+    assert set(WRITTEN_GENERIC_NOUNS) <= GENERIC_NOUNS
+    for word in WRITTEN_GENERIC_NOUNS:
+        ref = parse_instruction(f"the red {word} on the left")
+        assert ref.noun is None and ref.colour == "red" and not ref.problem, ref

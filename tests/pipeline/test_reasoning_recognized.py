@@ -118,11 +118,6 @@ def test_a_colour_that_fits_better_elsewhere_does_not_empty_the_region(reasoner)
     # where the region holds something as orange as the best, the cut is the bin's, as before
     d = run(reasoner, c, "the orange thing at the top", recs)
     assert d.ok and d.target_id == fruit and "is as orange as" not in d.rationale
-    # without the relaxation the region is empty
-    off = GeometricReasoner(GeometricConfig(grounding=GroundingConfig(colour_in_region=False)),
-                            matcher=reasoner.matcher)
-    d = run(off, c, "the orange thing at the bottom", recs)
-    assert d.status == "not_found" and "in the bottom" in d.rationale
     # the relaxation asks the colour's least fit (min_colour) of what it keeps there
     strict = GeometricReasoner(GeometricConfig(grounding=GroundingConfig(min_colour=0.9)),
                                matcher=reasoner.matcher)

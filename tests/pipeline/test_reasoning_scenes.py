@@ -8,6 +8,7 @@ reasoner itself never reads ``obs.truth``. Image directions: up = +x world, left
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from dataclasses import dataclass
@@ -17,9 +18,8 @@ import pytest
 
 from pipeline.localize.merge_parts import linked
 from pipeline.localize.points import interior_point
-from pipeline.reasoning import GeometricReasoner
-from pipeline.reasoning.geometric import GeometricConfig
-from pipeline.reasoning.grounding import GroundingConfig
+from pipeline.reasoning import GeometricReasoner, geometric
+from pipeline.reasoning.grounding import STEP_NAMES, Grounder
 from pipeline.records import Mark, Recognition
 from pipeline.stages import ReasonContext, Reasoner
 from scenes.catalog import get_class
@@ -245,16 +245,17 @@ def _split(c: Case, inst: int) -> Case:
     return Case(c.view, c.obs, marks, c.mark_of, regions), mid, n
 
 
-def test_a_tie_between_parts_of_one_object_is_no_ambiguity(reasoner) -> None:
+def test_a_tie_between_parts_of_one_object_is_no_ambiguity(reasoner, monkeypatch) -> None:
     c = case([Put("hammer", (0.0, 0.0), yaw=90.0), Put("banana", (0.1, 0.1))])
     split, small, large = _split(c, 1)
     assert split.regions[large].sum() > split.regions[small].sum()
     d = decide(reasoner, split, "the hammer")
     assert d.ok and d.mark_id == large, d.rationale
     assert "parts of one hammer" in d.rationale
-    off = GeometricReasoner(GeometricConfig(grounding=GroundingConfig(join_tied_parts=False)),
-                            reasoner.matcher)
-    d = off.decide(split.obs, split.obs.rgb, split.marks, "the hammer", split.ctx())
+    # without the step the two parts are tied
+    steps = tuple(n for n in STEP_NAMES if n != "parts of one")
+    monkeypatch.setattr(geometric, "Grounder", functools.partial(Grounder, steps=steps))
+    d = reasoner.decide(split.obs, split.obs.rgb, split.marks, "the hammer", split.ctx())
     assert d.status == "ambiguous" and set(d.tied) == {small, large}
 
 
