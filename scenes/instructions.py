@@ -69,9 +69,11 @@ from scenes.referents import (
     REGION_MARGIN,
     REGIONS,
     RELATIONS,
-    direction_key,
+    at_rank,
+    furthest_towards,
     geometric_relation,
     in_region,
+    ranked_towards,
 )
 
 __all__ = ["DIRECTIONS", "REGIONS", "RELATIONS", "Instruction", "ObjectFacts",
@@ -226,24 +228,17 @@ def _norm(word: str) -> str:
     return " ".join(word.strip().lower().split())
 
 
-def _key(o: ObjectFacts, direction: str) -> float:
-    return direction_key(o.centroid, direction)
+def _centroid(o: ObjectFacts) -> tuple[float, float]:
+    return o.centroid
 
 
 def _extreme(cands: list[ObjectFacts], direction: str) -> list[ObjectFacts]:
-    if not cands:
-        return []
-    keys = [_key(o, direction) for o in cands]
-    best = min(keys)
-    return [o for o, k in zip(cands, keys, strict=True) if k - best < EXTREME_MARGIN]
+    return furthest_towards(cands, _centroid, direction, EXTREME_MARGIN)
 
 
 def _ordinal(cands: list[ObjectFacts], rank: int, direction: str) -> list[ObjectFacts]:
-    ranked = sorted(cands, key=lambda o: (_key(o, direction), o.instance))
-    if rank < 1 or rank > len(ranked):
-        return []
-    k = _key(ranked[rank - 1], direction)
-    return [o for o in ranked if abs(_key(o, direction) - k) < ORDINAL_GAP]
+    ranked = ranked_towards(cands, _centroid, direction, lambda o: o.instance)
+    return at_rank(ranked, _centroid, rank, direction, ORDINAL_GAP)
 
 
 # ----------------------------------------------------------------------------- wording
@@ -382,7 +377,7 @@ def _candidates(scene: _Scene, lex: _Lexicon, t: ObjectFacts, style: str
         same = [o for o in scene.objects if scene.cls[o.instance] == tc]
         if len(same) >= 2:
             for d in DIRECTIONS:
-                ranked = sorted(same, key=lambda o, d=d: (_key(o, d), o.instance))
+                ranked = ranked_towards(same, _centroid, d, lambda o: o.instance)
                 rank = ranked.index(t) + 1
                 out.append(replace(base, class_name=tc, ordinal=rank, ordinal_from=d))
     return out

@@ -12,8 +12,12 @@ left to right, y 0..1 top to bottom.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
+from typing import TypeVar
 
 from scenes.errors import FreeGraspError
+
+T = TypeVar("T")
 
 REGIONS: tuple[str, ...] = (
     "top_left", "top", "top_right", "left", "middle", "right", "bottom_left", "bottom",
@@ -91,6 +95,32 @@ def direction_key(c: tuple[float, float], direction: str) -> float:
     if direction == "bottom":
         return -c[1]
     raise FreeGraspError(f"unknown direction {direction!r}; valid: {', '.join(DIRECTIONS)}")
+
+
+def furthest_towards(items: Sequence[T], pos: Callable[[T], tuple[float, float]],
+                     direction: str, margin: float) -> list[T]:
+    """The items (in their order) within ``margin`` of the one furthest towards
+    ``direction``: "the leftmost", with a tie for those not clearly behind it."""
+    keys = [direction_key(pos(o), direction) for o in items]
+    best = min(keys, default=0.0)
+    return [o for o, k in zip(items, keys, strict=True) if k - best < margin]
+
+
+def ranked_towards(items: Sequence[T], pos: Callable[[T], tuple[float, float]],
+                   direction: str, tie: Callable[[T], int]) -> list[T]:
+    """The items counted from ``direction`` (the nearest first; ``tie`` orders equals)."""
+    return sorted(items, key=lambda o: (direction_key(pos(o), direction), tie(o)))
+
+
+def at_rank(ranked: Sequence[T], pos: Callable[[T], tuple[float, float]], rank: int,
+            direction: str, gap: float) -> list[T]:
+    """Of ``ranked`` (:func:`ranked_towards`), the ``rank``-th (1-based) and those within
+    ``gap`` of it, in rank order: "the second from the left", with a tie for the
+    neighbours it is not clearly apart from; empty when there is no such rank."""
+    if rank < 1 or rank > len(ranked):
+        return []
+    k = direction_key(pos(ranked[rank - 1]), direction)
+    return [o for o in ranked if abs(direction_key(pos(o), direction) - k) < gap]
 
 
 def geometric_relation(c: tuple[float, float], anchor: tuple[float, float], relation: str,

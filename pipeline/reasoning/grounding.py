@@ -53,9 +53,11 @@ from scenes.referents import (
     NEAR_LOOSE,
     ORDINAL_GAP_LOOSE,
     REGION_MARGIN,
-    direction_key,
+    at_rank,
+    furthest_towards,
     geometric_relation,
     in_region,
+    ranked_towards,
 )
 
 STEP_NAMES = ("noun", "colour", "region", "relation", "extreme", "ordinal", "size",
@@ -489,9 +491,8 @@ class Grounder:
         ref, res = p.ref, p.res
         if ref.extreme is None or len(res.ids) < 2:
             return None
-        keys = {i: direction_key(self.facts[i].pos, ref.extreme) for i in res.ids}
-        b = min(keys.values())
-        res.ids = sorted(i for i, k in keys.items() if k - b < self.cfg.extreme_margin)
+        res.ids = sorted(furthest_towards(res.ids, self._pos, ref.extreme,
+                                          self.cfg.extreme_margin))
         res.steps.append((f"extreme {ref.extreme}", list(res.ids)))
         return None
 
@@ -501,14 +502,12 @@ class Grounder:
         ref, res = p.ref, p.res
         if ref.ordinal is None or ref.ordinal_from is None:
             return None
-        ranked = sorted(res.ids, key=lambda i: (
-            direction_key(self.facts[i].pos, ref.ordinal_from), i))
+        ranked = ranked_towards(res.ids, self._pos, ref.ordinal_from, int)
         if ref.ordinal > len(ranked):
             return (f"asked for number {ref.ordinal} from the {ref.ordinal_from} but only "
                     f"{len(ranked)} fit: {self._names(ranked, with_ids=True)}")
-        k = direction_key(self.facts[ranked[ref.ordinal - 1]].pos, ref.ordinal_from)
-        res.ids = sorted(i for i in ranked if abs(
-            direction_key(self.facts[i].pos, ref.ordinal_from) - k) < self.cfg.ordinal_gap)
+        res.ids = sorted(at_rank(ranked, self._pos, ref.ordinal, ref.ordinal_from,
+                                 self.cfg.ordinal_gap))
         res.steps.append((f"#{ref.ordinal} from the {ref.ordinal_from}", list(res.ids)))
         return None
 
@@ -567,6 +566,9 @@ class Grounder:
         return None
 
     # ------------------------------------------------------------------ helpers of the steps
+
+    def _pos(self, mid: int) -> tuple[float, float]:
+        return self.facts[mid].pos
 
     def _colour_cut(self, fit: dict[int, float], ids: Sequence[int], relative: bool = True
                     ) -> list[int]:
