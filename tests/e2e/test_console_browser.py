@@ -129,9 +129,18 @@ def _click(page: Any, name: str, timeout: float = 120.0) -> None:
     _button(page, name, timeout).click(timeout=timeout * 1000)
 
 
-def _shot(page: Any, tmp_path: Path, name: str) -> Path:
+def _shot(page: Any, tmp_path: Path, name: str, timeout: float = 10.0) -> Path:
+    """A screenshot once the page has settled: two frames 0.2 s apart alike (labels,
+    outlines and the robot drawn), not after a fixed wait."""
     path = tmp_path / name
-    page.screenshot(path=str(path))
+    last, t0 = page.screenshot(), time.perf_counter()
+    while True:
+        time.sleep(0.2)
+        frame = page.screenshot()
+        if frame == last or time.perf_counter() - t0 > timeout:
+            break
+        last = frame
+    path.write_bytes(frame)
     OUT.mkdir(parents=True, exist_ok=True)
     shutil.copy(path, OUT / name)
     return path
@@ -163,7 +172,6 @@ def test_instruct_approve_execute_annotate(console: Any, tabs: Any, tmp_path: Pa
     _wait_text(page, f"Mark {d.mark_id} — cup — the target")  # the decision is shown
     _wait_text(page, d.rationale[:30])
     _wait_text(other, f"Mark {d.mark_id} — cup", 90)  # and in the other tab
-    time.sleep(1.0)  # let the labels and grasp outlines render
     _shot(page, tmp_path, "console_decision.png")
 
     # Approve plans the motion and shows it; nothing moves until Execute
@@ -183,7 +191,6 @@ def test_instruct_approve_execute_annotate(console: Any, tabs: Any, tmp_path: Pa
     # viser sets the slider's value before its update callback runs, in another thread
     _wait(lambda: console.plan.slider.value == 100.0 and console.plan_view.fraction == 1.0)
     assert ctl.world.sim_time == t0
-    time.sleep(1.0)
     _shot(page, tmp_path, "console_plan.png")
     _button(page, "Execute").dblclick(timeout=120_000)  # a double click executes once
     _wait_text(page, "placed in the blue bin", 180)
@@ -193,7 +200,6 @@ def test_instruct_approve_execute_annotate(console: Any, tabs: Any, tmp_path: Pa
     assert ctl.world.model(held).class_name == "cup"
     assert [n for n, _ in ctl.timeline].count("execute") == 1
     assert ctl.last_pick.plan_note.startswith("as previewed"), ctl.last_pick.plan_note
-    time.sleep(1.0)
     shot = _shot(page, tmp_path, "console_placed.png")
     assert shot.stat().st_size > 20_000
 
