@@ -69,6 +69,7 @@ from scenes.referents import (
     REGION_MARGIN,
     REGIONS,
     RELATIONS,
+    Referent,
     at_rank,
     furthest_towards,
     geometric_relation,
@@ -143,6 +144,17 @@ class Instruction:
     relation: str | None = None
     anchor: int | None = None
     anchor_noun: str | None = None
+
+    def referent(self) -> Referent:
+        """The referent in the type the parser reads from words: the target's noun (None
+        when the words drop the class), its modifiers, and the anchor named by its noun."""
+        anchor = None
+        if self.relation is not None and self.anchor_noun is not None:
+            anchor = Referent(self.anchor_noun, noun=self.anchor_noun)
+        return Referent(self.text, noun=self.noun if self.class_name is not None else None,
+                        colour=self.colour, region=self.region, extreme=self.extreme,
+                        ordinal=self.ordinal, ordinal_from=self.ordinal_from,
+                        relation=self.relation, anchor=anchor)
 
 
 # ----------------------------------------------------------------------------- resolution

@@ -1,5 +1,5 @@
-"""How a referent picks out an object in a top-down view: regions, directions, extremes,
-ordinals and spatial relations, with their thresholds.
+"""What a referent is (:class:`Referent`) and how it picks out an object in a top-down
+view: regions, directions, extremes, ordinals and spatial relations, with their thresholds.
 
 The one home of this geometry: the instruction generator (:mod:`scenes.instructions`)
 decides with it whether an instruction singles out its target, and the reasoner
@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import TypeVar
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
 
 from scenes.errors import FreeGraspError
 
@@ -143,3 +144,75 @@ def geometric_relation(c: tuple[float, float], anchor: tuple[float, float], rela
         return dy > 0 and dy >= cone * abs(dx)
     raise FreeGraspError(f"{relation!r} is not an image relation; valid: "
                          f"{', '.join(GEOMETRIC_RELATIONS)}")
+
+
+@dataclass(frozen=True)
+class Referent:
+    """What an instruction (or its anchor phrase) refers to; a conjunction of the set fields.
+    The one type of both sides: the parser (:func:`pipeline.reasoning.parse.parse_instruction`)
+    reads it from words, the generator states it (``scenes.instructions.Instruction.referent``).
+
+    ``noun`` the noun phrase left after the modifiers ("banana", "thing you drink from"),
+    None when generic ("the red one"); ``noun_full`` the same with its colour and size
+    words ("curved yellow fruit") when they differ; ``lexical`` catalog classes named in it, with 1.0
+    for the whole phrase being a class name or synonym and 0.9 for one inside it;
+    ``colour`` a measured-colour name (keys of the colour classifier); ``size`` "large" or
+    "small"; ``region`` a key of :data:`REGIONS`; ``extreme`` and ``ordinal_from``
+    directions (:data:`DIRECTIONS`); ``ordinal`` 1-based; ``relation`` a key of
+    :data:`RELATIONS` with its ``anchor``.
+    ``problem`` says why the instruction cannot be acted on ("" when it can);
+    ``notes`` what the parser ignored or assumed.
+    """
+
+    text: str
+    noun: str | None = None
+    noun_full: str | None = None
+    lexical: tuple[tuple[str, float], ...] = ()
+    colour: str | None = None
+    size: str | None = None
+    region: str | None = None
+    extreme: str | None = None
+    ordinal: int | None = None
+    ordinal_from: str | None = None
+    relation: str | None = None
+    anchor: Referent | None = None
+    problem: str = ""
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def ok(self) -> bool:
+        return not self.problem
+
+    @property
+    def has_constraints(self) -> bool:
+        """Whether anything besides a class singles objects out."""
+        return any(v is not None for v in (self.colour, self.size, self.region, self.extreme,
+                                           self.ordinal, self.relation))
+
+    def describe(self) -> str:
+        """A short phrase of the parse: "yellow banana, left, under [book]"."""
+        bits = [" ".join(b for b in (self.size, self.colour, self.noun or "thing") if b)]
+        if self.region:
+            bits.append(self.region.replace("_", " "))
+        if self.extreme:
+            bits.append(f"{self.extreme}most")
+        if self.ordinal:
+            bits.append(f"#{self.ordinal} from the {self.ordinal_from}")
+        if self.relation and self.anchor is not None:
+            bits.append(f"{self.relation.replace('_', ' ')} [{self.anchor.describe()}]")
+        return ", ".join(bits)
+
+    def to_json(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"text": self.text}
+        for k in ("noun", "noun_full", "colour", "size", "region", "extreme", "ordinal", "ordinal_from",
+                  "relation", "problem"):
+            v = getattr(self, k)
+            if v not in (None, ""):
+                d[k] = v
+        if self.lexical:
+            d["lexical"] = [list(x) for x in self.lexical]
+        if self.anchor is not None:
+            d["anchor"] = self.anchor.to_json()
+        if self.notes:
+            d["notes"] = list(self.notes)
+        return d

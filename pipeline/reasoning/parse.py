@@ -24,7 +24,6 @@ not English, or naming nothing.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
 
@@ -50,79 +49,10 @@ from pipeline.reasoning.vocabulary import (
     TRAIL,
 )
 from scenes.instruction_words import GENERIC_NOUNS
+from scenes.referents import Referent
 
 MAX_CHARS = 300
 """Longest instruction accepted [characters]; people write 2-15 words."""
-
-
-@dataclass(frozen=True)
-class Referent:
-    """What an instruction (or its anchor phrase) refers to; a conjunction of the set fields.
-
-    ``noun`` the noun phrase left after the modifiers ("banana", "thing you drink from"),
-    None when generic ("the red one"); ``noun_full`` the same with its colour and size
-    words ("curved yellow fruit") when they differ; ``lexical`` catalog classes named in it, with 1.0
-    for the whole phrase being a class name or synonym and 0.9 for one inside it;
-    ``colour`` a measured-colour name (keys of the colour classifier); ``size`` "large" or
-    "small"; ``region`` a key of ``scenes.instructions.REGIONS``; ``extreme`` and
-    ``ordinal_from`` directions ("left", "right", "top", "bottom"); ``ordinal`` 1-based;
-    ``relation`` a key of ``scenes.instructions.RELATIONS`` with its ``anchor``.
-    ``problem`` says why the instruction cannot be acted on ("" when it can);
-    ``notes`` what the parser ignored or assumed.
-    """
-
-    text: str
-    noun: str | None = None
-    noun_full: str | None = None
-    lexical: tuple[tuple[str, float], ...] = ()
-    colour: str | None = None
-    size: str | None = None
-    region: str | None = None
-    extreme: str | None = None
-    ordinal: int | None = None
-    ordinal_from: str | None = None
-    relation: str | None = None
-    anchor: Referent | None = None
-    problem: str = ""
-    notes: tuple[str, ...] = field(default=())
-
-    @property
-    def ok(self) -> bool:
-        return not self.problem
-
-    @property
-    def has_constraints(self) -> bool:
-        """Whether anything besides a class singles objects out."""
-        return any(v is not None for v in (self.colour, self.size, self.region, self.extreme,
-                                           self.ordinal, self.relation))
-
-    def describe(self) -> str:
-        """A short phrase of the parse: "yellow banana, left, under [book]"."""
-        bits = [" ".join(b for b in (self.size, self.colour, self.noun or "thing") if b)]
-        if self.region:
-            bits.append(self.region.replace("_", " "))
-        if self.extreme:
-            bits.append(f"{self.extreme}most")
-        if self.ordinal:
-            bits.append(f"#{self.ordinal} from the {self.ordinal_from}")
-        if self.relation and self.anchor is not None:
-            bits.append(f"{self.relation.replace('_', ' ')} [{self.anchor.describe()}]")
-        return ", ".join(bits)
-
-    def to_json(self) -> dict[str, Any]:
-        d: dict[str, Any] = {"text": self.text}
-        for k in ("noun", "noun_full", "colour", "size", "region", "extreme", "ordinal", "ordinal_from",
-                  "relation", "problem"):
-            v = getattr(self, k)
-            if v not in (None, ""):
-                d[k] = v
-        if self.lexical:
-            d["lexical"] = [list(x) for x in self.lexical]
-        if self.anchor is not None:
-            d["anchor"] = self.anchor.to_json()
-        if self.notes:
-            d["notes"] = list(self.notes)
-        return d
 
 
 # ----------------------------------------------------------------------------- normalising

@@ -13,6 +13,7 @@ from pipeline.reasoning.colour import (
     dominant,
 )
 from pipeline.reasoning.parse import Referent, lexical_classes, normalise, parse_instruction
+from scenes.errors import FreeGraspError
 from scenes.instructions import REGIONS, RELATIONS
 
 
@@ -215,41 +216,6 @@ def test_referent_serialises() -> None:
     assert d["colour"] == "red" and d["relation"] == "under" and d["anchor"]["noun"] == "book"
 
 
-def test_generated_instructions_parse_to_their_referent() -> None:
-    """Every style of the dataset's instruction generator parses back to its fields."""
-    from scenes.instructions import ObjectFacts, generate_instructions
-
-    facts = [ObjectFacts(1, "banana", "yellow", (0.15, 0.2), 1.0, 900),
-             ObjectFacts(2, "banana", "green", (0.8, 0.25), 1.0, 900),
-             ObjectFacts(3, "mug", "red", (0.5, 0.5), 1.0, 1500),
-             ObjectFacts(4, "book", "blue", (0.2, 0.8), 0.6, 4000),
-             ObjectFacts(5, "juice box", "orange", (0.25, 0.7), 1.0, 1200),
-             ObjectFacts(6, "screwdriver", "red", (0.75, 0.8), 1.0, 700)]
-    occluders = {4: [5]}
-    rng = np.random.default_rng(7)
-    seen = set()
-    for _ in range(30):
-        for target in (1, 2, 3, 4, 5, 6):
-            for ins in generate_instructions(facts, target, occluders, rng, n=3):
-                r = parse_instruction(ins.text)
-                assert r.ok, (ins.text, r.problem)
-                seen.add(ins.style)
-                if ins.colour:
-                    assert r.colour == ins.colour, ins.text
-                if ins.region:
-                    assert r.region == ins.region, ins.text
-                if ins.extreme:
-                    assert r.extreme == ins.extreme, ins.text
-                if ins.ordinal:
-                    assert (r.ordinal, r.ordinal_from) == (ins.ordinal, ins.ordinal_from), ins.text
-                if ins.relation:
-                    assert r.relation == ins.relation, ins.text
-                    assert r.anchor is not None and r.anchor.noun == normalise(ins.anchor_noun)
-                if ins.class_name and ins.style != "description":
-                    assert r.noun == normalise(ins.noun), ins.text
-    assert {"name", "colour", "position", "relation", "ordinal"} <= seen
-
-
 # ----------------------------------------------------------------------------- colour
 
 
@@ -291,3 +257,47 @@ def test_the_generators_generic_nouns_are_the_parsers() -> None:
     for word in WRITTEN_GENERIC_NOUNS:
         ref = parse_instruction(f"the red {word} on the left")
         assert ref.noun is None and ref.colour == "red" and not ref.problem, ref
+
+
+def test_the_parser_reads_back_the_referent_the_generator_wrote() -> None:
+    """One referent type on both sides: for generated instructions of every style on random
+    bins, parsing the text gives the generator's referent (colour, region, extreme,
+    ordinal, relation, a class named or not). A description may carry the object's own
+    colour ("the long orange vegetable"), which the generator's referent leaves out."""
+    from scenes import catalog
+    from scenes.instructions import STYLES, ObjectFacts, generate_instructions
+
+    rng = np.random.default_rng(2024)
+    names = sorted(catalog.class_names())
+    styles = set()
+    for _ in range(150):
+        objects = []
+        for i in range(1, int(rng.integers(3, 9)) + 1):
+            name = names[int(rng.integers(len(names)))]
+            colours = [c.name for c in catalog.get_class(name).colours]
+            objects.append(ObjectFacts(i, name, colours[int(rng.integers(len(colours)))],
+                                       (float(rng.random()), float(rng.random())), 1.0, 500))
+        occluders = {1: [2]} if rng.random() < 0.5 else {}
+        target = int(rng.integers(1, len(objects) + 1))
+        try:
+            made = generate_instructions(objects, target, occluders, rng, n=3)
+        except FreeGraspError:
+            continue  # no style singles this target out
+        colour_of = {o.instance: o.colour for o in objects}
+        for ins in made:
+            styles.add(ins.style)
+            want, got = ins.referent(), parse_instruction(ins.text)
+            assert not got.problem, ins.text
+            for f in ("region", "extreme", "ordinal", "ordinal_from", "relation"):
+                assert getattr(got, f) == getattr(want, f), (f, ins.text)
+            assert (got.noun is None) == (want.noun is None), ins.text
+            if want.noun is not None and ins.style != "description":
+                assert got.noun == normalise(want.noun), ins.text
+            if ins.style == "description" and want.colour is None:
+                assert got.colour in (None, colour_of[target]), ins.text
+            else:
+                assert got.colour == want.colour, ins.text
+            if want.anchor is not None:
+                assert got.anchor is not None, ins.text
+                assert got.anchor.noun == normalise(want.anchor.noun), ins.text
+    assert styles == set(STYLES)
