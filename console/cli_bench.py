@@ -161,6 +161,27 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
                     "its [localizer] table (e.g. [localizer.merge]) goes to the judged "
                     "localizer, its other stages' backends and settings to both")
     lo.set_defaults(func=_cmd_bench_localize)
+    oc = s.add_parser("occlusion", help="the estimated occlusion graph against the true one: "
+                      "edge precision and recall by hidden fraction",
+                      description="Perceive generated bins (seeds SEED, SEED+1, ...) or a "
+                      "build's stored views with the default backends (or --localizer), "
+                      "estimate what lies on what over the marks, and judge each edge against "
+                      "the simulator's hidden fractions: precision (an edge is right when its "
+                      "occluder hides some of the other), recall over the edges hiding 5 % "
+                      "or more, by band of hidden fraction, the class pairs most often wrong; "
+                      "each estimator also on the objects' true masks instead of the "
+                      "perceived regions. Then one JSON line.")
+    oc.add_argument("--localizer", choices=("oracle", "depth"), default="oracle",
+                    help="marks from this localizer (default oracle, the paper's GT "
+                    "localization; depth: no truth at all)")
+    oc.add_argument("--scenes", type=arg.positive_int, default=20, help="bins (default 20)")
+    oc.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=20,
+                    help="objects per bin (default 20: full bins)")
+    oc.add_argument("--seed", type=arg.seed, default=9100, help="seed of the first bin (default 9100)")
+    oc.add_argument("--dataset", type=Path, default=None, metavar="DIR",
+                    help="judge --scenes stored views of this build of ours instead of "
+                    "generated bins")
+    oc.set_defaults(func=_cmd_bench_occlusion)
     fz = s.add_parser("fuzz", help="property-based fuzz: scene.json files, instructions, "
                       "recordings",
                       description="Generate many scene.json documents (a valid scene with one "
@@ -305,6 +326,34 @@ def _cmd_bench_localize(a: argparse.Namespace) -> None:
         print(f"usable {out['usable']:.3f} against {ps['usable']:.3f} with oracle points "
               f"(ratio {out['usable_vs_oracle']:.3f})")
     print(json.dumps(out))
+
+
+def _cmd_bench_occlusion(a: argparse.Namespace) -> None:
+    from console.progress import ProgressPrinter
+    from pipeline.backends import BackendChoice
+    from pipeline.evaluation.occlusion import FRACTION_BANDS, MIN_FRACTION, occlusion_reports
+
+    bar = ProgressPrinter("occlusion")
+    reports = occlusion_reports(a.scenes, a.seed, a.objects, BackendChoice(localizer=a.localizer),
+                                a.dataset, progress=bar)
+    bar.close()
+    rows = [r.summary() for r in reports.values()]
+    bands = [name for _, _, name in FRACTION_BANDS]
+    print(f"occlusion edges, marks from {a.localizer} ({rows[0]['views']} views); recall over "
+          f"edges hiding >= {MIN_FRACTION:.0%}")
+    print("| estimator | precision | recall | F1 | " + " | ".join(f"found {b}" for b in bands)
+          + " | s per view |")
+    print("| --- " * (5 + len(bands)) + "|")
+    for r in rows:
+        found = " | ".join(f"{r['by_fraction'][b]['found']}/{r['by_fraction'][b]['true']}"
+                           for b in bands)
+        print(f"| {r['estimator']} | {r['precision']:.3f} | {r['recall']:.3f} | {r['f1']:.3f} "
+              f"| {found} | {r['seconds_per_view']:.3f} |")
+    for r in rows:
+        worst = ", ".join(f"{pair} ({n})" for pair, n in r["worst_pairs"])
+        print(f"most often wrong ({r['estimator']}): {worst or 'none'}")
+    source = {"dataset": str(a.dataset)} if a.dataset else {"seed": a.seed}
+    print(json.dumps({"localizer": a.localizer, **source, "estimators": rows}))
 
 
 def _cmd_bench_fuzz(a: argparse.Namespace) -> None:
