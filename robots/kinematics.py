@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from robots.analytic_ik import ur5e_ik
 from robots.assets import (
     ARM_JOINT_NAMES,
     GRIPPER_OPEN,
@@ -23,6 +24,7 @@ from robots.assets import (
     combined_urdf_string,
     gripper_joint_positions,
 )
+from robots.dh import T_BASE_LINK_DH0
 from robots.errors import InvalidPose, RobotError, Unreachable
 from scenes.transforms import check_transform, describe_pose
 
@@ -113,6 +115,10 @@ class ArmKinematics:
             np.linalg.norm(self.fk(q0, tcp_frame)[:3, 3] - self.fk(q0, "wrist_3_link")[:3, 3])
         )
         self._reach = links + hand
+        # the closed form solves for the flange (DH frame 6 = tool0); the tcp is rigid on it
+        self._tool0_tcp: Array = np.linalg.inv(self.fk(q0, "tool0")) @ self.fk(q0, tcp_frame)
+        self._tcp_tool0: Array = np.linalg.inv(self._tool0_tcp)
+        self._dh0_base: Array = np.linalg.inv(T_BASE_LINK_DH0)
 
     # ------------------------------------------------------------------------------------------
     @property
@@ -318,6 +324,40 @@ class ArmKinematics:
             f"no IK solution for pose {describe_pose(T)} ({fname} in base_link) after "
             f"{attempts} seeds: best residual {pe * 1e3:.2f} mm, {math.degrees(re):.3f} deg",
         )
+
+    def ik_analytic(self, T_base_target: ArrayLike, q_current: ArrayLike | None = None,
+                    pos_tol: float = 1e-5, rot_tol: float = 1e-4) -> IkResult:
+        """The tcp at ``T_base_target`` by the UR5e's closed form (:mod:`robots.analytic_ik`):
+        every in-limit solution (each shifted by 2 pi turns toward ``q_current``, default
+        :data:`HOME_Q`); the one nearest ``q_current`` is returned, checked with pinocchio's
+        FK to ``pos_tol`` [m] and ``rot_tol`` [rad] (``solutions`` holds them all, nearest
+        first). No iterations and no seeds: microseconds where :meth:`ik` takes
+        a fraction of a millisecond."""
+        T = check_transform(T_base_target, "T_base_target")
+        ref = HOME_Q if q_current is None else self.check_q(q_current, "q_current")
+        qs = ur5e_ik(self._dh0_base @ T @ self._tcp_tool0)
+        if len(qs):  # every solution's nearest turn to ref (nearest_equivalent, batched)
+            qs = qs + np.round((ref - qs) / _TWO_PI) * _TWO_PI
+            qs = np.where(qs > self.upper, qs - _TWO_PI, qs)
+            qs = np.where(qs < self.lower, qs + _TWO_PI, qs)
+            qs = qs[np.all((qs >= self.lower) & (qs <= self.upper), axis=1)]
+        if not len(qs):
+            return IkResult(False, None, math.inf, math.inf, 0, 1,
+                            f"no closed-form solution within the joint limits for pose "
+                            f"{describe_pose(T)} (tcp in base_link)")
+        qs = qs[np.argsort(np.linalg.norm(qs - ref, axis=1), kind="stable")]
+        q = qs[0]
+        pin.forwardKinematics(self.model, self.data, q)
+        oMt = pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
+        iMt = pin.updateFramePlacement(self.model, self.data,
+                                       self._frame_id(self.tcp_frame)).actInv(oMt)
+        pe = float(np.linalg.norm(iMt.translation))
+        re = float(np.linalg.norm(pin.log3(iMt.rotation)))
+        if pe >= pos_tol or re >= rot_tol:  # the closed form is the DH table's, FK the URDF's
+            return IkResult(False, q, pe, re, 0, 1,
+                            f"the closed form misses pose {describe_pose(T)} by "
+                            f"{pe * 1e3:.3f} mm, {math.degrees(re):.4f} deg")
+        return IkResult(True, q, pe, re, 0, 1, "", tuple(qs))
 
     def ik_or_raise(
         self, T_base_target: ArrayLike, q_seed: ArrayLike | None = None, **kw: object

@@ -1,9 +1,10 @@
-"""IK benchmark: our pinocchio DLS solver against PyBullet's ``calculateInverseKinematics``.
+"""IK benchmark: our pinocchio DLS solver and the UR5e's closed form against PyBullet's
+``calculateInverseKinematics``.
 
 ``bench_ik`` samples reachable tcp poses as the FK of random in-limit configurations whose
 tcp is above the table (z > 5 cm) and points roughly down (tcp z axis within 60 deg of -z),
-with the elbow and wrist above the table too. Each pose is solved by both solvers from the
-same seed, in two scenarios:
+with the elbow and wrist above the table too. Each pose is solved by every solver from the
+same seed (the closed form takes the solution nearest it), in two scenarios:
 
 * ``warm``: seed = the sampled configuration + N(0, 0.1 rad) per joint (a robot already
   near the goal, e.g. along a trajectory);
@@ -43,6 +44,10 @@ ROT_TOL = math.radians(0.1)  # [rad]
 WARM_NOISE = 0.1  # [rad], std of the warm-start perturbation
 MIN_TCP_Z = 0.05  # [m]
 MAX_TILT = math.radians(60.0)  # [rad] between the tcp z axis and world -z
+SOLVERS = ("ours", "analytic", "pybullet")
+"""``ours``: pinocchio DLS from the seed; ``analytic``: the closed form
+(:meth:`robots.kinematics.ArmKinematics.ik_analytic`, the solution nearest the seed);
+``pybullet``: ``calculateInverseKinematics``."""
 
 
 def sample_reachable(kin: ArmKinematics, n: int, rng: np.random.Generator) -> tuple[Array, Array]:
@@ -172,7 +177,7 @@ def bench_ik(n: int = 1000, seed: int = 0) -> dict[str, Any]:
     try:
         for name, sd in seeds.items():
             res: dict[str, Any] = {}
-            for solver in ("ours", "pybullet"):
+            for solver in SOLVERS:
                 times: list[float] = []
                 pe = np.empty(n)
                 re = np.empty(n)
@@ -183,6 +188,9 @@ def bench_ik(n: int = 1000, seed: int = 0) -> dict[str, Any]:
                     if solver == "ours":
                         r = kin.ik(Ts[i], sd[i])
                         q = r.q if r.q is not None else sd[i]
+                    elif solver == "analytic":
+                        r = kin.ik_analytic(Ts[i], q_current=sd[i])
+                        q = r.q if r.q is not None else sd[i]
                     else:
                         q = pb.solve(Ts[i], sd[i])
                     times.append(time.perf_counter() - t0)
@@ -192,6 +200,9 @@ def bench_ik(n: int = 1000, seed: int = 0) -> dict[str, Any]:
                 res[solver] = _stats(times, pe, re, ok, lim)
             res["time_ratio_pybullet_over_ours"] = (
                 res["pybullet"]["median_ms"] / res["ours"]["median_ms"]
+            )
+            res["time_ratio_pybullet_over_analytic"] = (
+                res["pybullet"]["median_ms"] / res["analytic"]["median_ms"]
             )
             out[name] = res
     finally:
@@ -220,7 +231,7 @@ def format_table(result: dict[str, Any]) -> str:
     for scen in ("warm", "cold"):
         if scen not in result:
             continue
-        for solver in ("ours", "pybullet"):
+        for solver in SOLVERS:
             s = result[scen][solver]
             lines.append(
                 f"{scen:<9}{solver:<10}" + "".join(f"{fmt.format(s[k]):>13}" for k, _, fmt in cols)
@@ -228,6 +239,10 @@ def format_table(result: dict[str, Any]) -> str:
         lines.append(
             f"{scen:<9}{'ratio':<10}{result[scen]['time_ratio_pybullet_over_ours']:>12.1f}x"
             "  (pybullet median time / ours)"
+        )
+        lines.append(
+            f"{scen:<9}{'ratio':<10}{result[scen]['time_ratio_pybullet_over_analytic']:>12.1f}x"
+            "  (pybullet median time / analytic)"
         )
     return "\n".join(lines)
 

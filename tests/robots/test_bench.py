@@ -13,7 +13,7 @@ def test_bench_ik_small_run_reports_all_figures() -> None:
     res = bench_ik(n=20, seed=3)
     assert res["n"] == 20
     for scen in ("warm", "cold"):
-        for solver in ("ours", "pybullet"):
+        for solver in ("ours", "analytic", "pybullet"):
             s = res[scen][solver]
             for key in (
                 "median_ms",
@@ -26,7 +26,9 @@ def test_bench_ik_small_run_reports_all_figures() -> None:
             ):
                 assert key in s
         assert res[scen]["ours"]["success_rate"] == 1.0
+        assert res[scen]["analytic"]["success_rate"] == 1.0
         assert res[scen]["time_ratio_pybullet_over_ours"] > 0
+        assert res[scen]["time_ratio_pybullet_over_analytic"] > 0
     assert "pybullet" in format_table(res)
 
 
