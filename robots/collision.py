@@ -91,6 +91,10 @@ class CollisionChecker:
                            if a in self.link_index and b in self.link_index]
         self.finger_links = {self.link_index[n] for n in FINGER_LINKS if n in self.link_index}
         self._aabb_links = sorted(set(self.moving_links) | {j for p in self.self_pairs for j in p})
+        row = {j: k for k, j in enumerate(self._aabb_links)}  # a link's row in the AABB arrays
+        self._moving_rows = np.array([row[j] for j in self.moving_links], dtype=np.int64)
+        self._pair_rows = np.array([(row[a], row[b]) for a, b in self.self_pairs],
+                                   dtype=np.int64).reshape(-1, 2)
         self.clock = CycleClock()
         self.ignored: set[int] = set()
         self.finger_ignored: set[int] = set()
@@ -173,13 +177,13 @@ class CollisionChecker:
     def _check_current(self, margin: float | None) -> Collision | None:
         m = self.margin if margin is None else float(margin)
         c = self.client
-        links = {j: self._aabb(self.robot, j) for j in self._aabb_links}
+        box = np.array([c.getAABB(self.robot, j) for j in self._aabb_links])  # (n, 2, 3)
+        links = {j: (box[k, 0], box[k, 1]) for k, j in enumerate(self._aabb_links)}
         active = [(b, self._aabbs.get(b) or self._aabb(b, -1)) for b in self.obstacles
                   if b not in self.ignored and (self.attached is None or b != self.attached[0])]
         if active:
             # AABB pruning of every (moving link, obstacle) pair at once
-            lo = np.array([links[j][0] for j in self.moving_links])
-            hi = np.array([links[j][1] for j in self.moving_links])
+            lo, hi = box[self._moving_rows, 0], box[self._moving_rows, 1]
             blo = np.array([a[1][0] for a in active])
             bhi = np.array([a[1][1] for a in active])
             near = ((lo[:, None, :] - m <= bhi[None]) & (blo[None] - m <= hi[:, None, :])).all(2)
@@ -190,14 +194,16 @@ class CollisionChecker:
                 hit = _closest(c.getClosestPoints(self.robot, b, m, linkIndexA=j))
                 if hit is not None:
                     return Collision(f"robot link {self.link_name[j]}", self.obstacles[b], hit, b)
-        for ja, jb in self.self_pairs:
-            (alo, ahi), (blo, bhi) = links[ja], links[jb]
-            if _overlap(alo, ahi, blo, bhi, m):
-                hit = _closest(c.getClosestPoints(self.robot, self.robot, m, linkIndexA=ja,
-                                                  linkIndexB=jb))
-                if hit is not None:
-                    return Collision(f"robot link {self.link_name[ja]}",
-                                     f"robot link {self.link_name[jb]}", hit)
+        # the self pairs' AABBs at once; the overlapping ones in order, as the loop did
+        pa, pb = box[self._pair_rows[:, 0]], box[self._pair_rows[:, 1]]
+        close = ((pa[:, 0] - m <= pb[:, 1]) & (pb[:, 0] - m <= pa[:, 1])).all(axis=1)
+        for k in np.flatnonzero(close):
+            ja, jb = self.self_pairs[k]
+            hit = _closest(c.getClosestPoints(self.robot, self.robot, m, linkIndexA=ja,
+                                              linkIndexB=jb))
+            if hit is not None:
+                return Collision(f"robot link {self.link_name[ja]}",
+                                 f"robot link {self.link_name[jb]}", hit)
         if self.attached is not None:
             body, _, name = self.attached
             lo, hi = self._aabb(body, -1)

@@ -72,6 +72,8 @@ class ArmKinematics:
         gripper_opening: ``finger_joint`` position [rad] at which the gripper is frozen
             (0 = open, 0.8 = closed).
         tcp_frame: frame that :meth:`fk`, :meth:`jacobian` and :meth:`ik` use by default.
+        analytic: :meth:`ik` on the tcp tries the closed form (:meth:`ik_analytic`) first
+            and falls back to the damped least squares when it has no in-limit solution.
     """
 
     def __init__(
@@ -79,6 +81,7 @@ class ArmKinematics:
         urdf_xml: str | None = None,
         gripper_opening: float = GRIPPER_OPEN,
         tcp_frame: str = TCP_LINK,
+        analytic: bool = True,
     ) -> None:
         xml = combined_urdf_string() if urdf_xml is None else urdf_xml
         full = pin.buildModelFromXML(xml)
@@ -102,6 +105,7 @@ class ArmKinematics:
         self.upper: Array = np.array(model.upperPositionLimit, dtype=float)
         self.gripper_opening = float(gripper_opening)
         self.tcp_frame = tcp_frame
+        self.analytic = bool(analytic)
         self._frame_ids: dict[str, int] = {}
         self._frame_id(tcp_frame)  # fail early on a bad name
         # Reach bound: distance from the shoulder to the tcp can never exceed the sum of the
@@ -246,7 +250,9 @@ class ArmKinematics:
     ) -> IkResult:
         """Joint angles that put ``frame`` (default tcp) at ``T_base_target``.
 
-        Seeds are tried in order: ``q_seed`` (default :data:`HOME_Q`), then up to
+        On the tcp (and ``analytic``), the closed form answers first: its in-limit solution
+        nearest ``q_current`` (default ``q_seed``). Otherwise, or when it has none, seeds
+        are tried in order: ``q_seed`` (default :data:`HOME_Q`), then up to
         ``max_restarts`` uniform random in-limit configurations drawn from ``rng`` (a
         Generator, or an int seed; default seed 0, so results are deterministic). Each seed
         runs damped least squares (see :meth:`_solve_from`) to ``pos_tol`` [m] and
@@ -278,6 +284,11 @@ class ArmKinematics:
                     f"pose {describe_pose(T)} ({fname} in base_link) is unreachable: "
                     f"{dist:.3f} m from the shoulder, beyond the arm's {self._reach:.3f} m reach",
                 )
+
+        if fname == self.tcp_frame and self.analytic:  # the closed form first: microseconds
+            closed = self.ik_analytic(T, ref, pos_tol, rot_tol)
+            if closed.ok:
+                return closed
 
         solutions: list[Array] = []
         best: tuple[float, Array, float, float] | None = None

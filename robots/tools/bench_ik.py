@@ -45,7 +45,8 @@ WARM_NOISE = 0.1  # [rad], std of the warm-start perturbation
 MIN_TCP_Z = 0.05  # [m]
 MAX_TILT = math.radians(60.0)  # [rad] between the tcp z axis and world -z
 SOLVERS = ("ours", "analytic", "pybullet")
-"""``ours``: pinocchio DLS from the seed; ``analytic``: the closed form
+"""``ours``: pinocchio DLS from the seed (``ArmKinematics(analytic=False)``); ``analytic``:
+the closed form
 (:meth:`robots.kinematics.ArmKinematics.ik_analytic`, the solution nearest the seed);
 ``pybullet``: ``calculateInverseKinematics``."""
 
@@ -160,7 +161,7 @@ def bench_ik(n: int = 1000, seed: int = 0) -> dict[str, Any]:
     :func:`_stats` (times [ms], errors [mm] / [deg], success rate in [0, 1]).
     """
     rng = np.random.default_rng(seed)
-    kin = ArmKinematics()
+    kin = ArmKinematics(analytic=False)  # "ours": the damped least squares alone
     qs, Ts = sample_reachable(kin, n, rng)
     seeds = {
         "warm": np.clip(qs + rng.normal(0.0, WARM_NOISE, qs.shape), kin.lower, kin.upper),
