@@ -12,8 +12,8 @@ one job each:
   the episode engine :class:`pipeline.episode.EpisodeStepper` (one success rule, one
   failure attribution, one record format with the headless loop);
 * :class:`console.playback.Playback` — joint states paced and streamed to the views;
-* the backends (built and warmed up in a thread of their own at start) and the session
-  recorder.
+* the backends (built and warmed up in a thread of their own once the first scene is
+  shown) and the session recorder.
 
 Views (the viser app, or a test's recorder) implement :class:`ConsoleView` and are told
 what changed; they read :attr:`Controller.state`, a frozen snapshot.
@@ -315,9 +315,9 @@ class Controller:
     def start(self, seed: int = 0, n_objects: int | None = None, dataset: Path | None = None,
               row: int | None = None, difficulty: str | None = None) -> bool:
         """Load the first scene (generated, with a target of ``difficulty`` when wished, see
-        :meth:`new_scene`; or ``row`` of ``dataset``) while the backends are built and
-        warmed up in another thread. The action ends when the scene is shown; a step asked
-        for before the backends are warm waits for them (:meth:`wait_backends`)."""
+        :meth:`new_scene`; or ``row`` of ``dataset``); once it is shown, the backends are
+        built and warmed up in another thread. The action ends when the scene is shown; a
+        step asked for before the backends are warm waits for them (:meth:`wait_backends`)."""
         self._warm_thread = threading.Thread(target=self._warm, daemon=True,
                                              name="console-warm-up")
         self._warm_thread.start()
@@ -463,7 +463,9 @@ class Controller:
     def _warm(self) -> None:
         # torch first, alone: while it is half imported, scipy's array-API checks in other
         # threads (Rotation, used by drawing and planning) read sys.modules["torch"].Tensor
-        # and fail. The rest of the warm-up runs beside the scene loading.
+        # and fail. The backends are built once the scene is shown: built beside it, their
+        # imports hold the interpreter lock and the scene is shown later, the backends no
+        # sooner.
         try:
             import torch  # noqa: F401
         except ImportError:
@@ -471,9 +473,9 @@ class Controller:
         finally:
             self._imports_done.set()
         try:
+            self._obs_ready.wait(120.0)
             p = self._given_pipeline or self.choice.build()
             _warm_up(p)
-            self._obs_ready.wait(120.0)
             if self.obs is not None:  # the first call of a pipeline costs extra
                 try:
                     p.propose(self.obs, "the object")
