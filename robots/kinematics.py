@@ -182,7 +182,8 @@ class ArmKinematics:
 
     # ------------------------------------------------------------------------------------------
     def nearest_equivalent(self, q: ArrayLike, q_ref: ArrayLike) -> Array:
-        """Shift each joint of ``q`` by multiples of 2 pi, staying in limits, to be nearest ``q_ref``."""
+        """Shift each joint of ``q`` (6,) or (n, 6) by multiples of 2 pi, staying in limits,
+        to be nearest ``q_ref``."""
         qa = np.array(q, dtype=float)
         ref = np.asarray(q_ref, dtype=float)
         k = np.round((ref - qa) / _TWO_PI)
@@ -347,10 +348,8 @@ class ArmKinematics:
         T = check_transform(T_base_target, "T_base_target")
         ref = HOME_Q if q_current is None else self.check_q(q_current, "q_current")
         qs = ur5e_ik(self._dh0_base @ T @ self._tcp_tool0)
-        if len(qs):  # every solution's nearest turn to ref (nearest_equivalent, batched)
-            qs = qs + np.round((ref - qs) / _TWO_PI) * _TWO_PI
-            qs = np.where(qs > self.upper, qs - _TWO_PI, qs)
-            qs = np.where(qs < self.lower, qs + _TWO_PI, qs)
+        if len(qs):  # every solution at its turn nearest ref
+            qs = self.nearest_equivalent(qs, ref)
             qs = qs[np.all((qs >= self.lower) & (qs <= self.upper), axis=1)]
         if not len(qs):
             return IkResult(False, None, math.inf, math.inf, 0, 1,

@@ -35,10 +35,12 @@ def test_package_imports_point_one_way(package: str) -> None:
     assert {k: v for k, v in bad.items() if v} == {}
 
 
-def _module_imports(path: Path) -> set[str]:
+def _module_imports(path: Path, top_level: bool = False) -> set[str]:
+    """Modules ``path`` imports; ``top_level``: only its module-level statements (those
+    run when it is imported; an import inside a function runs when it is called)."""
     tree = ast.parse(path.read_text())
     out = set()
-    for node in ast.walk(tree):
+    for node in (tree.body if top_level else ast.walk(tree)):
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
@@ -63,18 +65,6 @@ def test_no_two_modules_import_each_other() -> None:
     assert cycles == []
 
 
-def _top_level_imports(path: Path) -> set[str]:
-    """Modules imported when ``path`` is imported: module-level statements only (an
-    import inside a function runs when it is called)."""
-    out = set()
-    for node in ast.parse(path.read_text()).body:
-        if isinstance(node, ast.Import):
-            out |= {a.name for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            out.add(node.module)
-    return out
-
-
 def test_the_core_never_imports_a_tool_at_import_time() -> None:
     """Benchmarks and tools sit in each package's ``tools`` subpackage; no module outside
     one (the command line's included) imports one when it is imported."""
@@ -86,7 +76,7 @@ def test_the_core_never_imports_a_tool_at_import_time() -> None:
         for f in (ROOT / package).rglob("*.py"):
             if "tools" in f.relative_to(ROOT).parts:
                 continue
-            hits = sorted(m for m in _top_level_imports(f)
+            hits = sorted(m for m in _module_imports(f, top_level=True)
                           if any(m == f"{t}.tools" or m.startswith(f"{t}.tools.") for t in tools))
             if hits:
                 bad[str(f.relative_to(ROOT))] = hits

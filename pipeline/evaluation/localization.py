@@ -77,12 +77,18 @@ class ViewJudgement:
     region_purity: tuple[float, ...]  # per mark on an object: its owner's share of the region
 
 
+def mark_owners(view: SceneView, marks: Sequence[Mark]) -> dict[int, int]:
+    """The object under each mark's point (0: none)."""
+    inst = view.instances
+    return {m.id: int(inst[m.pixel(inst.shape)]) for m in marks}
+
+
 def judge_view(view: SceneView, marks: Sequence[Mark], regions: Mapping[int, np.ndarray],
                recognitions: Mapping[int, Recognition], min_visible: float = 0.05,
                min_pixels: int = 60) -> ViewJudgement:
     """Judge one view's perception against its truth (see the module docstring)."""
     inst = view.instances
-    owner = {m.id: int(inst[m.pixel(inst.shape)]) for m in marks}
+    owner = mark_owners(view, marks)
     spec = {o.instance: o for o in view.scene.objects}
     purity = []
     for mid, o in owner.items():

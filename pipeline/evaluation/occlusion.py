@@ -41,9 +41,6 @@ FRACTION_BANDS = ((0.2, 1.01, ">= 20 %"), (0.05, 0.2, "5-20 %"), (0.0, 0.05, "< 
 MIN_FRACTION = 0.05
 """True edges hiding at least this much of an object are the ones recall counts."""
 
-ESTIMATORS = ("rules",)
-"""The occlusion estimators judged (``rules``: :func:`pipeline.reasoning.obstruction.estimate_occlusion`)."""
-
 
 @dataclass(frozen=True)
 class EdgeJudgement:
@@ -97,12 +94,6 @@ class OcclusionReport:
         }
 
 
-def mark_owners(view: SceneView, marks: Sequence[Mark]) -> dict[int, int]:
-    """The object under each mark's point (0: none)."""
-    inst = view.instances
-    return {m.id: int(inst[m.pixel(inst.shape)]) for m in marks}
-
-
 def judge_graph(view: SceneView, graph: nx.DiGraph, owner: Mapping[int, int],
                 report: OcclusionReport) -> None:
     """Add the pairs of ``view`` to ``report``: the estimated ``graph`` over mark ids
@@ -138,7 +129,7 @@ def occlusion_reports(n_scenes: int = 20, seed: int = 9100, n_objects: int | Non
     judge each estimator's graph on the perceived regions and on the true masks. The bins
     are generated (seeds ``seed``, ``seed + 1``, ...; ``n_objects`` each, None for the
     generator's 4-20), or with ``dataset`` the stored views of that build."""
-    from pipeline.evaluation.localization import dataset_views
+    from pipeline.evaluation.localization import dataset_views, mark_owners
     from pipeline.reasoning import GeometricReasoner
     from scenes.generate import generate_scene
     from scenes.views import Observation, observe

@@ -60,10 +60,6 @@ from scenes.referents import (
     ranked_towards,
 )
 
-STEP_NAMES = ("noun", "colour", "region", "relation", "extreme", "ordinal", "size",
-              "colour tie", "recognizer tie", "parts of one")
-"""The steps of :meth:`Grounder.resolve`, in the order they run (:data:`STEPS`)."""
-
 _GENERIC_LABELS = GENERIC_NOUNS | {"", "none", "unknown", "obj", "thing", "shape", "blob"}
 
 
@@ -238,7 +234,8 @@ class Grounder:
     def __init__(self, facts: Sequence[MarkFacts], graph: nx.DiGraph, matcher: CatalogMatcher,
                  config: GroundingConfig | None = None, colours=None,
                  same_object: Callable[[Sequence[int], str], bool] | None = None,
-                 steps: Sequence[str] = tuple(STEP_NAMES)) -> None:
+                 steps: Sequence[str] | None = None) -> None:
+        steps = STEP_NAMES if steps is None else steps
         unknown = sorted(set(steps) - set(STEP_NAMES))
         if unknown:
             raise FreeGraspError(f"unknown grounding steps {unknown}; the steps are "
@@ -690,7 +687,9 @@ STEPS: dict[str, Callable[[Grounder, _Pass], str | None]] = {
 }
 """The steps of grounding, in order: each narrows the marks left, or returns why none is
 left (see each method's docstring)."""
-assert tuple(STEPS) == STEP_NAMES
+
+STEP_NAMES: tuple[str, ...] = tuple(STEPS)
+"""The steps of :meth:`Grounder.resolve`, in the order they run."""
 
 
 def _p_named(r: Recognition, scores: dict[str, float], best: float, margin: float) -> float:

@@ -102,6 +102,9 @@ def replay_run(run: Path, dataset: Path | None = None, rows: Iterable[str] | Non
     """Replay the episodes of run folder ``run`` (all, or ``rows``: ``row15`` or ``15``) on
     the scenes of ``dataset`` (default: the dataset ``run/run.json`` names)."""
     run = Path(run)
+    if not (run / "episodes").is_dir():
+        raise FreeGraspError(f"{run}: no episodes/ folder; point it at the --out folder of "
+                             "'freegrasp eval episodes'")
     if dataset is None:
         try:
             dataset = Path(json.loads((run / "run.json").read_text())["dataset"])

@@ -90,6 +90,8 @@ def test_recorded_picks_are_executed_in_order_with_the_executors_pose(tmp_path: 
 
 def test_a_damaged_or_missing_record_is_a_clear_error(tmp_path: Path) -> None:
     run, _ = _run(tmp_path)
+    with pytest.raises(FreeGraspError, match="no episodes/ folder"):
+        replay_run(tmp_path / "ds", make_world=lambda f: _World([]))
     with pytest.raises(FreeGraspError, match="no episode record for row9"):
         replay_run(run, rows=["9"], make_world=lambda f: _World([]))
     (run / "episodes" / "row7" / "episode.json").write_text("{not json")
