@@ -61,6 +61,12 @@ class World(Protocol):
                        expected: int | None = None) -> PickResult: ...
 
 
+RETRY_DISTANCE = 0.01
+"""How near [m] a grasp's origin lies to a failed one's to count as the same grasp."""
+RETRY_ANGLE_DEG = 15.0
+"""How near [deg] its approach and closing axes lie to the failed one's, likewise."""
+
+
 @dataclass(frozen=True)
 class Approval:
     """The operator's answer to a proposal: ``"approve"`` (optionally another
@@ -214,8 +220,8 @@ class EpisodeStepper:
             self.oracle_steps = len(obs.truth.graph.grasp_sequence(self.target))
         self.context = replace(self.context, step=self.k)
         self.making_way = None
-        self.pending = self._clear_the_way(self._not_again(
-            self.pipeline.propose(obs, self.instruction, self.context)))
+        self.pending = self._clear_the_way(self._another_grasp(self._not_again(
+            self.pipeline.propose(obs, self.instruction, self.context))))
         self.grasp_index, self.operator = 0, "pending"
         return self.pending
 
@@ -246,6 +252,25 @@ class EpisodeStepper:
         self._end(False, f"no grasp on mark {p.decision.mark_id}: {before.why}; nothing "
                   "else to try (override the mark, or move the object)")
         raise EpisodeError(self.stop_reason)
+
+    def _another_grasp(self, p: Proposal) -> Proposal:
+        """``p`` without the grasps that would repeat the last pick, when that pick closed
+        on nothing or lost its object and the engine retries it: a grasp within
+        ``RETRY_DISTANCE`` [m] of the failed one with its approach and closing axes within
+        ``RETRY_ANGLE_DEG`` of it would meet the object as it did (the simulation, and
+        mostly the world, repeats the outcome of the same grasp on the same object). When
+        that leaves no grasp, the step has none (the way is then cleared or the object
+        pushed, as for any object without a grasp)."""
+        if not self.retried or not self.steps or not p.grasps:
+            return p
+        last = self.steps[-1]
+        if last.chosen_grasp is None or not last.grasps:
+            return p
+        failed = last.grasps[last.chosen_grasp].T_world_grasp
+        kept = tuple(g for g in p.grasps if not same_grasp(g.T_world_grasp, failed))
+        if len(kept) == len(p.grasps):
+            return p
+        return replace(p, grasps=kept)
 
     def _clear_the_way(self, p: Proposal) -> Proposal:
         """``p``, or, when its object has no grasp and will not be pushed, the same step
@@ -448,6 +473,15 @@ class EpisodeStepper:
         if self.pending is None:
             raise EpisodeError("no proposal yet: propose a step first")
         return self.pending
+
+
+def same_grasp(T_a: np.ndarray, T_b: np.ndarray) -> bool:
+    """Whether two grasp poses (4 x 4, graspnet axes, world [m]) are the same grasp:
+    origins within ``RETRY_DISTANCE``, approaches and (unsigned) closing axes within
+    ``RETRY_ANGLE_DEG``, as the grasper's own duplicate suppression judges."""
+    cos_t = np.cos(np.radians(RETRY_ANGLE_DEG))
+    return bool(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3]) < RETRY_DISTANCE
+                and T_a[:3, 0] @ T_b[:3, 0] > cos_t and abs(T_a[:3, 1] @ T_b[:3, 1]) > cos_t)
 
 
 def run_episode(world: World, pipeline: Pipeline, instruction: str, target: int | None = None,

@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from robots.pick_config import PickConfig
     from robots.timing import CycleClock
     from scenes.bullet import BulletClient
+    from scenes.catalog import ObjectModel
     from scenes.workcell import Workcell
 
 
@@ -58,3 +59,7 @@ class PickCell(Protocol):
         ...
 
     def in_blue_bin(self, instance: int) -> bool: ...
+
+    def model(self, instance: int) -> ObjectModel:
+        """The object's catalog model (its mesh in the object frame [m])."""
+        ...

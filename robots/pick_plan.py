@@ -30,8 +30,9 @@ from scenes.transforms import check_transform, describe_pose, rot_z
 
 Array = NDArray[np.float64]
 
-__all__ = ["PARK_Q", "InvalidPose", "PickConfig", "PickPlan", "Refusal", "hang_below_tcp",
-           "nearest_object", "place_q", "plan_pick", "set_gripper", "validate_grasp"]
+__all__ = ["PARK_Q", "InvalidPose", "PickConfig", "PickPlan", "Refusal",
+           "hang_below_tcp", "nearest_object", "place_point", "place_q", "plan_pick", "set_gripper",
+           "validate_grasp"]
 
 
 class Refusal(RobotError):
@@ -222,19 +223,62 @@ def hang_below_tcp(w: PickCell, T_world_tcp: Array, body: int | None) -> float:
     return max(0.0, float(T_world_tcp[2, 3]) - float(lo[2]))
 
 
+PLACE_SPOTS = ((0.0, 0.0), (-0.3, -0.3), (-0.3, 0.3), (0.3, -0.3), (0.3, 0.3))
+"""Where picks are dropped, as fractions of the blue bin's inner extents from its centre:
+the centre first (:func:`place_point`)."""
+PLACE_SPOT_HALF = 0.03
+"""Half side [m] of the square under a drop spot whose placed objects count against it."""
+PLACE_PILE = 0.03
+"""How much higher [m] than into an empty bin a drop at the centre may start (a low pile
+of placed objects) before another spot is taken."""
+
+
+def _bounds(w: PickCell, instance: int) -> tuple[Array, Array]:
+    """World-frame bounds (lo (3,), hi (3,)) [m] of an object's mesh where it lies now
+    (PyBullet's bounding box of a compound collision shape can be twice as wide)."""
+    T = w.object_pose(instance)
+    v = np.asarray(w.model(instance).mesh.vertices) @ T[:3, :3].T + T[:3, 3]
+    return v.min(axis=0), v.max(axis=0)
+
+
+def place_point(w: PickCell, hang: float) -> tuple[float, float, float]:
+    """Where the tcp drops the next pick into the blue bin, ``(x, y, z)`` world [m], for a
+    held object reaching ``hang`` [m] below the tcp: its lowest point ``place_clearance``
+    above the placed objects under the spot (or the floor), and the tcp at least 6 cm
+    above the bin's walls. The centre, unless what stands there would make the drop start
+    more than :data:`PLACE_PILE` higher than into an empty bin (an object dropped onto a
+    tall one can balance on it, above the bin); then the spot of :data:`PLACE_SPOTS`
+    needing the least height."""
+    cfg, b = w.config, w.workcell.blue_bin
+    usual = b.floor_z + b.wall_height + 0.06
+
+    def drop_z(top: float) -> float:
+        return max(top + hang + cfg.place_clearance, usual)
+
+    boxes = [_bounds(w, i) for i in w.object_ids() if w.in_blue_bin(i)]
+    points = []
+    for fx, fy in PLACE_SPOTS:
+        x, y = b.centre[0] + fx * b.inner_x, b.centre[1] + fy * b.inner_y
+        under = [float(hi[2]) for lo, hi in boxes
+                 if lo[0] < x + PLACE_SPOT_HALF and hi[0] > x - PLACE_SPOT_HALF
+                 and lo[1] < y + PLACE_SPOT_HALF and hi[1] > y - PLACE_SPOT_HALF]
+        points.append((x, y, drop_z(max([b.floor_z, *under]))))
+        if len(points) == 1 and points[0][2] <= drop_z(b.floor_z) + PLACE_PILE:
+            break
+    return min(points, key=lambda p: p[2])  # the first of equals: the centre
+
+
 def place_q(w: PickCell, q_from: Array, hang: float) -> Array:
-    """Joint angles [rad] holding the tcp above the blue bin centre, low enough for a short
-    drop (the held object's lowest point ``place_clearance`` above the floor), at the current
-    orientation, with the wrist nearest its parking angle."""
-    cfg, kin = w.config, w.kin
+    """Joint angles [rad] holding the tcp at the blue bin's drop point (:func:`place_point`),
+    at the current orientation, with the wrist nearest its parking angle."""
+    kin = w.kin
     T = kin.fk(q_from)
-    b = w.workcell.blue_bin
-    z = max(b.floor_z + hang + cfg.place_clearance, b.floor_z + b.wall_height + 0.06)
+    x, y, z = place_point(w, hang)
     best = None
     for flip in (0.0, math.pi):
         Tp = np.eye(4)
         Tp[:3, :3] = (T @ rot_z(flip))[:3, :3]
-        Tp[:3, 3] = [b.centre[0], b.centre[1], z]
+        Tp[:3, 3] = [x, y, z]
         seed = q_from.copy()
         seed[0] = PARK_Q[0]
         res = kin.ik(Tp, seed, q_current=PARK_Q, max_restarts=6)
@@ -243,5 +287,6 @@ def place_q(w: PickCell, q_from: Array, hang: float) -> Array:
             if best is None or cost < best[0]:
                 best = (cost, res.q)
     if best is None:
-        raise PlanningError(f"no IK solution above the blue bin at z = {z:.3f} m")
+        raise PlanningError(f"no IK solution above the blue bin at ({x:.3f}, {y:.3f}, "
+                            f"{z:.3f}) m")
     return best[1]

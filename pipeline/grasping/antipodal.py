@@ -98,9 +98,9 @@ DESCENT_ZONES = (0.0, PAD_LENGTH, 0.08, 0.16)
 """Zones of the gripper [m behind the fingertips] whose footprints set how low a top-down
 grasp may go: the pads, the knuckles and outer fingers, the base."""
 DESCENT_SPACING = (1, 2, 2)
+"""Footprint sample spacing of each zone, in height-map cells."""
 PAD_THICKNESS = 0.0064
 """Thickness [m] of a 2F-85 pad across the closing plane (the URDF's pad box)."""
-"""Footprint sample spacing of each zone, in height-map cells."""
 
 
 @dataclass(frozen=True)

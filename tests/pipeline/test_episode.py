@@ -230,6 +230,31 @@ def test_a_slip_is_retried_and_the_paper_protocol_counts_it() -> None:
     assert not ep.success and len(ep.steps) == 2 and ep.stop_reason.startswith("failure P")
 
 
+@pytest.mark.slow
+def test_a_retry_does_not_repeat_the_grasp_that_lost_the_object() -> None:
+    """The object slips and stays where it was, so a fresh look finds the same grasps:
+    the retry takes another one (its pose differs from the failed one by more than the
+    grasper's duplicate suppression), and the target ends placed."""
+    from pipeline.episode import same_grasp
+
+    world = SlippingWorld(box_scene([cube(0.5, 0.0)]), slip={1})
+    tried: list[np.ndarray] = []
+    pick = world.pick_and_place
+
+    def recording(T_world_tcp, width=None, expected=None):
+        tried.append(np.array(T_world_tcp))
+        return pick(T_world_tcp, width, expected)
+
+    world.pick_and_place = recording  # type: ignore[method-assign]
+    ep = run_episode(world, oracle_pipeline(), "the cube", target=1,
+                     config=EpisodeConfig(stop_on=("P",)))
+    assert ep.success and len(tried) == 2
+    first, second = (s.grasps[s.chosen_grasp].T_world_grasp for s in ep.steps)
+    assert not same_grasp(first, second)
+    assert ep.steps[1].grasps and all(not same_grasp(g.T_world_grasp, first)
+                                      for g in ep.steps[1].grasps)
+
+
 def _always_slips(world: VanishingWorld):
     def pick(T_world_tcp, width=None, expected=None):
         world.picks.append(-1)

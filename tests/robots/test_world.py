@@ -214,3 +214,27 @@ def test_load_a_generated_scene() -> None:
         assert len(ids) >= 4 and all(w.in_red_bin(i) for i in ids)
         obs = w.observe()
         assert obs.truth is not None and set(obs.truth.object_ids.tolist()) <= set(ids)
+
+
+def test_a_pick_is_dropped_beside_what_already_stands_in_the_blue_bin(fresh: SimWorld) -> None:
+    """A 125 mm soda can stands at the blue bin's centre, where picks are dropped: the
+    cube is carried to a free quarter of the bin instead (dropped onto the can, it came
+    to rest on top of it, 16 cm up, outside the bin) and placed; the can stays in."""
+    w = fresh
+    b = w.workcell.blue_bin
+    can = w.body(CAN)
+    pos, orn = w.client.getBasePositionAndOrientation(can)
+    lo = w.client.getAABB(can, -1)[0]
+    w.client.resetBasePositionAndOrientation(
+        can, (b.centre[0], b.centre[1], pos[2] + b.floor_z + 0.001 - lo[2]), orn)
+    assert w.in_blue_bin(CAN)
+    g = _grasp(w, CUBE)
+    pv = w.plan_pick(g.T_world_tcp, g.width, CUBE)
+    assert pv.ok, pv.reason
+    drop = w.kin.fk(pv.plan.q_place)[:3, 3]
+    can_xy = w.object_pose(CAN)[:2, 3]
+    can_radius = 0.5 * float(np.ptp(w.model(CAN).mesh.vertices[:, 0]))
+    assert b.contains_xy(drop) and np.linalg.norm(drop[:2] - can_xy) > can_radius + 0.03
+    out = w.pick_and_place(g.T_world_tcp, g.width, expected=CUBE)
+    assert out.success and out.placed, out.reason
+    assert w.in_blue_bin(CAN) and w.object_pose(CUBE)[2, 3] < b.floor_z + 0.05
