@@ -232,13 +232,14 @@ def push_object(world: PickCell, start: ArrayLike, end: ArrayLike, yaw: float | 
                 run.thaw()  # the drag moves the object and whatever it meets
                 run.move_line(plan.descent, "descend", w.config.approach_speed)
                 run.move_line(plan.drag, "push", cfg.speed)
+                run.freeze()  # what came to rest is static again while the arm leaves
                 run.move_line(plan.lift, "lift", w.config.lift_speed)
-            moved = _moved(w, expected, before)
-            note = ""
-            try:
-                run.home()
-            except PlanningError as err:
-                note = f"; not parked: {err}"
+                moved = _moved(w, expected, before)
+                note = ""
+                try:
+                    run.home()
+                except PlanningError as err:
+                    note = f"; not parked: {err}"
             return _outcome(run, True, "ok" + note, expected=expected, moved=moved)
         except Stopped as err:
             return _outcome(run, False, str(err), stopped=True, expected=expected,
