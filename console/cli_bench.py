@@ -214,6 +214,9 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
                    help="timed 'Run step' clicks (default 5)")
     c.add_argument("--no-browser", action="store_true",
                    help="skip the new-tab timing (it needs Chromium and Playwright)")
+    c.add_argument("--speed", type=arg.non_negative_float, default=1.0,
+                   help="execution playback as in 'freegrasp console' (default 1, real time: "
+                   "the operator's figures; faster only to check the bench runs)")
     c.set_defaults(func=_cmd_bench_console)
 
 
@@ -414,6 +417,6 @@ def _cmd_bench_console(a: argparse.Namespace) -> None:
     from console.tools.bench_console import bench_console, format_bench
 
     r = bench_console(seed=a.seed, n_objects=a.objects, instruction=a.instruction,
-                      repeats=a.repeats, new_tab=not a.no_browser)
+                      repeats=a.repeats, speed=a.speed, new_tab=not a.no_browser)
     print(format_bench(r))
     print(json.dumps(r))

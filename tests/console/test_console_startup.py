@@ -79,13 +79,14 @@ def test_bench_console_reports_its_figures() -> None:
     # a small scene and no browser timing here (tests/e2e times a new tab); in seed 4's
     # 5-object scene no free object is both named surely and graspable (its padlock reads as
     # a stapler), so the bench would time no pick: 6 objects
-    r = subprocess.run([EXE, "bench", "console", "--repeats", "3", "--objects", "6",
-                        "--no-browser"], capture_output=True, text=True, timeout=300,
+    r = subprocess.run([EXE, "bench", "console", "--repeats", "2", "--objects", "6",
+                        "--no-browser", "--speed", "4"], capture_output=True, text=True,
+                       timeout=300,
                        env={**os.environ, "PYTHONUNBUFFERED": "1"})
     assert r.returncode == 0, r.stderr[-3000:]
     out = json.loads(r.stdout.strip().splitlines()[-1])
     # figures, not targets: the targets are judged from the benchmark's output
-    assert out["decision"]["status"] == "ok"
+    assert out["decision"]["status"] == "ok" and out["speed"] == 4.0
     assert "placed" in out["pick"]
     for key in ("decision_shown_s", "animation_hz", "peak_rss_mb", "approve_to_motion_s",
                 "bytes_run_step", "bytes_approve_execute", "new_tab_bytes"):

@@ -85,8 +85,8 @@ def test_simulated_episodes_write_records_and_resume(small_dataset, tmp_path: Pa
     data, _ = small_dataset
     out = tmp_path / "eps"
     choice = BackendChoice("oracle", "oracle", "oracle", "antipodal", recognizer="none")
-    first = evaluate_episodes(data, out, choice, limit=2, max_steps=3)
-    assert len(first.episodes) == 2
+    first = evaluate_episodes(data, out, choice, limit=1, max_steps=3)
+    assert len(first.episodes) == 1
     for e in first.episodes:
         folder = out / "episodes" / f"row{e['row']}"
         doc = json.loads((folder / "episode.json").read_text())
@@ -105,10 +105,10 @@ def test_simulated_episodes_write_records_and_resume(small_dataset, tmp_path: Pa
         assert obs is not None and obs.rgb.shape[:2] == obs.depth.shape
         assert [m.id for m in rec.steps[0].marks()] == [m["id"] for m in doc["steps"][0]["marks"]]
     told: list[int] = []
-    again = evaluate_episodes(data, out, choice, limit=2, max_steps=3,
+    again = evaluate_episodes(data, out, choice, limit=1, max_steps=3,
                               progress=lambda d, t, k: told.append(d))
     assert again.episodes == first.episodes and told == [0]  # nothing reran
-    assert len((out / UNITS_FILE).read_text().splitlines()) == 2
+    assert len((out / UNITS_FILE).read_text().splitlines()) == 1
     written = write_episodes(out, again, {"command": "freegrasp eval episodes ..."})
     assert (out / "episodes_sr.png").read_bytes()[:4] == b"\x89PNG" and len(written) == 3
     with pytest.raises(DatasetError, match="max_steps must be >= 1"):

@@ -235,6 +235,6 @@ def test_a_pick_is_dropped_beside_what_already_stands_in_the_blue_bin(fresh: Sim
     can_xy = w.object_pose(CAN)[:2, 3]
     can_radius = 0.5 * float(np.ptp(w.model(CAN).mesh.vertices[:, 0]))
     assert b.contains_xy(drop) and np.linalg.norm(drop[:2] - can_xy) > can_radius + 0.03
-    out = w.pick_and_place(g.T_world_tcp, g.width, expected=CUBE)
+    out = w.pick_and_place(g.T_world_tcp, g.width, expected=CUBE, plan=pv)
     assert out.success and out.placed, out.reason
     assert w.in_blue_bin(CAN) and w.object_pose(CUBE)[2, 3] < b.floor_z + 0.05
