@@ -77,6 +77,8 @@ KNUCKLE_SLOPE = 1.8
 (their inner surface leans in by about 0.55 mm per mm; 1.8 < 1 / 0.55 is conservative)."""
 KNUCKLE_HALF_WIDTH = 0.025
 """Half width [m] of the knuckles across the closing direction."""
+PALM_HALF_WIDTH = 0.045
+"""Half side [m] of the square about the tcp under the palm (the widest zone looked at)."""
 ALONG_WEIGHT = 0.25
 """Metres of ``offset`` (closing line to centre of mass) traded for one metre of ``along``
 (grasp point to centre of mass along the closing line)."""
@@ -192,10 +194,12 @@ def top_down_grasps(model: ObjectModel, T_world_obj: Array, floor_z: float, *,
             b = b0 - t
             if not (np.abs(b) < PAD_HALF_WIDTH).any():
                 continue
+            near = np.abs(b) < PALM_HALF_WIDTH  # the only points _grasp_at looks at
+            Pn, an, bn, Nn = P[near], a0[near], b[near], N[near]
             for sv in s_grid:
                 for from_top in (False, True):
-                    g = _grasp_at(P, a0 - sv, b, com + sv * d + t * e, d, z_floor, finger_gap,
-                                  from_top, N)
+                    g = _grasp_at(Pn, an - sv, bn, com + sv * d + t * e, d, z_floor,
+                                  finger_gap, from_top, Nn)
                     if (g is None or not min_width <= g.width <= max_width
                             or g.slope > max_slope):
                         continue
@@ -256,7 +260,7 @@ def _grasp_at(P: Array, a: Array, b: Array, p: Array, d: Array, z_floor: float,
         if knuckle.any():
             slack = KNUCKLE_HEIGHT + KNUCKLE_SLOPE * np.maximum(0.5 * width - ac[knuckle], 0.0)
             z_new = max(z_new, float(np.max(P[knuckle, 2] - slack)))
-        palm = (ac < 0.045) & (np.abs(b) < 0.045)
+        palm = (ac < PALM_HALF_WIDTH) & (np.abs(b) < PALM_HALF_WIDTH)
         if palm.any():
             z_new = max(z_new, float(P[palm, 2].max()) - PALM_HEIGHT)
         if z is not None and abs(z_new - z) < 5e-4 and reach <= reach_sel + 1e-3:
