@@ -25,6 +25,17 @@ FREEZE_WORDS = {"idle": "until something comes near or moves under them",
 FREEZE_MODES = tuple(FREEZE_WORDS)  # robots.pick_config.FREEZE_MODES, without importing robots
 
 
+
+def _bin_args(p: argparse.ArgumentParser, first_seed: int, dataset_help: str) -> None:
+    """``--scenes``, ``--objects``, ``--seed`` (full generated bins from ``first_seed``) and
+    ``--dataset`` (a build's stored views instead), as bench localize and occlusion take."""
+    p.add_argument("--scenes", type=arg.positive_int, default=20, help="bins (default 20)")
+    p.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=20,
+                   help="objects per bin (default 20: full bins)")
+    p.add_argument("--seed", type=arg.seed, default=first_seed,
+                   help=f"seed of the first bin (default {first_seed})")
+    p.add_argument("--dataset", type=Path, default=None, metavar="DIR", help=dataset_help)
+
 def add_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks; each ends with one JSON line of its figures")
     s = p.add_subparsers(dest="bench_cmd", required=True)
@@ -147,15 +158,10 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
                       "are not those of the hand-written grounding set, which is never tuned on.")
     lo.add_argument("--localizer", choices=("depth", "oracle"), default="depth",
                     help="localizer to judge (default depth)")
-    lo.add_argument("--scenes", type=arg.positive_int, default=20, help="bins (default 20)")
-    lo.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=20,
-                    help="objects per bin (default 20: full bins)")
-    lo.add_argument("--seed", type=arg.seed, default=9000, help="seed of the first bin (default 9000)")
-    lo.add_argument("--dataset", type=Path, default=None, metavar="DIR",
-                    help="judge the stored views of this build of ours (freegrasp scenes "
-                    "build), --scenes of them spread over its scenes, instead of generated "
-                    "bins (--seed and --objects are then unused): its ambiguous scenarios "
-                    "put objects of one class side by side")
+    _bin_args(lo, 9000, "judge the stored views of this build of ours (freegrasp scenes "
+              "build), --scenes of them spread over its scenes, instead of generated bins "
+              "(--seed and --objects are then unused): its ambiguous scenarios put objects "
+              "of one class side by side")
     lo.add_argument("--config", type=Path, default=None, metavar="TOML",
                     help="backend settings from a TOML file (see README, 'Model backends'): "
                     "its [localizer] table (e.g. [localizer.merge]) goes to the judged "
@@ -174,13 +180,8 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
     oc.add_argument("--localizer", choices=("oracle", "depth"), default="oracle",
                     help="marks from this localizer (default oracle, the paper's GT "
                     "localization; depth: no truth at all)")
-    oc.add_argument("--scenes", type=arg.positive_int, default=20, help="bins (default 20)")
-    oc.add_argument("--objects", type=arg.int_in(1, MAX_OBJECTS, "objects"), default=20,
-                    help="objects per bin (default 20: full bins)")
-    oc.add_argument("--seed", type=arg.seed, default=9100, help="seed of the first bin (default 9100)")
-    oc.add_argument("--dataset", type=Path, default=None, metavar="DIR",
-                    help="judge --scenes stored views of this build of ours instead of "
-                    "generated bins")
+    _bin_args(oc, 9100, "judge --scenes stored views of this build of ours instead of "
+              "generated bins")
     oc.set_defaults(func=_cmd_bench_occlusion)
     fz = s.add_parser("fuzz", help="property-based fuzz: scene.json files, instructions, "
                       "recordings",

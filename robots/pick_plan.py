@@ -256,16 +256,19 @@ def place_point(w: PickCell, hang: float) -> tuple[float, float, float]:
         return max(top + hang + cfg.place_clearance, usual)
 
     boxes = [_bounds(w, i) for i in w.object_ids() if w.in_blue_bin(i)]
-    points = []
-    for fx, fy in PLACE_SPOTS:
+
+    def at(fx: float, fy: float) -> tuple[float, float, float]:
         x, y = b.centre[0] + fx * b.inner_x, b.centre[1] + fy * b.inner_y
         under = [float(hi[2]) for lo, hi in boxes
                  if lo[0] < x + PLACE_SPOT_HALF and hi[0] > x - PLACE_SPOT_HALF
                  and lo[1] < y + PLACE_SPOT_HALF and hi[1] > y - PLACE_SPOT_HALF]
-        points.append((x, y, drop_z(max([b.floor_z, *under]))))
-        if len(points) == 1 and points[0][2] <= drop_z(b.floor_z) + PLACE_PILE:
-            break
-    return min(points, key=lambda p: p[2])  # the first of equals: the centre
+        return x, y, drop_z(max([b.floor_z, *under]))
+
+    centre = at(*PLACE_SPOTS[0])
+    if centre[2] <= drop_z(b.floor_z) + PLACE_PILE:
+        return centre
+    spots = [centre, *(at(fx, fy) for fx, fy in PLACE_SPOTS[1:])]
+    return min(spots, key=lambda p: p[2])  # the first of equals: the centre
 
 
 def place_q(w: PickCell, q_from: Array, hang: float) -> Array:
