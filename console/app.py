@@ -284,7 +284,8 @@ class ConsoleApp:
         b = beliefs({"decision": {"raw": p.decision.raw}})
         truth = true_mark_edges(truth_json(p)) if self._truth_shown() else None
         self.draw.draw_graph(p.obs, p.marks, graph_arrows(
-            set(b.edges) if b else set(), b.chain_edges if b else set(), truth))
+            set(b.edges) if b else set(), b.chain_edges if b else set(), truth,
+            b.probability if b else None))
 
     def _show_history(self, step: Any) -> None:
         """Draw a recorded step (a :class:`console.recording.RecordedStep`) in 3D in place of
@@ -304,7 +305,8 @@ class ConsoleApp:
             obs = draw_recorded_step(self.draw, step)
             b = beliefs(step.record)
             self.draw.draw_graph(obs, step.marks(), graph_arrows(
-                set(b.edges) if b else set(), b.chain_edges if b else set(), None))
+                set(b.edges) if b else set(), b.chain_edges if b else set(), None,
+                b.probability if b else None))
 
     def _clicked_mark(self, mark_id: int) -> None:
         p = self.ctl.proposal

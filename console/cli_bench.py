@@ -182,6 +182,12 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
                     "localization; depth: no truth at all)")
     _bin_args(oc, 9100, "judge --scenes stored views of this build of ours instead of "
               "generated bins")
+    oc.add_argument("--estimators", nargs="+", choices=("rules", "learned"),
+                    default=["rules", "learned"], help="which estimates to judge, side by "
+                    "side in one run (default both)")
+    oc.add_argument("--occlusion-weights", type=Path, default=None, metavar="FILE",
+                    help="the learned estimator's weights (default the shipped "
+                    "pipeline/occlusion/weights/occlusion.safetensors)")
     oc.set_defaults(func=_cmd_bench_occlusion)
     fz = s.add_parser("fuzz", help="property-based fuzz: scene.json files, instructions, "
                       "recordings",
@@ -339,7 +345,8 @@ def _cmd_bench_occlusion(a: argparse.Namespace) -> None:
 
     bar = ProgressPrinter("occlusion")
     reports = occlusion_reports(a.scenes, a.seed, a.objects, BackendChoice(localizer=a.localizer),
-                                a.dataset, progress=bar)
+                                a.dataset, progress=bar, estimators=a.estimators,
+                                weights=a.occlusion_weights)
     bar.close()
     rows = [r.summary() for r in reports.values()]
     bands = [name for _, _, name in FRACTION_BANDS]

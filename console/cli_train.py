@@ -53,6 +53,31 @@ def add_train(sub: argparse._SubParsersAction) -> None:
                         "--out/report.json; with --init, the file they were fine-tuned from "
                         "is scored on the same test crops")
     r.set_defaults(func=_cmd_train_recognizer)
+    o = s.add_parser("occlusion", help="train the learned occlusion estimator (what lies on "
+                     "what) on our renders",
+                     description="Render training scenes (a seed stream no dataset build, "
+                     "test or benchmark uses), perceive each as a step does (oracle points and "
+                     "depth marks, watershed regions), cut a window and border numbers per "
+                     "pair of neighbouring marks, label it with the simulator's hidden "
+                     "fraction, train the pair CNN on CPU, calibrate it on held-out scenes "
+                     "and write occlusion.safetensors, report.json and MODEL_CARD.md to "
+                     "--out. The shipped model lives in pipeline/occlusion/weights. "
+                     "Reproducible from --seed; a run stopped part way resumes from its last "
+                     "finished epoch when run again with the same --out and settings.")
+    o.add_argument("--out", type=Path, required=True, help="folder for the weights and report")
+    o.add_argument("--scenes", type=arg.positive_int, default=1000,
+                   help="training scenes to render (default 1000, about 15 min on 2 cores)")
+    o.add_argument("--seed", type=arg.seed, default=0, help="seed (default 0)")
+    o.add_argument("--epochs", type=arg.positive_int, default=12, help="epochs (default 12)")
+    o.add_argument("--workers", type=arg.workers, default=min(2, os.cpu_count() or 1),
+                   help="rendering processes (default 2)")
+    o.add_argument("--data", type=Path, default=Path("out/occlusion-data"),
+                   help="cache of rendered pairs, reused by a rerun (default out/occlusion-data)")
+    o.add_argument("--threshold", type=arg.positive_float, default=None,
+                   help="the probability from which a pair is an edge (default: the best "
+                   "pair F1 on the calibration scenes; the shipped model uses 0.6, chosen on "
+                   "a development build's decisions)")
+    o.set_defaults(func=_cmd_train_occlusion)
 
 
 def _cmd_train_recognizer(a: argparse.Namespace) -> None:
@@ -94,3 +119,24 @@ def _cmd_train_recognizer(a: argparse.Namespace) -> None:
              f"{r.init_test['colour_top1']:.3f}" if r.init_test else "") + "; "
           f"data {r.seconds.get('data', 0):.0f} s, training {r.seconds['train']:.0f} s")
     print(f"wrote {a.out}/recognizer.safetensors, report.json, confusion.png, MODEL_CARD.md")
+
+
+def _cmd_train_occlusion(a: argparse.Namespace) -> None:
+    from console.progress import ProgressPrinter
+    from pipeline.occlusion.train import OcclusionTrainConfig, train_command
+
+    arg.output_folder(a.out)
+    arg.output_folder(a.data, flag="--data")
+    config = OcclusionTrainConfig(scenes=a.scenes, seed=a.seed, epochs=a.epochs,
+                                  workers=a.workers, threshold=a.threshold or 0.0)
+    command = (f"freegrasp train occlusion --out {a.out} --scenes {a.scenes} --seed {a.seed} "
+               f"--epochs {a.epochs}" + (f" --threshold {a.threshold:g}" if a.threshold else ""))
+    scenes_bar, epochs_bar = ProgressPrinter("rendering"), ProgressPrinter("training")
+    r = train_command(a.out, config, a.data, scenes_bar, epochs_bar, command)
+    scenes_bar.close()
+    epochs_bar.close()
+    t = r.test["all"]
+    print(f"held-out pairs: precision {t['precision']:.3f}, recall {t['recall']:.3f}, F1 "
+          f"{t['f1']:.3f} at threshold {r.calibration['threshold']:.3f} ({r.pairs['test']} "
+          f"test pairs); data {r.seconds['data']:.0f} s, training {r.seconds['train']:.0f} s")
+    print(f"wrote {a.out}/occlusion.safetensors, report.json, MODEL_CARD.md")

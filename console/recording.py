@@ -156,6 +156,8 @@ class Beliefs:
     edges: tuple[tuple[int, int], ...]
     chain: tuple[int, ...] = ()
     target: int | None = None
+    probability: Mapping[tuple[int, int], float] = field(default_factory=dict)
+    """Each edge's probability, where the estimator gave one (the learned one does)."""
 
     @property
     def chain_edges(self) -> set[tuple[int, int]]:
@@ -177,7 +179,9 @@ def beliefs(record: Mapping[str, Any]) -> Beliefs | None:
     try:
         return Beliefs(tuple((int(e[0]), int(e[1])) for e in doc["occlusion"]),
                        tuple(int(x) for x in plan.get("chain", [])),
-                       int(plan["target"]) if plan.get("target") is not None else None)
+                       int(plan["target"]) if plan.get("target") is not None else None,
+                       {(int(e[0]), int(e[1])): float(e[4]) for e in doc["occlusion"]
+                        if len(e) > 4})
     except (TypeError, ValueError, IndexError, KeyError):
         return None
 
@@ -186,20 +190,23 @@ def belief_picture(b: Beliefs | None, marks: Sequence[Mark], width: int = 360,
                    height: int = 240) -> np.ndarray | None:
     """The estimated occlusion graph as a small RGB picture over the marks: one node per
     mark (laid out by occlusion layer and image column), an arrow from each object to the
-    one it lies on, the target gold and the pick green; None without beliefs."""
+    one it lies on (labelled with its probability where the estimator gave one), the
+    target gold and the pick green; None without beliefs."""
     if b is None:
         return None
     from scenes.ground_truth import OcclusionGraph
     from scenes.show import draw_graph
 
     ids = sorted({m.id for m in marks} | {i for e in b.edges for i in e})
-    graph = OcclusionGraph.from_edges(ids, [(int(a), int(c)) for a, c in b.edges])
+    graph = OcclusionGraph.from_edges(ids, [(int(a), int(c)) for a, c in b.edges],
+                                      b.probability or None)
     x_of = {m.id: float(m.uv[0]) for m in marks}
     names = {m.id: m.label for m in marks if m.label}
     pick = (b.chain[0],) if b.chain else ()
     bgr = draw_graph(graph, x_of, names, width, height, b.target, pick,
-                     title="what the reasoner believed: A -> B = A lies on B",
-                     fractions=False, legend=f"target {b.target} (gold), pick "
+                     title="what the reasoner believed: A -> B = A lies on B"
+                     + (" (probability)" if b.probability else ""),
+                     fractions=bool(b.probability), legend=f"target {b.target} (gold), pick "
                      f"{pick[0] if pick else '-'} (green)")
     return np.ascontiguousarray(bgr[..., ::-1])
 

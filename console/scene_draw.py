@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -41,6 +41,7 @@ PUSH_RGB = (240, 150, 30)  # the drag into the open when no grasp reaches the ob
 GRASP_BEST_RGB = (255, 150, 40)
 BELIEVED_RGB = (255, 140, 0)  # an estimated occlusion edge
 CHAIN_RGB = (220, 20, 60)  # an edge of the chain from the pick to the target
+FADED_RGB = (235, 235, 235)  # what an edge of probability 0 would fade to
 AGREED_RGB = (30, 170, 60)  # with the simulator's graph shown: estimated and true
 MISSED_RGB = (230, 30, 30)  # true, not estimated
 SPURIOUS_RGB = (150, 150, 150)  # estimated, not true
@@ -90,13 +91,25 @@ def mark_points(obs: Observation, marks: Sequence[Mark], window: int = 4) -> np.
     return obs.camera.deproject(np.asarray(uv, float), np.asarray(z))
 
 
+def faded(rgb: tuple[int, int, int], probability: float) -> tuple[int, int, int]:
+    """``rgb`` blended towards :data:`FADED_RGB` as ``probability`` [0, 1] falls: an edge
+    the estimator is sure of in full colour, a doubtful one pale."""
+    p = min(max(float(probability), 0.0), 1.0)
+    return tuple(int(round(p * c + (1 - p) * f)) for c, f in zip(rgb, FADED_RGB, strict=True))  # type: ignore[return-value]
+
+
 def graph_arrows(believed: set[tuple[int, int]], chain: set[tuple[int, int]],
-                 truth: set[tuple[int, int]] | None) -> list[tuple[int, int, tuple[int, int, int]]]:
+                 truth: set[tuple[int, int]] | None,
+                 probability: Mapping[tuple[int, int], float] | None = None
+                 ) -> list[tuple[int, int, tuple[int, int, int]]]:
     """Occlusion arrows (a, b, colour) between marks: the ``believed`` edges, those of the
-    ``chain`` to the target highlighted; with the simulator's edges (``truth``), agreed,
-    missed and not-there edges instead."""
+    ``chain`` to the target highlighted, each faded by its ``probability`` where the
+    estimator gave one; with the simulator's edges (``truth``), agreed, missed and
+    not-there edges instead."""
     if truth is None:
-        return [(a, b, CHAIN_RGB if (a, b) in chain else BELIEVED_RGB) for a, b in sorted(believed)]
+        probability = probability or {}
+        return [(a, b, faded(CHAIN_RGB if (a, b) in chain else BELIEVED_RGB,
+                             probability.get((a, b), 1.0))) for a, b in sorted(believed)]
     return ([(a, b, AGREED_RGB) for a, b in sorted(believed & truth)]
             + [(a, b, MISSED_RGB) for a, b in sorted(truth - believed)]
             + [(a, b, SPURIOUS_RGB) for a, b in sorted(believed - truth)])

@@ -121,25 +121,46 @@ def true_regions(view: SceneView, owner: Mapping[int, int]) -> dict[int, np.ndar
     return {m: view.instances == o for m, o in owner.items() if o}
 
 
+ESTIMATORS = ("rules", "learned")
+
+
 def occlusion_reports(n_scenes: int = 20, seed: int = 9100, n_objects: int | None = 20,
                       base: BackendChoice | None = None, dataset: Path | None = None,
-                      progress: Callable[[int, int], None] | None = None
+                      progress: Callable[[int, int], None] | None = None,
+                      estimators: Sequence[str] = ESTIMATORS, weights: Path | None = None
                       ) -> dict[str, OcclusionReport]:
     """Perceive ``n_scenes`` bins with the backends of ``base`` (default: the defaults) and
-    judge each estimator's graph on the perceived regions and on the true masks. The bins
-    are generated (seeds ``seed``, ``seed + 1``, ...; ``n_objects`` each, None for the
-    generator's 4-20), or with ``dataset`` the stored views of that build."""
+    judge each of ``estimators``' graphs (the geometric reasoner's ``rules`` and
+    ``learned``, the latter with the ``weights`` file, default the shipped one) on the
+    perceived regions and on the true masks. The bins are generated (seeds ``seed``,
+    ``seed + 1``, ...; ``n_objects`` each, None for the generator's 4-20), or with
+    ``dataset`` the stored views of that build."""
+    unknown = [e for e in estimators if e not in ESTIMATORS]
+    if unknown:
+        raise ValueError(f"unknown occlusion estimator(s) {unknown}; choose from {ESTIMATORS}")
     from pipeline.evaluation.localization import dataset_views, mark_owners
-    from pipeline.reasoning import GeometricReasoner
+    from pipeline.occlusion.estimator import LearnedOcclusion
     from scenes.generate import generate_scene
     from scenes.views import Observation, observe
 
     pipeline = (base or BackendChoice()).build()
-    reasoner = GeometricReasoner()
-    estimators: dict[str, Callable[[Observation, Sequence[Mark], Mapping[int, np.ndarray]],
-                                   nx.DiGraph]] = {"rules": reasoner.occlusion_graph}
+    learned = LearnedOcclusion(weights)
+
+    def rules_graph(obs: Observation, marks: Sequence[Mark],
+                    regions: Mapping[int, np.ndarray]) -> nx.DiGraph:
+        from pipeline.reasoning.obstruction import estimate_occlusion
+
+        return estimate_occlusion(obs.depth, regions)
+
+    def learned_graph(obs: Observation, marks: Sequence[Mark],
+                      regions: Mapping[int, np.ndarray]) -> nx.DiGraph:
+        return learned.estimate(obs.rgb, obs.depth, regions, obs.camera.intrinsics.fx)
+
+    known = {"rules": rules_graph, "learned": learned_graph}
+    chosen: dict[str, Callable[[Observation, Sequence[Mark], Mapping[int, np.ndarray]],
+                               nx.DiGraph]] = {e: known[e] for e in estimators}
     reports = {f"{name}{suffix}": OcclusionReport(f"{name}{suffix}")
-               for name in estimators for suffix in ("", " on true masks")}
+               for name in chosen for suffix in ("", " on true masks")}
     views: Iterable[SceneView] = (
         dataset_views(dataset, n_scenes) if dataset is not None else
         (observe(generate_scene(seed + k, n_objects=n_objects)) for k in range(n_scenes)))
@@ -149,7 +170,7 @@ def occlusion_reports(n_scenes: int = 20, seed: int = 9100, n_objects: int | Non
         blind = obs.without_truth()
         owner = mark_owners(view, seen.marks)
         truth_masks = true_regions(view, owner)
-        for name, estimate in estimators.items():
+        for name, estimate in chosen.items():
             t0 = time.perf_counter()
             g = estimate(blind, seen.marks, seen.regions)
             reports[name].seconds.append(time.perf_counter() - t0)

@@ -14,6 +14,8 @@ truth-free combination), so a row of the table differs from ``ours`` in one deci
 ``true-graph``            the paper's rule on the true occlusion graph (``oracle-graph``)
 ``true-labels``           marks carry the true class (``oracle-labelled``, no recognizer)
 ``oracle-masks``          the true mask of the chosen object (``oracle`` segmenter)
+``rules-occlusion``       the geometric reasoner's occlusion graph by the rules
+``learned-occlusion``     ... by the learned estimator (:mod:`pipeline.occlusion`)
 ========================  ==================================================================
 """
 
@@ -28,7 +30,7 @@ from pipeline.backends import BackendChoice
 from pipeline.evaluation.results import StaticResults
 from pipeline.evaluation.runner import Progress
 from pipeline.evaluation.static import backends_record, chosen_rows, evaluate_static
-from pipeline.evaluation.variants import VARIANTS
+from pipeline.evaluation.variants import VARIANT_SETTINGS, VARIANTS
 from scenes.errors import FreeGraspError
 from scenes.freegraspdata import FreeGraspDataset
 
@@ -39,7 +41,19 @@ def variant_choice(base: BackendChoice, name: str) -> BackendChoice:
     localizer is already ``depth``)."""
     if name not in VARIANTS:
         raise FreeGraspError(f"unknown variant {name!r}; variants: {', '.join(VARIANTS)}")
-    return with_flags(base, **VARIANTS[name][1])
+    choice = with_flags(base, **VARIANTS[name][1])
+    settings = VARIANT_SETTINGS.get(name)
+    if not settings:
+        return choice
+    if choice.reasoner != "geometric":
+        raise FreeGraspError(f"variant {name!r} changes the geometric reasoner's settings; "
+                             f"the base reasoner is {choice.reasoner!r}")
+    options = {stage: dict(kw) for stage, kw in choice.options.items()}
+    for stage, changes in settings.items():
+        mine = options.setdefault(stage, {})
+        for key, value in changes.items():
+            mine[key] = {**mine.get(key, {}), **value} if isinstance(value, dict) else value
+    return replace(choice, options=options)
 
 
 def evaluate_suite(root: Path, out: Path, base: BackendChoice | None = None,

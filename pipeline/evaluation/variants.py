@@ -13,5 +13,14 @@ VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
     "true-labels": ("true class labels", {"localizer": "oracle-labelled",
                                           "recognizer": "none"}),
     "oracle-masks": ("true masks", {"segmenter": "oracle"}),
+    "rules-occlusion": ("what lies on what by the rules", {}),
+    "learned-occlusion": ("what lies on what by the learned estimator", {}),
 }
 """name -> (what it changes, the stages it changes)."""
+
+VARIANT_SETTINGS: dict[str, dict[str, dict[str, object]]] = {
+    "rules-occlusion": {"reasoner": {"occlusion": {"estimator": "rules"}}},
+    "learned-occlusion": {"reasoner": {"occlusion": {"estimator": "learned"}}},
+}
+"""name -> the settings it changes, per stage (merged into the base choice's options);
+these variants need the ``geometric`` reasoner."""

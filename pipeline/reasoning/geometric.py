@@ -24,7 +24,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import networkx as nx
 import numpy as np
@@ -47,7 +47,11 @@ from pipeline.records import Decision, Mark, Recognition
 from pipeline.stages import ReasonContext
 from scenes.views import Observation
 
+if TYPE_CHECKING:
+    from pipeline.occlusion.estimator import LearnedOcclusion
+
 MIN_REGION_PIXELS = 20
+OCCLUSION_ESTIMATORS = ("rules", "learned")
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,12 @@ class GeometricReasoner:
     def __init__(self, config: GeometricConfig | None = None,
                  matcher: CatalogMatcher | None = None) -> None:
         self.config = config or GeometricConfig()
+        if self.config.occlusion.estimator not in OCCLUSION_ESTIMATORS:
+            from pipeline.backend_errors import BackendError
+
+            raise BackendError(f"[reasoner.occlusion] estimator = "
+                               f"{self.config.occlusion.estimator!r}: choose one of "
+                               f"{', '.join(OCCLUSION_ESTIMATORS)}")
         self._matcher = matcher
         self.last: dict[str, Any] = {}
 
@@ -85,8 +95,20 @@ class GeometricReasoner:
         return self._matcher
 
     def warm_up(self) -> None:
-        """Load the embedding model and embed the catalog now (about 1 s after import)."""
+        """Load the embedding model and embed the catalog now (about 1 s after import),
+        and the occlusion network when it is the estimator."""
         self.matcher.warm_up()
+        if self.config.occlusion.estimator == "learned":
+            self._occlusion_estimator().weights  # noqa: B018 (loads them)
+
+    def _occlusion_estimator(self) -> LearnedOcclusion:
+        """The learned estimator of ``config.occlusion.weights`` (one per file and process)."""
+        from pathlib import Path
+
+        from pipeline.occlusion.estimator import shared_estimator
+
+        path = self.config.occlusion.weights
+        return shared_estimator(Path(path) if path else None)
 
     # ------------------------------------------------------------------ decide
 
@@ -133,8 +155,12 @@ class GeometricReasoner:
                                   **({"recognized": f.recognition.describe()}
                                      if f.recognition is not None else {})}
                       for f in facts},
-            "occlusion": [[a, b, round(d["pairs"], 1), round(d["gap"], 4)]
+            "occlusion": [[a, b, round(d["pairs"], 1), round(d["gap"], 4),
+                           *([round(d["probability"], 3)] if "probability" in d else [])]
                           for a, b, d in sorted(graph.edges(data=True))],
+            **({"doubtful": [[a, b, round(q, 3)] for (a, b), q in
+                             sorted(graph.graph["doubtful"].items())]}
+               if graph.graph.get("doubtful") else {}),
             "times_ms": {"regions": round(1e3 * (t_regions - t0), 1),
                          "occlusion": round(1e3 * (t_graph - t_regions), 1),
                          "grounding": round(1e3 * (t_ground - t_graph), 1)},
@@ -167,8 +193,12 @@ class GeometricReasoner:
 
     def occlusion_graph(self, obs: Observation, marks: Sequence[Mark],
                         regions: Mapping[int, np.ndarray]) -> nx.DiGraph:
-        """The occlusion graph over mark ids (edge a -> b: a lies on b), estimated from
-        depth along shared region borders."""
+        """The occlusion graph over mark ids (edge a -> b: a lies on b): by the rules, from
+        depth along shared region borders, or by the learned estimator from the RGB-D
+        around each neighbouring pair (``config.occlusion.estimator``)."""
+        if self.config.occlusion.estimator == "learned":
+            return self._occlusion_estimator().estimate(obs.rgb, obs.depth, regions,
+                                                        obs.camera.intrinsics.fx)
         return estimate_occlusion(obs.depth, regions, self.config.occlusion)
 
     def plan(self, graph: nx.DiGraph, target: int, obs: Observation,
@@ -284,25 +314,44 @@ def _trail(res: Resolution) -> str:
 
 def _rationale(plan: PickPlan, g: nx.DiGraph, facts: Mapping[int, MarkFacts], target_name: str,
                quote: str) -> str:
+    """The decision in words. Where the graph carries probabilities (the learned
+    estimator), each link of the chain gives its own, an unsure link is named and so is a
+    decision resting on one; a free target that may lie under something says so."""
     t = plan.target
     head = f"target {t} ({target_name}, {quote})"
-    if plan.free:
-        return f"{head} is free -> pick {t}"
 
     def name(i: int) -> str:
         return f"{i} ({facts[i].name})"
 
+    if plan.free:
+        doubt = sorted((q, a) for (a, b), q in g.graph.get("doubtful", {}).items() if b == t)
+        maybe = (f" (possibly under {', '.join(f'{name(a)}, p {q:.2f}' for q, a in doubt[::-1])}"
+                 "; unsure)") if doubt else ""
+        return f"{head} is free{maybe} -> pick {t}"
+
+    def link(a: int, b: int) -> str:
+        d = g.edges[a, b]
+        if "probability" not in d:
+            return ""
+        return f", p {d['probability']:.2f}" + (", unsure" if d.get("unsure") else "")
+
     parts = []
     chain = list(plan.chain)  # pick ... target
     lower = t
+    unsure = False
     for upper in reversed(chain[:-1]):
         occ = sorted(g.predecessors(lower), key=lambda a: (a != upper, a))
         others = [a for a in occ if a != upper]
         extra = f" (also under {', '.join(name(a) for a in others)})" if others else ""
         subj = head if lower == t else str(lower)
-        parts.append(f"{subj} is under {name(upper)}{extra}")
+        p = link(upper, lower)
+        unsure = unsure or bool(g.edges[upper, lower].get("unsure"))
+        parts.append(f"{subj} is under {name(upper)[:-1]}{p}){extra}" if p else
+                     f"{subj} is under {name(upper)}{extra}")
         lower = upper
     parts.append(f"{plan.pick} is free -> remove obstacle {plan.pick}")
+    if unsure:
+        parts.append("this pick rests on an unsure estimate of what lies on what")
     return "; ".join(parts)
 
 

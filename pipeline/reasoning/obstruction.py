@@ -48,8 +48,17 @@ class OcclusionConfig:
     overhangs a sliver) it needs ``strong_border_fraction``, and it is dropped whatever its
     length when the fall exceeds ``steep_slope`` (a rounded rim beside a taller object).
     ``dominance``: ratio by which one direction of a mutual pair must win to drop the
-    other. Tuned on 48 generated scenes with exact masks: precision 0.9, recall 0.8."""
+    other. Tuned on 48 generated scenes with exact masks: precision 0.9, recall 0.8.
 
+    ``estimator``: which estimate the geometric reasoner plans on, ``"learned"`` (the
+    default: :mod:`pipeline.occlusion`; the thresholds here then do not apply) or
+    ``"rules"`` (these thresholds); ``weights``: the learned estimator's weights file (""
+    for the shipped one, ``pipeline/occlusion/weights/occlusion.safetensors``). The
+    default was chosen on a held-out build:
+    ``docs/experiments/2026-12-25-learned-occlusion.md``."""
+
+    estimator: str = "learned"
+    weights: str = ""
     gap: float = 0.005
     min_pairs: float = 3.0
     min_border_fraction: float = 0.015

@@ -331,3 +331,32 @@ def test_the_belief_picture_draws_the_chain_over_the_marks() -> None:
     x, y = pos[1]
     assert tuple(pic[y - 10, x]) == tuple(FIRST_PICK_BGR[::-1])  # the pick
     assert belief_picture(None, marks) is None
+
+
+def test_learned_beliefs_carry_each_edge_probability_to_the_arrows_and_the_picture() -> None:
+    import json
+
+    from console.recording import belief_picture, beliefs
+    from console.scene_draw import BELIEVED_RGB, CHAIN_RGB, FADED_RGB, graph_arrows
+    from pipeline.records import Mark
+
+    raw = json.dumps({"occlusion": [[1, 2, 10.0, 0.02, 0.9], [2, 3, 4.0, 0.01, 0.25]],
+                      "plan": {"target": 3, "chain": [2, 3]}})
+    b = beliefs({"decision": {"raw": raw}})
+    assert b is not None and b.probability == {(1, 2): 0.9, (2, 3): 0.25}
+    arrows = dict(((a, c), rgb) for a, c, rgb in graph_arrows(set(b.edges), b.chain_edges, None,
+                                                             b.probability))
+    # a sure edge keeps (almost all of) its colour, a doubtful one fades towards FADED_RGB
+    for edge, p, rgb in (((1, 2), 0.9, BELIEVED_RGB), ((2, 3), 0.25, CHAIN_RGB)):
+        want = p * np.array(rgb) + (1 - p) * np.array(FADED_RGB)
+        assert np.abs(np.array(arrows[edge]) - want).max() <= 0.5, edge
+    rules = beliefs({"decision": {"raw": json.dumps({"occlusion": [[1, 2, 10.0, 0.02]],
+                                                     "plan": {}})}})
+    assert rules is not None and rules.probability == {}
+    assert graph_arrows({(1, 2)}, set(), None, rules.probability) == [(1, 2, BELIEVED_RGB)]
+    marks = [Mark(1, (50.0, 20.0), "book"), Mark(2, (120.0, 40.0), "cup"),
+             Mark(3, (200.0, 60.0), "spoon")]
+    with_p, without = belief_picture(b, marks), belief_picture(
+        beliefs({"decision": {"raw": raw.replace(", 0.9]", "]").replace(", 0.25]", "]")}}), marks)
+    assert with_p is not None and without is not None
+    assert (with_p != without).any()  # the probabilities are written on the arrows

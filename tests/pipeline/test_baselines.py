@@ -65,3 +65,21 @@ def test_oracle_graph_needs_truth(obs) -> None:
     with pytest.raises(FreeGraspError, match="needs simulator truth"):
         reasoner.decide(blind, draw_marks(blind.rgb, marks), marks, "the rubik's cube",
                         ReasonContext())
+
+
+def test_the_occlusion_variants_change_only_the_estimator_setting() -> None:
+    from pipeline.backends import BackendChoice
+    from pipeline.evaluation.suite import variant_choice
+    from scenes.errors import FreeGraspError
+
+    base = BackendChoice(options={"reasoner": {"occlusion": {"gap": 0.006}, "max_chars": 300}})
+    learned = variant_choice(base, "learned-occlusion")
+    assert learned.options["reasoner"] == {"occlusion": {"gap": 0.006, "estimator": "learned"},
+                                           "max_chars": 300}
+    assert base.options["reasoner"]["occlusion"] == {"gap": 0.006}  # the base is untouched
+    assert variant_choice(BackendChoice(), "rules-occlusion").options == {
+        "reasoner": {"occlusion": {"estimator": "rules"}}}
+    reasoner = learned.make("reasoner")
+    assert reasoner.config.occlusion.estimator == "learned" and reasoner.config.occlusion.gap == 0.006
+    with pytest.raises(FreeGraspError, match="base reasoner is 'openai'"):
+        variant_choice(BackendChoice(reasoner="openai"), "learned-occlusion")

@@ -79,3 +79,21 @@ def test_the_geometric_reasoner_needs_its_embedding_package(monkeypatch, missing
                         lambda name, *a: None if name == missing else real(name, *a))
     s = _status(diagnose(), "reasoner", "geometric")
     assert not s.usable and f"the {missing} package is missing" in s.problems[0]
+
+
+def test_the_learned_occlusion_estimator_needs_its_weights_file(monkeypatch, tmp_path) -> None:
+    import pipeline.occlusion.weights as occlusion_weights
+
+    learned = BackendChoice()  # the default estimator
+    rules = BackendChoice(options={"reasoner": {"occlusion": {"estimator": "rules"}}})
+
+    def geometric(choice: BackendChoice):
+        return next(s for s in diagnose(choice) if (s.stage, s.name) == ("reasoner", "geometric"))
+
+    assert geometric(learned).usable and "learned estimator" in geometric(learned).note
+    assert "by the rules" in geometric(rules).note
+    monkeypatch.setattr(occlusion_weights, "SHIPPED_DIR", tmp_path)
+    status = geometric(learned)
+    assert not status.usable and "occlusion.safetensors" in status.problems[0]
+    assert occlusion_weights.REBUILD in status.problems[0]
+    assert geometric(rules).usable  # the rules need no weights

@@ -53,7 +53,8 @@ def test_non_oracle_backends_give_the_same_answer_without_truth(obs: Observation
 
     marked = draw_marks(obs.rgb, marks)
     for reasoner, text in itertools.product(
-            [make("reasoner", n) for n in ("geometric", "thinkgrasp-style", "random-free")],
+            [*(make("reasoner", n) for n in ("geometric", "thinkgrasp-style", "random-free")),
+             make("reasoner", "geometric", occlusion={"estimator": "learned"})],
             ("the mug", "the thing on the left", "the red object at the top")):
         ctx = ReasonContext(regions=regions, recognitions=with_truth)
         a = reasoner.decide(obs, marked, marks, text, ctx)

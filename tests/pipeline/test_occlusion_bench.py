@@ -42,8 +42,11 @@ def test_edges_are_judged_by_the_fraction_they_hide() -> None:
 @pytest.mark.slow
 def test_a_generated_bin_is_judged_on_perceived_regions_and_on_true_masks() -> None:
     reports = occlusion_reports(n_scenes=1, seed=4242, n_objects=12)
-    assert set(reports) == {"rules", "rules on true masks"}
-    perceived, true = (reports[k].summary() for k in ("rules", "rules on true masks"))
-    assert perceived["views"] == true["views"] == 1 and true["true"] == perceived["true"] > 0
-    # the rule on the true masks finds at least as much as on the perceived regions
-    assert true["found"] >= perceived["found"] and true["precision"] >= 0.9
+    assert set(reports) == {"rules", "rules on true masks", "learned", "learned on true masks"}
+    for name in ("rules", "learned"):
+        perceived, true = (reports[k].summary() for k in (name, f"{name} on true masks"))
+        assert perceived["views"] == true["views"] == 1 and true["true"] == perceived["true"] > 0
+        # each estimator on the true masks finds at least as much as on the perceived regions
+        assert true["found"] >= perceived["found"] and true["precision"] >= 0.9, name
+    with pytest.raises(ValueError, match="unknown occlusion estimator"):
+        occlusion_reports(n_scenes=1, seed=4242, n_objects=4, estimators=("rules", "vlm"))

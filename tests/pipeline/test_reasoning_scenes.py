@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from scene_builders import Put, stacked_scene
 
 from pipeline.localize.merge_parts import linked
 from pipeline.localize.points import interior_point
@@ -22,8 +23,6 @@ from pipeline.reasoning import GeometricReasoner, geometric
 from pipeline.reasoning.grounding import STEP_NAMES, Grounder
 from pipeline.records import Mark, Recognition
 from pipeline.stages import ReasonContext, Reasoner
-from scenes.catalog import get_class
-from scenes.generate import ObjectSpec, Pose, Scene
 from scenes.referents import (
     EXTREME_MARGIN,
     EXTREME_MARGIN_LOOSE,
@@ -31,42 +30,8 @@ from scenes.referents import (
     ORDINAL_GAP_LOOSE,
 )
 from scenes.views import Observation, SceneView, observe
-from scenes.workcell import Workcell
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
-BIN = Workcell.default().red_bin
-
-
-@dataclass(frozen=True)
-class Put:
-    """One object: class, colour (None: the class's first), size [m] (None: mid-range),
-    ``xy`` offset from the bin centre [m] (+x = image up, +y = image left), yaw [deg],
-    ``on``: index of the object it lies on (None: the floor)."""
-
-    cls: str
-    xy: tuple[float, float]
-    colour: str | None = None
-    size: float | None = None
-    yaw: float = 0.0
-    on: int | None = None
-
-
-def build(puts: list[Put]) -> Scene:
-    objs, poses, tops = [], {}, []
-    for k, p in enumerate(puts, start=1):
-        c = get_class(p.cls)
-        size = p.size if p.size is not None else sum(c.size_range) / 2
-        colour = p.colour or c.colours[0].name
-        model = c.build(size, colour)
-        lo, hi = model.mesh.bounds[0][2], model.mesh.bounds[1][2]
-        base = BIN.floor_z if p.on is None else tops[p.on]
-        z = base - float(lo) + 2e-4
-        tops.append(z + float(hi))
-        yaw = np.radians(p.yaw)
-        objs.append(ObjectSpec(k, c.name, colour, size))
-        poses[k] = Pose((BIN.centre[0] + p.xy[0], BIN.centre[1] + p.xy[1], z),
-                        (float(np.cos(yaw / 2)), 0.0, 0.0, float(np.sin(yaw / 2))))
-    return Scene(0, tuple(objs), poses)
 
 
 @dataclass
@@ -82,7 +47,7 @@ class Case:
 
 
 def case(puts: list[Put], labels: bool = True) -> Case:
-    view = observe(build(puts))
+    view = observe(stacked_scene(puts))
     marks, mark_of, regions = [], {}, {}
     for inst in sorted(int(i) for i in view.object_ids):
         m = view.instances == inst
