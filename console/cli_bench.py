@@ -185,6 +185,9 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
     oc.add_argument("--estimators", nargs="+", choices=("rules", "learned"),
                     default=["rules", "learned"], help="which estimates to judge, side by "
                     "side in one run (default both)")
+    oc.add_argument("--picture", type=Path, default=None, metavar="PNG",
+                    help="also write a bar chart of the class pairs most often wrong, each "
+                    "estimator's missed and false edges side by side")
     oc.add_argument("--occlusion-weights", type=Path, default=None, metavar="FILE",
                     help="the learned estimator's weights (default the shipped "
                     "pipeline/occlusion/weights/occlusion.safetensors)")
@@ -363,6 +366,13 @@ def _cmd_bench_occlusion(a: argparse.Namespace) -> None:
     for r in rows:
         worst = ", ".join(f"{pair} ({n})" for pair, n in r["worst_pairs"])
         print(f"most often wrong ({r['estimator']}): {worst or 'none'}")
+    if a.picture is not None:
+        from pipeline.evaluation.occlusion import worst_pairs_png
+        from scenes.files import atomic_write_bytes
+
+        perceived = [r for name, r in reports.items() if not name.endswith("true masks")]
+        atomic_write_bytes(a.picture, worst_pairs_png(perceived))
+        print(f"wrote {a.picture}")
     source = {"dataset": str(a.dataset)} if a.dataset else {"seed": a.seed}
     print(json.dumps({"localizer": a.localizer, **source, "estimators": rows}))
 

@@ -79,10 +79,8 @@ class OcclusionReport:
         for lo, hi, name in FRACTION_BANDS:
             band = [p for p in self.pairs if lo <= p.fraction < hi and p.fraction > 0]
             bands[name] = {"true": len(band), "found": sum(p.found for p in band)}
-        misses: Counter[tuple[str, str]] = Counter()
-        for p in self.pairs:
-            if (p.fraction >= self.min_fraction and not p.found) or (p.found and p.fraction == 0):
-                misses[p.classes] += 1
+        missed, false = self.errors()
+        misses = missed + false
         return {
             "estimator": self.estimator, "views": len(self.seconds),
             "estimated": n_est, "right": right, "true": len(due), "found": hit,
@@ -92,6 +90,40 @@ class OcclusionReport:
             "worst_pairs": [[f"{a} on {b}", n] for (a, b), n in misses.most_common(worst)],
             "seconds_per_view": float(np.median(self.seconds)) if self.seconds else 0.0,
         }
+
+
+    def errors(self) -> tuple[Counter[tuple[str, str]], Counter[tuple[str, str]]]:
+        """Per (occluder, occluded) class pair: the true edges hiding at least
+        ``min_fraction`` that were not found, and the found edges that hide nothing."""
+        missed: Counter[tuple[str, str]] = Counter()
+        false: Counter[tuple[str, str]] = Counter()
+        for p in self.pairs:
+            if p.fraction >= self.min_fraction and not p.found:
+                missed[p.classes] += 1
+            elif p.found and p.fraction == 0:
+                false[p.classes] += 1
+        return missed, false
+
+
+def worst_pairs_png(reports: Sequence[OcclusionReport], k: int = 8) -> bytes:
+    """A bar chart of the ``k`` class pairs with the most errors over ``reports`` (each
+    estimator's missed and false edges side by side), as PNG bytes."""
+    from pipeline.evaluation.chart import bar_chart_png
+
+    counts = [r.errors() for r in reports]
+    total: Counter[tuple[str, str]] = Counter()
+    for missed, false in counts:
+        total.update(missed)
+        total.update(false)
+    worst = [pair for pair, _ in sorted(total.items(), key=lambda kv: (-kv[1], kv[0]))[:k]]
+    series = []
+    for r, (missed, false) in zip(reports, counts, strict=True):
+        series.append((f"{r.estimator}: missed", [float(missed[p]) for p in worst]))
+        series.append((f"{r.estimator}: false", [float(false[p]) for p in worst]))
+    top = max((v for _, vals in series for v in vals), default=1.0)
+    return bar_chart_png("occlusion edges most often wrong, by class pair (A on B)",
+                         [f"{a}\non {b}" for a, b in worst], series, y_label="edges",
+                         y_max=max(1.0, top), group_px=40 + 22 * len(series))
 
 
 def judge_graph(view: SceneView, graph: nx.DiGraph, owner: Mapping[int, int],

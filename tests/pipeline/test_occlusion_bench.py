@@ -50,3 +50,32 @@ def test_a_generated_bin_is_judged_on_perceived_regions_and_on_true_masks() -> N
         assert true["found"] >= perceived["found"] and true["precision"] >= 0.9, name
     with pytest.raises(ValueError, match="unknown occlusion estimator"):
         occlusion_reports(n_scenes=1, seed=4242, n_objects=4, estimators=("rules", "vlm"))
+
+
+def test_the_worst_pairs_picture_counts_missed_and_false_edges_per_estimator() -> None:
+    import cv2
+
+    from pipeline.evaluation.occlusion import EdgeJudgement, worst_pairs_png
+
+    def judged(name: str, rows: list[tuple[str, str, float, bool]]) -> OcclusionReport:
+        r = OcclusionReport(name)
+        r.pairs = [EdgeJudgement(1, k, k + 1, (a, b), f, found)
+                   for k, (a, b, f, found) in enumerate(rows)]
+        return r
+
+    rules = judged("rules", [("spoon", "pliers", 0.3, False), ("spoon", "pliers", 0.1, False),
+                             ("mug", "book", 0.0, True), ("mug", "book", 0.02, False)])
+    learned = judged("learned", [("spoon", "pliers", 0.3, True), ("mug", "book", 0.0, True),
+                                 ("pen", "cup", 0.5, False)])
+    missed, false = rules.errors()
+    # a true edge under 5 % that was not found is no error: recall does not count it
+    assert missed == {("spoon", "pliers"): 2} and false == {("mug", "book"): 1}
+    assert learned.errors() == ({("pen", "cup"): 1}, {("mug", "book"): 1})
+    png = worst_pairs_png([rules, learned], k=2)
+    img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+    assert img is not None and img.shape[0] > 100 and img.shape[1] > 200
+    # the two worst pairs: mug on book (2 false), spoon on pliers (2 missed); pen on cup out
+    two = worst_pairs_png([rules, learned], k=2)
+    three = worst_pairs_png([rules, learned], k=3)
+    assert two == png and cv2.imdecode(np.frombuffer(three, np.uint8),
+                                       cv2.IMREAD_COLOR).shape[1] > img.shape[1]
