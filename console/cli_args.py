@@ -78,6 +78,14 @@ def positive_float(text: str) -> float:
     return v
 
 
+def probability(text: str) -> float:
+    """A number strictly between 0 and 1."""
+    v = positive_float(text)
+    if v >= 1:
+        raise argparse.ArgumentTypeError(f"must be a probability between 0 and 1, got {text!r}")
+    return v
+
+
 # ----------------------------------------------------------------------------- output paths
 
 

@@ -73,7 +73,7 @@ def add_train(sub: argparse._SubParsersAction) -> None:
                    help="rendering processes (default 2)")
     o.add_argument("--data", type=Path, default=Path("out/occlusion-data"),
                    help="cache of rendered pairs, reused by a rerun (default out/occlusion-data)")
-    o.add_argument("--threshold", type=arg.positive_float, default=None,
+    o.add_argument("--threshold", type=arg.probability, default=None,
                    help="the probability from which a pair is an edge (default: the best "
                    "pair F1 on the calibration scenes; the shipped model uses 0.6, chosen on "
                    "a development build's decisions)")

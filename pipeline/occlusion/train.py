@@ -45,6 +45,7 @@ from pipeline.occlusion.weights import (
     OcclusionWeightsError,
     save_weights,
 )
+from pipeline.recognize.calibration import fit_temperature as fit_softmax_temperature
 from pipeline.recognize.checkpoint import (
     TrainingState,
     load_checkpoint,
@@ -134,16 +135,14 @@ def logits_of(net: OcclusionNet, data: PairSet, batch: int = 1024) -> np.ndarray
 
 
 def fit_temperature(logits: np.ndarray, y: np.ndarray, w: np.ndarray) -> float:
-    """The temperature in [0.5, 5] that minimises the weighted negative log-likelihood."""
-    if not w.any():
+    """The temperature in [0.5, 5] that minimises the negative log-likelihood of the pairs
+    with weight (the recognizer's fit, on each logit as the two-class logits (0, z))."""
+    keep = w > 0
+    if not keep.any():
         return 1.0
-    best, best_nll = 1.0, float("inf")
-    for t in np.exp(np.linspace(np.log(0.5), np.log(5.0), 61)):
-        z = logits / t
-        nll = float(np.sum(w * (np.logaddexp(0, z) - y * z)) / w.sum())
-        if nll < best_nll:
-            best, best_nll = float(t), nll
-    return best
+    z = logits[keep].astype(np.float64)
+    return fit_softmax_temperature(np.stack([np.zeros_like(z), z], axis=1),
+                                   y[keep].astype(np.int64))
 
 
 def pair_scores(p: np.ndarray, fraction: np.ndarray, threshold: float) -> dict[str, float]:

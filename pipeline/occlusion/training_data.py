@@ -19,8 +19,7 @@ when either mark is on no object or both are on the same one).
 
 from __future__ import annotations
 
-import multiprocessing as mp
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from functools import lru_cache
 from pathlib import Path
@@ -147,23 +146,10 @@ def build_pairs(n_scenes: int, seed: int, workers: int = 1, first: int = 0,
                 progress: Callable[[int, int], None] | None = None) -> PairSet:
     """Pairs of training scenes ``first`` .. ``first + n_scenes - 1``, in scene order (the
     same for any worker count)."""
-    jobs = [(seed, k) for k in range(first, first + n_scenes)]
-    parts: list[PairSet] = []
+    from pipeline.recognize.training_data import render_scenes
 
-    def collect(results: Iterator[PairSet | None]) -> None:
-        if progress:
-            progress(0, n_scenes)
-        for done, part in enumerate(results, 1):
-            if part is not None:
-                parts.append(part)
-            if progress:
-                progress(done, n_scenes)
-
-    if workers <= 1:
-        collect(map(_job, jobs))
-    else:
-        with mp.get_context("spawn").Pool(workers) as pool:
-            collect(pool.imap(_job, jobs, chunksize=2))
+    parts = render_scenes(_job, [(seed, k) for k in range(first, first + n_scenes)],
+                          workers, progress)
     if not parts:
         from scenes.errors import FreeGraspError
 

@@ -24,7 +24,7 @@ import multiprocessing as mp
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
@@ -39,6 +39,7 @@ DEPTH_NOISE = (0.0, 0.002)  # [m at 1 m], drawn per scene
 DROPOUT = (0.0, 0.01)
 D415_SHARE = 0.35
 SOURCES = ("oracle", "depth", "truth")
+T = TypeVar("T")
 
 
 def training_scene_seed(seed: int, k: int) -> int:
@@ -167,27 +168,36 @@ def _job(args: tuple[int, int]) -> CropSet | None:
     return scene_crops(*args)
 
 
-def build_crops(n_scenes: int, seed: int, workers: int = 1,
-                progress: Callable[[int, int], None] | None = None) -> CropSet:
-    """Crops of ``n_scenes`` training scenes, in scene order (the same for any worker
-    count)."""
-    jobs = [(seed, k) for k in range(n_scenes)]
-    parts: list[CropSet] = []
+def render_scenes(job: Callable[[tuple[int, int]], T | None], jobs: list[tuple[int, int]],
+                  workers: int = 1, progress: Callable[[int, int], None] | None = None
+                  ) -> list[T]:
+    """``job`` of each (seed, k) of ``jobs``, in order (the same for any worker count),
+    in ``workers`` spawned processes; the Nones (failed scenes) left out. ``job`` must be
+    a module-level function (it is pickled to the workers)."""
+    parts: list[T] = []
 
-    def collect(results: Iterator[CropSet | None]) -> None:
+    def collect(results: Iterator[T | None]) -> None:
         if progress:
-            progress(0, n_scenes)
+            progress(0, len(jobs))
         for done, part in enumerate(results, 1):
             if part is not None:
                 parts.append(part)
             if progress:
-                progress(done, n_scenes)
+                progress(done, len(jobs))
 
     if workers <= 1:
-        collect(map(_job, jobs))
+        collect(map(job, jobs))
     else:
         with mp.get_context("spawn").Pool(workers) as pool:
-            collect(pool.imap(_job, jobs, chunksize=2))
+            collect(pool.imap(job, jobs, chunksize=2))
+    return parts
+
+
+def build_crops(n_scenes: int, seed: int, workers: int = 1,
+                progress: Callable[[int, int], None] | None = None) -> CropSet:
+    """Crops of ``n_scenes`` training scenes, in scene order (the same for any worker
+    count)."""
+    parts = render_scenes(_job, [(seed, k) for k in range(n_scenes)], workers, progress)
     if not parts:
         from scenes.errors import FreeGraspError
 

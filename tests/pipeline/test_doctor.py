@@ -97,3 +97,10 @@ def test_the_learned_occlusion_estimator_needs_its_weights_file(monkeypatch, tmp
     assert not status.usable and "occlusion.safetensors" in status.problems[0]
     assert occlusion_weights.REBUILD in status.problems[0]
     assert geometric(rules).usable  # the rules need no weights
+
+
+def test_the_doctor_checks_the_occlusion_weights_file_the_config_names(tmp_path) -> None:
+    named = tmp_path / "retrained.safetensors"
+    choice = BackendChoice(options={"reasoner": {"occlusion": {"weights": str(named)}}})
+    status = next(s for s in diagnose(choice) if (s.stage, s.name) == ("reasoner", "geometric"))
+    assert not status.usable and str(named) in status.problems[0]
