@@ -239,7 +239,8 @@ def test_emergency_stop_from_the_page(console: Any, tabs: Any, tmp_path: Path) -
     _click(page, "Run step")  # the instruction is still there
     _wait(lambda: ctl.state.can_approve, 120.0)
     _click(page, "Approve")
-    ctl.set_speed(1.0)  # real time: the pick lasts seconds, longer than a click takes to land
+    ctl.set_speed(0.2)  # a fifth of real time: the pick lasts about a minute, far longer than
+    # a click takes to land on a loaded machine
     try:
         _click(page, "Execute")
         _wait(lambda: "first_motion" in [n for n, _ in list(ctl.timeline)[-50:]], 120.0)
