@@ -53,10 +53,16 @@ class DepthLocalizerConfig:
     bin: Bin = field(default_factory=lambda: Workcell.default().red_bin)
 
 
-def foreground(obs: Observation, cfg: DepthLocalizerConfig) -> np.ndarray:
-    """(H, W) bool: pixels of things in the bin, above its floor."""
+def foreground(obs: Observation, cfg: DepthLocalizerConfig,
+               window: tuple[slice, slice] | None = None) -> np.ndarray:
+    """(H, W) bool: pixels of things in the bin, above its floor (only within the image
+    rows and columns ``window`` when given; False outside it)."""
     H, W = obs.depth.shape
-    pts, uv = obs.camera.depth_to_points(obs.depth)
+    depth = obs.depth
+    if window is not None:
+        depth = np.full_like(obs.depth, np.nan)
+        depth[window] = obs.depth[window]
+    pts, uv = obs.camera.depth_to_points(depth)
     b = cfg.bin
     inside = ((np.abs(pts[:, 0] - b.centre[0]) < b.inner_x / 2 - cfg.wall_margin)
               & (np.abs(pts[:, 1] - b.centre[1]) < b.inner_y / 2 - cfg.wall_margin)

@@ -10,6 +10,11 @@ the depth stretched over the bin contents' depth range, blended with CIELAB ligh
 ``colour_weight``. Depth alone worked best on our scenes (median IoU 0.88 with oracle
 marks against 0.50 for colour and depth stacked): objects are textured, while their
 borders are depth steps.
+
+With ``grow_px`` set, the decided object's mask is its region grown over the object's
+own surface (:func:`grow_over_surface`): the watershed gives the steep side faces of an
+object, seen at a slant, to the background, and a grasper or push planner that is given
+only the top face takes those sides for a neighbour standing flush against the object.
 """
 
 from __future__ import annotations
@@ -31,6 +36,11 @@ class WatershedConfig:
     seed_radius: int = 3  # [px] at 640x480
     colour_weight: float = 0.0  # 0: depth only, 1: lightness only
     foreground: DepthLocalizerConfig = field(default_factory=DepthLocalizerConfig)
+    grow_px: int = 0
+    """[px] at 640x480: how far the decided mask grows over its surface (0, the default:
+    not at all; 20 helps single objects by walls and corners, not full bins yet)."""
+    grow_step: float = 0.006
+    """[m] largest depth difference between neighbouring pixels of one surface."""
 
 
 def watershed_regions(obs: Observation, marks: Sequence[Mark],
@@ -78,23 +88,68 @@ def point_seeds(obs: Observation, marks: Sequence[Mark],
     return {ids[0]: label == k for k, ids in under.items() if len(ids) == 1}
 
 
+def grow_over_surface(obs: Observation, region: np.ndarray, claimed: np.ndarray,
+                      config: WatershedConfig | None = None) -> np.ndarray:
+    """``region`` (H, W) bool grown, 4-connected and at most ``grow_px`` steps, over bin
+    content that no mark claims (``claimed``: the union of every mark's region) and whose
+    depth differs by less than ``grow_step`` from the grown pixel beside it: the object's
+    side faces down to the foreground's floor band, not across a depth step onto a
+    neighbour nor onto a neighbour's region."""
+    cfg = config or WatershedConfig()
+    region = np.asarray(region, bool)
+    H, W = region.shape
+    steps = round(cfg.grow_px * H / 480)
+    if steps <= 0 or not region.any():
+        return region
+    v, u = np.nonzero(region)
+    v0, v1 = max(int(v.min()) - steps, 0), min(int(v.max()) + steps + 1, H)
+    u0, u1 = max(int(u.min()) - steps, 0), min(int(u.max()) + steps + 1, W)
+    window = (slice(v0, v1), slice(u0, u1))
+    free = foreground(obs, cfg.foreground, window)[window] & ~np.asarray(claimed, bool)[window]
+    d = np.nan_to_num(obs.depth[v0:v1, u0:u1].astype(np.float32), nan=np.inf)
+    near = np.abs(np.diff(d, axis=0)) < cfg.grow_step  # rows i and i+1 are one surface
+    side = np.abs(np.diff(d, axis=1)) < cfg.grow_step  # columns j and j+1
+    grown = region[v0:v1, u0:u1].copy()
+    for _ in range(steps):
+        new = np.zeros_like(grown)
+        new[1:] |= grown[:-1] & near  # from the row above
+        new[:-1] |= grown[1:] & near  # from the row below
+        new[:, 1:] |= grown[:, :-1] & side
+        new[:, :-1] |= grown[:, 1:] & side
+        new &= free & ~grown
+        if not new.any():
+            break
+        grown |= new
+    out = region.copy()
+    out[v0:v1, u0:u1] = grown
+    return out
+
+
 @dataclass
 class WatershedSegmenter:
     config: WatershedConfig = field(default_factory=WatershedConfig)
     name: str = "watershed"
 
     def segment(self, obs: Observation, decision: Decision, marks: Sequence[Mark]) -> Mask:
-        """The decided mark's region, grown from a disc at every mark."""
+        """The decided mark's region, grown from a disc at every mark, then over its
+        surface (:func:`grow_over_surface`, with ``grow_px`` set)."""
         m = mark_by_id(marks, decision.mark_id)
-        region = watershed_regions(obs, marks, self.config)[m.id]
-        return Mask(region, m.id, 1.0 if region.any() else 0.0)
+        return self._grown(obs, m.id, watershed_regions(obs, marks, self.config))
 
     def segment_in(self, obs: Observation, decision: Decision, marks: Sequence[Mark],
                    regions: Mapping[int, np.ndarray]) -> Mask:
         """The decided mark's region as perception grew it (from its segment where it had
-        one); :meth:`segment` where ``regions`` lacks the mark."""
+        one), grown over its surface with ``grow_px`` set; :meth:`segment` where ``regions``
+        lacks the mark."""
         m = mark_by_id(marks, decision.mark_id)
         if m.id not in regions:
             return self.segment(obs, decision, marks)
-        region = np.asarray(regions[m.id], bool)
-        return Mask(region, m.id, 1.0 if region.any() else 0.0)
+        return self._grown(obs, m.id, regions)
+
+    def _grown(self, obs: Observation, mark_id: int,
+               regions: Mapping[int, np.ndarray]) -> Mask:
+        claimed = np.zeros(obs.depth.shape, bool)
+        for r in regions.values():
+            claimed |= np.asarray(r, bool)
+        region = grow_over_surface(obs, regions[mark_id], claimed, self.config)
+        return Mask(region, mark_id, 1.0 if region.any() else 0.0)

@@ -10,6 +10,7 @@ from pipeline.marks import draw_marks, place_labels
 from pipeline.metrics import localization_score, localization_summary
 from pipeline.records import Decision, Mark
 from pipeline.segment import OracleSegmenter, WatershedSegmenter, watershed_regions
+from pipeline.segment.watershed import WatershedConfig
 from scenes.camera import Intrinsics
 from scenes.errors import FreeGraspError
 from scenes.generate import generate_scene
@@ -93,7 +94,9 @@ def test_label_boxes_avoid_points_and_each_other(size: tuple[int, int]) -> None:
 
 @pytest.mark.slow
 def test_segmenters_recover_true_masks(views) -> None:
-    ious = []
+    ious: list[float] = []
+    region_ious: list[float] = []
+    grown_true: list[tuple[int, int]] = []
     for v in views:
         obs = Observation.from_view(v)
         loc = OracleLocalizer()
@@ -107,10 +110,20 @@ def test_segmenters_recover_true_masks(views) -> None:
             truth = v.instances == loc.last_instances[m.id]
             o = OracleSegmenter().segment(obs, d, marks)
             assert np.array_equal(o.mask, truth)
-            w = WatershedSegmenter().segment(obs, d, marks)
-            assert np.array_equal(w.mask, regions[m.id])
+            region = regions[m.id]
+            assert np.array_equal(WatershedSegmenter().segment(obs, d, marks).mask, region)
+            w = WatershedSegmenter(WatershedConfig(grow_px=20)).segment(obs, d, marks)
+            assert not (region & ~w.mask).any()  # the region, grown over its surface ...
+            others = stack.any(axis=0) & ~region
+            assert not (w.mask & others).any()  # ... onto no other mark's region
+            added = w.mask & ~region
+            grown_true.append((int((added & truth).sum()), int(added.sum())))
             ious.append((w.mask & truth).sum() / (w.mask | truth).sum())
+            region_ious.append((region & truth).sum() / (region | truth).sum())
     assert np.median(ious) >= 0.7 and np.mean(np.array(ious) >= 0.5) >= 0.7
+    assert np.mean(ious) > np.mean(region_ious)
+    on_object, added = np.sum(grown_true, axis=0)
+    assert added > 0 and on_object / added >= 0.9  # what the growth adds is the object's
 
 
 def test_segmenter_unknown_mark(views) -> None:

@@ -18,6 +18,7 @@ from pipeline.localize.depth import DepthLocalizerConfig, segments
 from pipeline.localize.merge_parts import MergeConfig
 from pipeline.reasoning.geometric import GeometricConfig
 from pipeline.reasoning.grounding import GroundingConfig
+from pipeline.segment.watershed import WatershedConfig
 from scenes.generate import generate_scene
 from scenes.views import Observation, observe
 
@@ -40,6 +41,9 @@ depth_jump = 0.005
 recognized_full = 0.2
 
 [reasoner.occlusion]
+
+[segmenter.config]
+grow_px = 20
 """
 
 
@@ -62,6 +66,7 @@ def test_a_config_file_sets_single_thresholds_and_keeps_the_rest(tmp_path: Path)
     assert _changed(GeometricConfig(), reasoner.config) == {
         "grounding": (asdict(GroundingConfig()), asdict(GroundingConfig(recognized_full=0.2)))}
     assert make("reasoner", "geometric").config == GeometricConfig()  # no options: defaults
+    assert _changed(WatershedConfig(), choice.make("segmenter").config) == {"grow_px": (0, 20)}
 
 
 @pytest.mark.parametrize(("options", "says"), [
