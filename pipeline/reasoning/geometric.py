@@ -40,7 +40,13 @@ from pipeline.reasoning.grounding import (
     label_class,
     nearest_to,
 )
-from pipeline.reasoning.obstruction import OcclusionConfig, PickPlan, estimate_occlusion, plan_pick
+from pipeline.reasoning.obstruction import (
+    OcclusionConfig,
+    PickPlan,
+    check_estimator,
+    perceived_occlusion,
+    plan_pick,
+)
 from pipeline.reasoning.parse import MAX_CHARS, Referent, normalise, parse_instruction
 from pipeline.reasoning.regions import BinFrame, estimate_bin, estimate_regions, label_image
 from pipeline.records import Decision, Mark, Recognition
@@ -51,7 +57,6 @@ if TYPE_CHECKING:
     from pipeline.occlusion.estimator import LearnedOcclusion
 
 MIN_REGION_PIXELS = 20
-OCCLUSION_ESTIMATORS = ("rules", "learned")
 
 
 @dataclass(frozen=True)
@@ -79,12 +84,7 @@ class GeometricReasoner:
     def __init__(self, config: GeometricConfig | None = None,
                  matcher: CatalogMatcher | None = None) -> None:
         self.config = config or GeometricConfig()
-        if self.config.occlusion.estimator not in OCCLUSION_ESTIMATORS:
-            from pipeline.backend_errors import BackendError
-
-            raise BackendError(f"[reasoner.occlusion] estimator = "
-                               f"{self.config.occlusion.estimator!r}: choose one of "
-                               f"{', '.join(OCCLUSION_ESTIMATORS)}")
+        check_estimator(self.config.occlusion)
         self._matcher = matcher
         self.last: dict[str, Any] = {}
 
@@ -196,10 +196,7 @@ class GeometricReasoner:
         """The occlusion graph over mark ids (edge a -> b: a lies on b): by the rules, from
         depth along shared region borders, or by the learned estimator from the RGB-D
         around each neighbouring pair (``config.occlusion.estimator``)."""
-        if self.config.occlusion.estimator == "learned":
-            return self._occlusion_estimator().estimate(obs.rgb, obs.depth, regions,
-                                                        obs.camera.intrinsics.fx)
-        return estimate_occlusion(obs.depth, regions, self.config.occlusion)
+        return perceived_occlusion(obs, regions, self.config.occlusion)
 
     def plan(self, graph: nx.DiGraph, target: int, obs: Observation,
              context: ReasonContext) -> tuple[PickPlan, str]:

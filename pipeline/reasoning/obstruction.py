@@ -31,6 +31,7 @@ import numpy as np
 
 from pipeline.reasoning.regions import label_image
 from scenes.ground_truth import break_cycles
+from scenes.views import Observation
 
 _DIRS = ((0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))
 _DISTANCES = (1, 2)
@@ -72,6 +73,36 @@ def _at(X: np.ndarray, dy: int, dx: int, pad: int) -> np.ndarray:
     """``out[y, x] = X[y + dy, x + dx]`` for X padded by ``pad`` (the padding fills outside)."""
     H, W = X.shape[0] - 2 * pad, X.shape[1] - 2 * pad
     return X[pad + dy:pad + dy + H, pad + dx:pad + dx + W]
+
+
+OCCLUSION_ESTIMATORS = ("rules", "learned")
+
+
+def check_estimator(config: OcclusionConfig) -> None:
+    """Refuse an unknown ``config.estimator`` with the valid ones named."""
+    if config.estimator not in OCCLUSION_ESTIMATORS:
+        from pipeline.backend_errors import BackendError
+
+        raise BackendError(f"[reasoner.occlusion] estimator = {config.estimator!r}: choose "
+                           f"one of {', '.join(OCCLUSION_ESTIMATORS)}")
+
+
+def perceived_occlusion(obs: Observation, regions: Mapping[int, np.ndarray],
+                        config: OcclusionConfig | None = None) -> nx.DiGraph:
+    """The occlusion graph over the ids of ``regions`` (edge a -> b: a lies on b) that
+    ``config.estimator`` gives: the learned estimator from the RGB-D around each pair of
+    neighbouring regions (with ``probability`` on every edge), or the rules from depth
+    along shared borders. Reads ``obs.rgb``, ``obs.depth`` and the camera, never truth."""
+    cfg = config or OcclusionConfig()
+    check_estimator(cfg)
+    if cfg.estimator == "learned":
+        from pathlib import Path
+
+        from pipeline.occlusion.estimator import shared_estimator
+
+        estimator = shared_estimator(Path(cfg.weights) if cfg.weights else None)
+        return estimator.estimate(obs.rgb, obs.depth, regions, obs.camera.intrinsics.fx)
+    return estimate_occlusion(obs.depth, regions, cfg)
 
 
 def estimate_occlusion(depth: np.ndarray, regions: Mapping[int, np.ndarray],

@@ -22,8 +22,9 @@ down, timeout ...) raises :class:`~pipeline.vlm.ModelCallError`.
 
 ``occlusion_hint=True`` adds an estimated occlusion graph to the prompt as text: the one
 in ``context.occlusion_graph``
-when given, else one estimated from ``obs.depth`` and the per-mark regions in
-``context.regions`` (:func:`~pipeline.reasoning.obstruction.estimate_occlusion`).
+when given, else one estimated from the RGB-D view and the per-mark regions in
+``context.regions`` by the estimator ``config.occlusion`` names, the geometric reasoner's
+(:func:`~pipeline.reasoning.obstruction.perceived_occlusion`: the learned one by default).
 ``obs.truth`` and ``context.target_instance`` are never read.
 """
 
@@ -35,6 +36,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+from pipeline.reasoning.obstruction import OcclusionConfig, check_estimator, perceived_occlusion
 from pipeline.reasoning.vlm_answer import DECISION_SCHEMA, ParsedAnswer, check_answer, parse_answer
 from pipeline.reasoning.vlm_prompt import (
     AnswerFormat,
@@ -67,9 +69,10 @@ RETRY_SEPARATOR = "\n--- retry ---\n"
 class OpenAIReasonerConfig:
     """``answer_format`` asked for ("json" or the paper's "bracket"); ``structured`` sends
     the strict ``json_schema`` with "json"; ``occlusion_hint`` adds the estimated occlusion
-    graph as text; ``correction_retries`` calls allowed after an unusable answer (0 or 1:
-    the retry is bounded); ``max_chars`` the longest instruction sent; ``prompt`` the
-    system prompt's sections."""
+    graph as text, estimated as ``occlusion`` says (``[reasoner.occlusion]``, as for the
+    geometric reasoner); ``correction_retries`` calls allowed after an unusable answer (0
+    or 1: the retry is bounded); ``max_chars`` the longest instruction sent; ``prompt``
+    the system prompt's sections."""
 
     answer_format: AnswerFormat = "json"
     structured: bool = True
@@ -77,6 +80,7 @@ class OpenAIReasonerConfig:
     correction_retries: int = 1
     max_chars: int = MAX_INSTRUCTION_CHARS
     prompt: ReasonerPrompt = field(default_factory=ReasonerPrompt)
+    occlusion: OcclusionConfig = field(default_factory=OcclusionConfig)
 
 
 class OpenAIReasoner:
@@ -93,6 +97,7 @@ class OpenAIReasoner:
         if config.answer_format not in ("json", "bracket"):
             raise ModelCallError(f"unknown answer_format {config.answer_format!r}; valid: "
                                  f"json, bracket", "bad_settings")
+        check_estimator(config.occlusion)
         self.config = config
         self.client: ChatModel = client or VlmClient(settings or VlmSettings())
         self.last_calls: list[ModelCall] = []
@@ -104,9 +109,16 @@ class OpenAIReasoner:
         ``api_key``, ``api_key_env``, ``timeout_s``, ``max_retries``, ``temperature``,
         ``seed``, ``max_tokens``) and ``OpenAIReasonerConfig`` fields (``answer_format``,
         ``structured``, ``occlusion_hint``, ``correction_retries``, ``max_chars``,
-        ``prompt``) by keyword; an unknown one lists the valid ones."""
+        ``prompt``, and ``occlusion``, a table of ``OcclusionConfig`` fields) by keyword; an
+        unknown one lists the valid ones."""
         settings, rest = split_options(options, [f.name for f in fields(OpenAIReasonerConfig)],
                                        cls.name)
+        if isinstance(rest.get("occlusion"), Mapping):
+            from pipeline.settings import settings_from_options
+
+            rest["occlusion"] = settings_from_options(
+                OcclusionConfig, rest["occlusion"], "reasoner.occlusion",  # type: ignore[arg-type]
+                "the openai reasoner")
         return cls(settings, OpenAIReasonerConfig(**rest))  # type: ignore[arg-type]
 
     @property
@@ -221,8 +233,6 @@ class OpenAIReasoner:
             log.debug("occlusion hint asked, but the context has neither an occlusion graph "
                       "nor regions")
             return None
-        from pipeline.reasoning.obstruction import estimate_occlusion
-
         shape = obs.depth.shape
         masks = {}
         for mid in sorted(ids):
@@ -231,7 +241,7 @@ class OpenAIReasoner:
                 masks[mid] = np.asarray(r, dtype=bool)
         if len(masks) < 2:
             return []
-        g = estimate_occlusion(obs.depth, masks)
+        g = perceived_occlusion(obs, masks, self.config.occlusion)
         return _valid_edges(g.edges(), ids)
 
 

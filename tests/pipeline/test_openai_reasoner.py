@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 from fake_openai_server import FAST_RETRY, FakeOpenAIServer, chat_reply, error_reply
 
+from pipeline.backend_errors import BackendError
 from pipeline.marks import draw_marks
+from pipeline.reasoning.obstruction import OcclusionConfig
 from pipeline.reasoning.openai_reasoner import OpenAIReasoner, OpenAIReasonerConfig
 from pipeline.reasoning.vlm_prompt import ReasonerPrompt
 from pipeline.records import Mark
@@ -277,10 +279,43 @@ def test_the_occlusion_hint_estimates_from_depth_and_regions(server, marked) -> 
     left[:, : W // 2] = True
     ctx = GuardedContext(regions={1: left, 3: ~left}, target_instance=17)
     server.script(chat_reply(answer(1)))
+    rules = OpenAIReasonerConfig(occlusion_hint=True, occlusion=OcclusionConfig(estimator="rules"))
     r = OpenAIReasoner(VlmSettings(base_url=server.base_url, api_key=FAKE_KEY, timeout_s=2.0),
-                       occlusion_hint=True)
+                       rules)
     r.decide(obs, marked, MARKS, "the mug", ctx)
     assert "1 lies on 3" in server.requests[0].texts()[1]
+
+
+def test_the_occlusion_hint_is_the_learned_estimate_by_default(server) -> None:
+    """A toy block on a book, rendered: the hint names the block on the book, as the
+    shipped learned estimator (the geometric reasoner's default) sees it."""
+    from pipeline.localize import OracleLocalizer
+    from pipeline.occlusion.estimator import LearnedOcclusion
+    from pipeline.segment import watershed_regions
+    from scenes.views import observe
+    from tests.scene_builders import Put, stacked_scene
+
+    view = observe(stacked_scene([Put("book", (0.0, 0.0)), Put("toy block", (0.02, 0.01), on=0)]))
+    loc = OracleLocalizer()
+    marks = loc.locate(Observation.from_view(view))
+    mark_of = {inst: m for m, inst in loc.last_instances.items()}
+    blind = Observation(view.rgb, view.depth, view.camera, NoTruth())  # type: ignore[arg-type]
+    regions = watershed_regions(Observation.from_view(view).without_truth(), marks)
+    learned = LearnedOcclusion().estimate(blind.rgb, blind.depth, regions,
+                                          blind.camera.intrinsics.fx)
+    assert set(learned.edges) == {(mark_of[2], mark_of[1])}
+    server.script(chat_reply(answer(mark_of[2])))
+    r = OpenAIReasoner.from_options(base_url=server.base_url, api_key=FAKE_KEY, timeout_s=2.0,
+                                    occlusion_hint=True)
+    assert r.config.occlusion.estimator == "learned"
+    r.decide(blind, draw_marks(blind.rgb, marks), marks, "the book",
+             GuardedContext(regions=regions, target_instance=1))
+    assert f"{mark_of[2]} lies on {mark_of[1]}" in server.requests[0].texts()[1]
+    assert f"{mark_of[1]} lies on {mark_of[2]}" not in server.requests[0].texts()[1]
+    rules = OpenAIReasoner.from_options(api_key=FAKE_KEY, occlusion={"estimator": "rules"})
+    assert rules.config.occlusion == OcclusionConfig(estimator="rules")
+    with pytest.raises(BackendError, match="estimator = 'magic': choose one of rules, learned"):
+        OpenAIReasoner.from_options(api_key=FAKE_KEY, occlusion={"estimator": "magic"})
 
 
 def test_the_key_stays_out_of_logs_and_decisions(server, obs, marked, caplog) -> None:
