@@ -494,11 +494,12 @@ class Controller:
             self.notify("error", "Backends failed to start",
                         f"{type(err).__name__}: {err}. Choose others in the Backends panel.")
 
-    def wait_backends(self, timeout: float | None = None) -> bool:
-        """Block until the start-up warm-up of the backends ended (True) or ``timeout``."""
+    def wait_backends(self, timeout: float | None = None, quiet: bool = False) -> bool:
+        """Block until the start-up warm-up of the backends ended (True) or ``timeout``;
+        ``quiet``: without saying so in the status line (a background wait)."""
         t = self._warm_thread
         if t is not None and t.is_alive():
-            if threading.current_thread() is not t:
+            if threading.current_thread() is not t and not quiet:
                 self.progress("Waiting for the backends to warm up…")
             t.join(timeout)
             return not t.is_alive()

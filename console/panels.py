@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -444,24 +445,49 @@ def scenario_option(k: int, row: Any, width: int = 60) -> str:
 
 class BackendPanel:
     """The backends in use; dropdowns offer the usable ones (``freegrasp doctor``'s view)
-    plus the one in use, and a switch keeps the config's options of unchanged stages."""
+    plus the one in use, and a switch keeps the config's options of unchanged stages.
+
+    Which backends are usable is checked in a thread of its own once the backends in use
+    are warm (the check imports the model libraries: seconds that would otherwise hold the
+    interpreter lock while the first scene is built): until ``checked`` is set the
+    dropdowns offer only the backends in use and the panel says it is checking."""
 
     def __init__(self, gui: viser.GuiApi, ctl: Controller) -> None:
         from pipeline.backends import REGISTRY
-        from pipeline.tools.doctor import diagnose, usable_names
 
         self.ctl = ctl
         self.stages: dict[str, viser.GuiDropdownHandle] = {}
-        usable = usable_names(diagnose(ctl.choice))
         with gui.add_folder("Backends", order=7, expand_by_default=False):
-            for stage, options in REGISTRY.items():
+            for stage in REGISTRY:
                 current = getattr(ctl.choice, stage)
-                offered = [n for n in options if n in usable.get(stage, ()) or n == current]
-                self.stages[stage] = gui.add_dropdown(
-                    stage.capitalize(), tuple(offered or [current]), initial_value=current)
+                self.stages[stage] = gui.add_dropdown(stage.capitalize(), (current,),
+                                                      initial_value=current)
             self.apply = gui.add_button("Apply backends", icon=viser.Icon.PLUG)
+            self.checking = gui.add_markdown("*Checking which other backends are usable "
+                                             "here ...*")
             self.text = gui.add_markdown("")
         self.apply.on_click(guarded(ctl, lambda _e: self.on_apply()))
+        self.checked = threading.Event()
+        threading.Thread(target=self._offer_usable, name="backend-check", daemon=True).start()
+
+    def _offer_usable(self) -> None:
+        """Offer every usable backend beside the one in use (``freegrasp doctor``)."""
+        from pipeline.backends import REGISTRY
+        from pipeline.tools.doctor import diagnose, usable_names
+
+        try:
+            self.ctl.wait_backends(300.0, quiet=True)
+            usable = usable_names(diagnose(self.ctl.choice))
+            for stage, options in REGISTRY.items():
+                current = str(self.stages[stage].value)
+                offered = [n for n in options if n in usable.get(stage, ()) or n == current]
+                self.stages[stage].options = tuple(offered or [current])
+            self.checking.content = ""
+        except Exception as err:  # the panel keeps the backends in use; say why no others
+            self.checking.content = (f"Could not check the other backends ({err}); "
+                                     "`freegrasp doctor` says more.")
+        finally:
+            self.checked.set()
 
     def on_apply(self) -> None:
         from pipeline.backend_config import with_flags

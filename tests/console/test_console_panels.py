@@ -216,6 +216,7 @@ def test_backend_panel_applies_and_reports_errors(make_app, monkeypatch) -> None
     monkeypatch.delenv("OPENAI_API_KEY", raising=False)
     app = make_app()
     assert "reasoner **names**" in app.backends.text.content
+    assert app.backends.checked.wait(60) and app.backends.checking.content == ""
     # only usable backends are offered: "openai" needs a key, "molmo-api" a local server
     assert app.backends.stages["reasoner"].options == (
         "geometric", "oracle", "thinkgrasp-style", "random-free", "oracle-graph")
@@ -232,6 +233,37 @@ def test_backend_panel_applies_and_reports_errors(make_app, monkeypatch) -> None
     app.ctl.wait(30)
     assert any("valid: oracle, depth" in body for _, _, _, body in app.notifications)
     assert app.ctl.pipeline.backends["reasoner"] == "oracle"  # kept
+
+
+def test_backend_panel_offers_more_once_checked_and_says_why_not(make_app, monkeypatch) -> None:
+    """The check runs beside the console: until it ends only the backends in use are
+    offered; a check that fails keeps them and says so."""
+    import threading
+
+    import pipeline.tools.doctor as doctor
+
+    real, release = doctor.diagnose, threading.Event()
+
+    def slow(choice):
+        assert release.wait(30)
+        return real(choice)
+
+    monkeypatch.setattr(doctor, "diagnose", slow)
+    app = make_app(start=False)
+    assert app.backends.stages["reasoner"].options == (app.ctl.choice.reasoner,)
+    assert "Checking" in app.backends.checking.content and not app.backends.checked.is_set()
+    release.set()
+    assert app.backends.checked.wait(60) and app.backends.checking.content == ""
+    assert len(app.backends.stages["reasoner"].options) > 1
+
+    def broken(choice):
+        raise OSError("disk gone")
+
+    monkeypatch.setattr(doctor, "diagnose", broken)
+    other = make_app(start=False)
+    assert other.backends.checked.wait(60)
+    assert "Could not check the other backends (disk gone)" in other.backends.checking.content
+    assert other.backends.stages["reasoner"].options == (other.ctl.choice.reasoner,)
 
 
 def test_annotate_panel_saves_with_the_step(make_app) -> None:
