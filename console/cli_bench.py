@@ -94,7 +94,7 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
                     "pipeline's)")
     gr.add_argument("--pushes", type=arg.non_negative_int, default=None,
                     help="times an object without a grasp is dragged into the open and "
-                    "looked at again (default: the episode engine's, 1; 0: never)")
+                    "looked at again (default: the episode engine's, 2; 0: never)")
     gr.set_defaults(func=_cmd_bench_grasp)
     cl = s.add_parser("clutter", help="picks of free objects in bins of 4, 10 and 20 objects: speed and success",
                       description="In generated bins of each size, episodes of picks of free "

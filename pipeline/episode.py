@@ -65,6 +65,8 @@ RETRY_DISTANCE = 0.01
 """How near [m] a grasp's origin lies to a failed one's to count as the same grasp."""
 RETRY_ANGLE_DEG = 15.0
 """How near [deg] its approach and closing axes lie to the failed one's, likewise."""
+PUSH_MOVED_NOTHING = 0.005
+"""How near [m] an object's region centroid lies to a push's start to count as not moved."""
 
 
 @dataclass(frozen=True)
@@ -102,7 +104,7 @@ class EpisodeConfig:
     stop_on: tuple[str, ...] = ("S", "P", "M")
     grasp_tries: int = 3
     pick_tries: int = 2
-    push_tries: int = 1
+    push_tries: int = 2
     clear_the_way: bool = True
 
     def __post_init__(self) -> None:
@@ -396,9 +398,10 @@ class EpisodeStepper:
 
     def _may_push(self, p: Proposal) -> bool:
         """Whether the object of ``p`` (no grasp) is to be pushed: the proposal has pushes,
-        the world can push, and this object was pushed fewer than ``push_tries`` times
-        (an object counts as pushed when its region lies within 3 cm of where a push found
-        or sent one)."""
+        the world can push, this object was pushed fewer than ``push_tries`` times (an
+        object counts as pushed when its region lies within 3 cm of where a push found or
+        sent one), and no push left it where it was (within :data:`PUSH_MOVED_NOTHING` of a
+        push's start: the same push would be planned and fail again)."""
         if not p.pushes or self.config.push_tries < 1 or not hasattr(self.world, "push"):
             return False
         xy = region_xy(p)
@@ -406,7 +409,9 @@ class EpisodeStepper:
             return False
         before = sum(min(float(np.linalg.norm(xy - q)) for q in ends) < 0.03
                      for ends in self.pushed)
-        return before < self.config.push_tries
+        still = any(float(np.linalg.norm(xy - start)) < PUSH_MOVED_NOTHING
+                    for start, _ in self.pushed)
+        return before < self.config.push_tries and not still
 
     def _push(self, p: Proposal, kw: dict[str, object]) -> tuple[PushCandidate | None, Outcome]:
         """Drag the object of ``p`` into the open: its pushes in turn while the world

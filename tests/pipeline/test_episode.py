@@ -320,9 +320,10 @@ def test_an_object_that_cannot_be_grasped_is_not_tried_again_and_again() -> None
 
 class PushingWorld(VanishingWorld):
     """:class:`VanishingWorld` that can push: the object under the push's start slides by
-    the drag (``moves=False``: the push runs and nothing moves)."""
+    the drag (``moves=False``: the push runs and nothing moves; a number: that fraction
+    of the drag, a push that slips)."""
 
-    def __init__(self, scene: Scene, moves: bool = True):
+    def __init__(self, scene: Scene, moves: bool | float = True):
         super().__init__(scene)
         self.moves = moves
         self.pushes: list[tuple[int, np.ndarray]] = []
@@ -334,6 +335,7 @@ class PushingWorld(VanishingWorld):
         inst = int(view.instances[v, u])
         shift = np.subtract(end, start)
         self.pushes.append((inst, shift))
+        shift = shift * float(self.moves)
         if self.moves and inst:
             p = self.scene.poses[inst]
             moved = (p.position[0] + shift[0], p.position[1] + shift[1], p.position[2])
@@ -387,6 +389,19 @@ def test_a_push_that_moves_nothing_is_not_made_again() -> None:
     assert ep.stop_reason.startswith("failure P: no grasp on mark")
     with pytest.raises(FreeGraspError, match="push_tries"):
         EpisodeConfig(push_tries=-1)
+
+
+def test_a_push_that_slips_is_followed_by_a_second_one() -> None:
+    """The first drag moves the marker a fifth of the way: still no grasp, so the next
+    step pushes again from the new view (``push_tries`` 2), and no third time."""
+    scene, at = _marker_against_the_wall()
+    pipe = oracle_pipeline()
+    pipe.reasoner = FixedChoice(at[1])
+    world = PushingWorld(scene, moves=0.2)
+    ep = run_episode(world, pipe, "the marker", target=1, config=EpisodeConfig(stop_on=("P",)))
+    assert len(world.pushes) == 2 and [s.outcome.pushed for s in ep.steps] == [True, True, False]
+    assert world.pushes[0][0] == world.pushes[1][0] == 1  # the marker, twice
+    assert ep.steps[2].failure == "P" and ep.stop_reason.startswith("failure P: no grasp on")
 
 
 @pytest.mark.slow
