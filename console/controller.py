@@ -111,6 +111,8 @@ class Controller:
         self._warm_thread: threading.Thread | None = None
         self._obs_ready = threading.Event()
         self._imports_done = threading.Event()
+        self.warm_up_ended = threading.Event()
+        """Set once the start-up warm-up of the backends ended, ready or failed."""
         self._closed = threading.Event()
         self._actor = threading.local()  # the tab acting in a GUI callback's thread
         self.job_actor = tab_name(None)  # who started the action now running
@@ -493,13 +495,14 @@ class Controller:
             log.exception("starting the backends failed")
             self.notify("error", "Backends failed to start",
                         f"{type(err).__name__}: {err}. Choose others in the Backends panel.")
+        finally:
+            self.warm_up_ended.set()
 
-    def wait_backends(self, timeout: float | None = None, quiet: bool = False) -> bool:
-        """Block until the start-up warm-up of the backends ended (True) or ``timeout``;
-        ``quiet``: without saying so in the status line (a background wait)."""
+    def wait_backends(self, timeout: float | None = None) -> bool:
+        """Block until the start-up warm-up of the backends ended (True) or ``timeout``."""
         t = self._warm_thread
         if t is not None and t.is_alive():
-            if threading.current_thread() is not t and not quiet:
+            if threading.current_thread() is not t:
                 self.progress("Waiting for the backends to warm up…")
             t.join(timeout)
             return not t.is_alive()

@@ -476,7 +476,7 @@ class BackendPanel:
         from pipeline.tools.doctor import diagnose, usable_names
 
         try:
-            self.ctl.wait_backends(300.0, quiet=True)
+            self.ctl.warm_up_ended.wait(300.0)
             usable = usable_names(diagnose(self.ctl.choice))
             for stage, options in REGISTRY.items():
                 current = str(self.stages[stage].value)

@@ -249,7 +249,7 @@ def test_backend_panel_offers_more_once_checked_and_says_why_not(make_app, monke
         return real(choice)
 
     monkeypatch.setattr(doctor, "diagnose", slow)
-    app = make_app(start=False)
+    app = make_app()  # started: the scene shown, the backends warm
     assert app.backends.stages["reasoner"].options == (app.ctl.choice.reasoner,)
     assert "Checking" in app.backends.checking.content and not app.backends.checked.is_set()
     release.set()
@@ -260,7 +260,7 @@ def test_backend_panel_offers_more_once_checked_and_says_why_not(make_app, monke
         raise OSError("disk gone")
 
     monkeypatch.setattr(doctor, "diagnose", broken)
-    other = make_app(start=False)
+    other = make_app()
     assert other.backends.checked.wait(60)
     assert "Could not check the other backends (disk gone)" in other.backends.checking.content
     assert other.backends.stages["reasoner"].options == (other.ctl.choice.reasoner,)
