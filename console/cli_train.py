@@ -22,15 +22,7 @@ def add_train(sub: argparse._SubParsersAction) -> None:
                      "pipeline/recognize/weights. Reproducible from --seed. A run stopped part way "
                      "resumes from its last finished epoch (--out/checkpoint.pt) when run again "
                      "with the same --out and settings.")
-    r.add_argument("--out", type=Path, required=True, help="folder for the weights and report")
-    r.add_argument("--scenes", type=arg.positive_int, default=2000,
-                   help="training scenes to render (default 2000)")
-    r.add_argument("--seed", type=arg.seed, default=0, help="seed (default 0)")
-    r.add_argument("--epochs", type=arg.positive_int, default=30, help="epochs (default 30)")
-    r.add_argument("--workers", type=arg.workers, default=min(2, os.cpu_count() or 1),
-                   help="rendering processes (default 2)")
-    r.add_argument("--data", type=Path, default=Path("out/recognizer-data"),
-                   help="cache of rendered crops, reused by a rerun (default out/recognizer-data)")
+    _training_args(r, scenes=2000, epochs=30, data="out/recognizer-data", what="crops")
     r.add_argument("--lr", type=arg.positive_float, default=None,
                    help="peak learning rate of the one-cycle schedule (default 0.003)")
     r.add_argument("--init", type=Path, default=None,
@@ -64,21 +56,29 @@ def add_train(sub: argparse._SubParsersAction) -> None:
                      "--out. The shipped model lives in pipeline/occlusion/weights. "
                      "Reproducible from --seed; a run stopped part way resumes from its last "
                      "finished epoch when run again with the same --out and settings.")
-    o.add_argument("--out", type=Path, required=True, help="folder for the weights and report")
-    o.add_argument("--scenes", type=arg.positive_int, default=1000,
-                   help="training scenes to render (default 1000, about 15 min on 2 cores)")
-    o.add_argument("--seed", type=arg.seed, default=0, help="seed (default 0)")
-    o.add_argument("--epochs", type=arg.positive_int, default=12, help="epochs (default 12)")
-    o.add_argument("--workers", type=arg.workers, default=min(2, os.cpu_count() or 1),
-                   help="rendering processes (default 2)")
-    o.add_argument("--data", type=Path, default=Path("out/occlusion-data"),
-                   help="cache of rendered pairs, reused by a rerun (default out/occlusion-data)")
+    _training_args(o, scenes=1000, epochs=12, data="out/occlusion-data", what="pairs",
+                   scenes_note=", about 30 min on 2 cores")
     o.add_argument("--threshold", type=arg.probability, default=None,
                    help="the probability from which a pair is an edge (default: the best "
                    "pair F1 on the calibration scenes; the shipped model uses 0.6, chosen on "
                    "a development build's decisions)")
     o.set_defaults(func=_cmd_train_occlusion)
 
+
+
+def _training_args(p: argparse.ArgumentParser, scenes: int, epochs: int, data: str, what: str,
+                   scenes_note: str = "") -> None:
+    """The options both trainers take: --out, --scenes, --seed, --epochs, --workers, --data."""
+    p.add_argument("--out", type=Path, required=True, help="folder for the weights and report")
+    p.add_argument("--scenes", type=arg.positive_int, default=scenes,
+                   help=f"training scenes to render (default {scenes}{scenes_note})")
+    p.add_argument("--seed", type=arg.seed, default=0, help="seed (default 0)")
+    p.add_argument("--epochs", type=arg.positive_int, default=epochs,
+                   help=f"epochs (default {epochs})")
+    p.add_argument("--workers", type=arg.workers, default=min(2, os.cpu_count() or 1),
+                   help="rendering processes (default 2)")
+    p.add_argument("--data", type=Path, default=Path(data),
+                   help=f"cache of rendered {what}, reused by a rerun (default {data})")
 
 def _cmd_train_recognizer(a: argparse.Namespace) -> None:
     from console.progress import ProgressPrinter

@@ -23,7 +23,6 @@ seed on a CPU (deterministic algorithms, a fixed thread count).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from collections.abc import Callable
@@ -48,6 +47,7 @@ from pipeline.occlusion.weights import (
 from pipeline.recognize.calibration import fit_temperature as fit_softmax_temperature
 from pipeline.recognize.checkpoint import (
     TrainingState,
+    arrays_fingerprint,
     load_checkpoint,
     remove_checkpoint,
     save_checkpoint,
@@ -118,12 +118,8 @@ def targets(fraction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def fingerprint(data: PairSet) -> str:
     """A short hash of the pairs: their labels and scenes, and every 97th input."""
-    h = hashlib.blake2b(digest_size=12)
-    for a in (data.fraction, data.scene, data.source, data.images[::97], data.scalars[::97]):
-        a = np.ascontiguousarray(a)
-        h.update(str((a.dtype, a.shape)).encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
+    return arrays_fingerprint(data.fraction, data.scene, data.source, data.images[::97],
+                              data.scalars[::97])
 
 
 @torch.no_grad()
@@ -197,11 +193,7 @@ def train(data: PairSet, config: OcclusionTrainConfig, out_dir: Path | None = No
         spent, start = 0.0, 0
         state = load_checkpoint(out_dir, config, fp)
         if state is not None:
-            net.load_state_dict(state.net)
-            opt.load_state_dict(state.optimizer)
-            sched.load_state_dict(state.schedule)
-            rng.bit_generator.state = state.batch_rng
-            torch.set_rng_state(state.torch_rng)
+            state.restore(net, opt, sched, rng)
             history, spent, start = state.history, state.train_seconds, state.epoch
         loss_fn = nn.BCEWithLogitsLoss(reduction="none")
         t0 = time.perf_counter()

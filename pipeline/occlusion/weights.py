@@ -19,6 +19,7 @@ from typing import Any
 
 from pipeline.occlusion.model import OcclusionNet, OcclusionNetConfig
 from pipeline.occlusion.pairs import SCALAR_NAMES
+from pipeline.recognize.weights import read_tensors, write_tensors
 from scenes.errors import FreeGraspError
 
 FORMAT = "freegrasp-occlusion-1"
@@ -51,12 +52,6 @@ class OcclusionWeights:
 
 
 def save_weights(path: Path, w: OcclusionWeights) -> Path:
-    from safetensors.torch import save
-
-    from scenes.files import atomic_write_bytes
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tensors = {f"net.{k}": v.detach().contiguous().clone() for k, v in w.net.state_dict().items()}
     c = w.calibration
     meta = {"format": FORMAT, "config": json.dumps(w.net.config.to_json()),
@@ -64,8 +59,7 @@ def save_weights(path: Path, w: OcclusionWeights) -> Path:
             "threshold": repr(float(c.threshold)), "unsure_low": repr(float(c.unsure_low)),
             "unsure_high": repr(float(c.unsure_high)),
             "training": json.dumps(w.training, default=str)}
-    atomic_write_bytes(path, save(tensors, metadata=meta))
-    return path
+    return write_tensors(path, tensors, meta)
 
 
 def weights_file(path: Path | None = None) -> Path:
@@ -78,19 +72,13 @@ def weights_file(path: Path | None = None) -> Path:
 def load_weights(path: Path | None = None) -> OcclusionWeights:
     """Read a weights file (default: the shipped one); a missing, damaged or foreign file
     is an :class:`OcclusionWeightsError` naming it and the command that rebuilds it."""
-    from safetensors import safe_open
-
     path = weights_file(path)
     if not path.is_file():
         raise OcclusionWeightsError(
             f"{path}: the occlusion estimator's weights file is missing; rebuild it with "
             f"`{REBUILD}`, or set [reasoner.occlusion] estimator = \"rules\"")
     try:
-        with safe_open(str(path), framework="pt") as f:
-            meta = f.metadata() or {}
-            tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 (safe_open API)
-        if meta.get("format") != FORMAT:
-            raise ValueError(f"format {meta.get('format')!r}, expected {FORMAT!r}")
+        meta, tensors = read_tensors(path, FORMAT)
         if json.loads(meta["scalars"]) != list(SCALAR_NAMES):
             raise ValueError("its pair inputs are not the ones this version computes")
         net = OcclusionNet(OcclusionNetConfig.from_json(json.loads(meta["config"])))

@@ -24,7 +24,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import networkx as nx
 import numpy as np
@@ -44,6 +44,7 @@ from pipeline.reasoning.obstruction import (
     OcclusionConfig,
     PickPlan,
     check_estimator,
+    learned_estimator,
     perceived_occlusion,
     plan_pick,
 )
@@ -52,9 +53,6 @@ from pipeline.reasoning.regions import BinFrame, estimate_bin, estimate_regions,
 from pipeline.records import Decision, Mark, Recognition
 from pipeline.stages import ReasonContext
 from scenes.views import Observation
-
-if TYPE_CHECKING:
-    from pipeline.occlusion.estimator import LearnedOcclusion
 
 MIN_REGION_PIXELS = 20
 
@@ -99,16 +97,7 @@ class GeometricReasoner:
         and the occlusion network when it is the estimator."""
         self.matcher.warm_up()
         if self.config.occlusion.estimator == "learned":
-            self._occlusion_estimator().weights  # noqa: B018 (loads them)
-
-    def _occlusion_estimator(self) -> LearnedOcclusion:
-        """The learned estimator of ``config.occlusion.weights`` (one per file and process)."""
-        from pathlib import Path
-
-        from pipeline.occlusion.estimator import shared_estimator
-
-        path = self.config.occlusion.weights
-        return shared_estimator(Path(path) if path else None)
+            learned_estimator(self.config.occlusion).weights  # noqa: B018 (loads them)
 
     # ------------------------------------------------------------------ decide
 

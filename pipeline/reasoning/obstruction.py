@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import networkx as nx
 import numpy as np
@@ -32,6 +33,9 @@ import numpy as np
 from pipeline.reasoning.regions import label_image
 from scenes.ground_truth import break_cycles
 from scenes.views import Observation
+
+if TYPE_CHECKING:
+    from pipeline.occlusion.estimator import LearnedOcclusion
 
 _DIRS = ((0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))
 _DISTANCES = (1, 2)
@@ -96,13 +100,19 @@ def perceived_occlusion(obs: Observation, regions: Mapping[int, np.ndarray],
     cfg = config or OcclusionConfig()
     check_estimator(cfg)
     if cfg.estimator == "learned":
-        from pathlib import Path
-
-        from pipeline.occlusion.estimator import shared_estimator
-
-        estimator = shared_estimator(Path(cfg.weights) if cfg.weights else None)
-        return estimator.estimate(obs.rgb, obs.depth, regions, obs.camera.intrinsics.fx)
+        return learned_estimator(cfg).estimate(obs.rgb, obs.depth, regions,
+                                               obs.camera.intrinsics.fx)
     return estimate_occlusion(obs.depth, regions, cfg)
+
+
+def learned_estimator(config: OcclusionConfig) -> LearnedOcclusion:
+    """The learned estimator of ``config.weights`` ("" for the shipped file), one per file
+    and process."""
+    from pathlib import Path
+
+    from pipeline.occlusion.estimator import shared_estimator
+
+    return shared_estimator(Path(config.weights) if config.weights else None)
 
 
 def estimate_occlusion(depth: np.ndarray, regions: Mapping[int, np.ndarray],

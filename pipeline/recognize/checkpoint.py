@@ -34,14 +34,20 @@ def _settings(config: Any) -> dict[str, Any]:
     return {k: v for k, v in d.items() if k not in _NOT_TRAINING}
 
 
-def crops_fingerprint(data: CropSet) -> str:
-    """A short hash of the crops: their labels and scenes, and every 97th image."""
+def arrays_fingerprint(*arrays: np.ndarray) -> str:
+    """A short hash of ``arrays``: their dtypes, shapes and bytes, in order."""
     h = hashlib.blake2b(digest_size=12)
-    for a in (data.classes, data.colours, data.scene, data.images[::97], data.scalars[::97]):
+    for a in arrays:
         a = np.ascontiguousarray(a)
         h.update(str((a.dtype, a.shape)).encode())
         h.update(a.tobytes())
     return h.hexdigest()
+
+
+def crops_fingerprint(data: CropSet) -> str:
+    """A short hash of the crops: their labels and scenes, and every 97th image."""
+    return arrays_fingerprint(data.classes, data.colours, data.scene, data.images[::97],
+                              data.scalars[::97])
 
 
 @dataclass
@@ -57,6 +63,15 @@ class TrainingState:
     torch_rng: torch.Tensor
     history: list[dict[str, float]]
     train_seconds: float  # [s] spent training before this process
+
+    def restore(self, net: torch.nn.Module, optimizer: Any, schedule: Any,
+                batch_rng: np.random.Generator) -> None:
+        """Put the network, optimizer, schedule and both random streams where they were."""
+        net.load_state_dict(self.net)
+        optimizer.load_state_dict(self.optimizer)
+        schedule.load_state_dict(self.schedule)
+        batch_rng.bit_generator.state = self.batch_rng
+        torch.set_rng_state(self.torch_rng)
 
 
 def save_checkpoint(out: Path, state: TrainingState, config: Any, fingerprint: str) -> Path:

@@ -202,11 +202,7 @@ def _train_recognizer(data: CropSet, config: TrainConfig, out_dir: Path | None,
     fingerprint = crops_fingerprint(data) if out_dir is not None else ""
     resumed = load_checkpoint(out_dir, config, fingerprint)
     if resumed is not None:
-        net.load_state_dict(resumed.net)
-        opt.load_state_dict(resumed.optimizer)
-        sched.load_state_dict(resumed.schedule)
-        rng.bit_generator.state = resumed.batch_rng
-        torch.set_rng_state(resumed.torch_rng)
+        resumed.restore(net, opt, sched, rng)
         step, start, spent = resumed.step, resumed.epoch, resumed.train_seconds
         history = list(resumed.history)
     if progress:

@@ -63,13 +63,34 @@ class RecognizerWeights:
     path: Path | None = None
 
 
-def save_weights(path: Path, w: RecognizerWeights) -> Path:
+def write_tensors(path: Path, tensors: dict[str, torch.Tensor], meta: dict[str, str]) -> Path:
+    """Write a safetensors file of ``tensors`` with string metadata ``meta`` (a temporary
+    file, then a rename), making its folder if need be."""
     from safetensors.torch import save
 
     from scenes.files import atomic_write_bytes
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(path, save(tensors, metadata=meta))
+    return path
+
+
+def read_tensors(path: Path, file_format: str
+                 ) -> tuple[dict[str, str], dict[str, torch.Tensor]]:
+    """(metadata, tensors) of a safetensors file whose ``format`` metadata is
+    ``file_format``; ValueError (or safetensors' own error) when it is not."""
+    from safetensors import safe_open
+
+    with safe_open(str(path), framework="pt") as f:
+        meta = f.metadata() or {}
+        tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 (safe_open API)
+    if meta.get("format") != file_format:
+        raise ValueError(f"format {meta.get('format')!r}, expected {file_format!r}")
+    return meta, tensors
+
+
+def save_weights(path: Path, w: RecognizerWeights) -> Path:
     tensors = {f"net.{k}": v.detach().contiguous().clone()
                for k, v in w.net.state_dict().items()}
     if w.calibration.centroids is not None:
@@ -84,8 +105,7 @@ def save_weights(path: Path, w: RecognizerWeights) -> Path:
             "ood_mahalanobis_threshold": repr(float(w.calibration.mahalanobis_threshold)),
             "views": str(int(w.calibration.views)),
             "training": json.dumps(w.training, default=str)}
-    atomic_write_bytes(path, save(tensors, metadata=meta))
-    return path
+    return write_tensors(path, tensors, meta)
 
 
 def file_sha256(path: Path) -> str:
@@ -105,19 +125,13 @@ def weights_file(path: Path | None = None) -> Path:
 def load_weights(path: Path | None = None) -> RecognizerWeights:
     """Read a weights file (default: the shipped one); a missing or damaged file is a
     :class:`RecognizerError` naming it and the command that rebuilds it."""
-    from safetensors import safe_open
-
     path = weights_file(path)
     if not path.is_file():
         raise RecognizerError(f"{path}: the recognizer's weights file is missing; rebuild it "
                               f"with `{REBUILD}` (about an hour on 2 cores), or choose "
                               "--recognizer none")
     try:
-        with safe_open(str(path), framework="pt") as f:
-            meta = f.metadata() or {}
-            tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 (safe_open API)
-        if meta.get("format") != FORMAT:
-            raise ValueError(f"format {meta.get('format')!r}, expected {FORMAT!r}")
+        meta, tensors = read_tensors(path, FORMAT)
         config = NetConfig.from_json(json.loads(meta["config"]))
         net = RecognizerNet(config)
         net.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("net.")})
