@@ -110,7 +110,6 @@ class Controller:
         self.steps = StepFlow(self, EpisodeConfig(MAX_STEPS, stop_on))
         self._warm_thread: threading.Thread | None = None
         self._obs_ready = threading.Event()
-        self._imports_done = threading.Event()
         self.warm_up_ended = threading.Event()
         """Set once the start-up warm-up of the backends ended, ready or failed."""
         self._closed = threading.Event()
@@ -328,7 +327,6 @@ class Controller:
     def _do_start(self, seed: int, n_objects: int | None, dataset: Path | None,
                   row: int | None, difficulty: str | None = None) -> None:
         self.progress("Loading the scene…")
-        self._imports_done.wait(120.0)
         try:
             if dataset is not None:
                 self._do_open_dataset(dataset)
@@ -463,17 +461,11 @@ class Controller:
     # ------------------------------------------------------------------ backends
 
     def _warm(self) -> None:
-        # torch first, alone: while it is half imported, scipy's array-API checks in other
-        # threads (Rotation, used by drawing and planning) read sys.modules["torch"].Tensor
-        # and fail. The backends are built once the scene is shown: built beside it, their
-        # imports hold the interpreter lock and the scene is shown later, the backends no
-        # sooner.
-        try:
-            import torch  # noqa: F401
-        except ImportError:
-            pass
-        finally:
-            self._imports_done.set()
+        # The scene first: the backends' imports (torch above all) hold the interpreter
+        # lock, and built beside the scene they would show it later and be ready no
+        # sooner. Nothing the scene job runs may use scipy's array-checked functions
+        # (Rotation, interpolation): while torch is half imported they read
+        # sys.modules["torch"].Tensor and fail (tests/console/test_warm_up_order.py).
         try:
             self._obs_ready.wait(120.0)
             p = self._given_pipeline or self.choice.build()

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import trimesh
 import viser
-from scipy.spatial.transform import Rotation
+import viser.transforms as vtf
 
 from pipeline.grasping.push import PushCandidate
 from pipeline.records import GraspCandidate, Mark
@@ -50,7 +50,10 @@ STEM = 0.06  # approach stem drawn behind the palm [m]
 
 
 def wxyz_from_matrix(R: np.ndarray) -> tuple[float, float, float, float]:
-    x, y, z, w = Rotation.from_matrix(np.asarray(R)[:3, :3]).as_quat()
+    """The unit quaternion (w, x, y, z) of the rotation in ``R``'s top-left 3 x 3 block.
+    viser's own conversion, not scipy's: scenes are drawn while torch is still being
+    imported in another thread, and scipy's array checks fail on a half-imported torch."""
+    w, x, y, z = vtf.SO3.from_matrix(np.asarray(R, dtype=float)[:3, :3]).wxyz
     return (float(w), float(x), float(y), float(z))
 
 
