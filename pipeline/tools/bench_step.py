@@ -21,15 +21,18 @@ STAGES = ("localize", "mark", "recognize", "reason", "segment", "grasp")
 def bench_step(n_scenes: int = 10, seed: int = 100, localizer: str = "oracle",
                instruction: str | None = None, n_objects: int = 20) -> dict[str, Any]:
     """Median per-stage and per-step seconds over ``n_scenes`` generated scenes (one warm-up
-    step first, so model loading is not counted; it is reported separately)."""
+    step first, so model loading is not counted; it is reported separately as the start-up:
+    building the backends, the first scene and that step, what a user waits for before a
+    first decision; the other scenes are generated after it)."""
     choice = BackendChoice(localizer=localizer)
     t0 = time.perf_counter()
     pipeline = choice.build()
-    views = [observe(generate_scene(seed + k, n_objects=n_objects)) for k in range(n_scenes)]
+    views = [observe(generate_scene(seed, n_objects=n_objects))]
     obs0 = Observation.from_view(views[0])
     first = views[0].scene.objects[0].class_name
     pipeline.propose(obs0, instruction or f"the {first}", ReasonContext())  # warm-up: loads models
     startup = time.perf_counter() - t0
+    views += [observe(generate_scene(seed + k, n_objects=n_objects)) for k in range(1, n_scenes)]
     per_stage: dict[str, list[float]] = {s: [] for s in STAGES}
     total, marks = [], []
     for v in views:
