@@ -65,7 +65,6 @@ def add_train(sub: argparse._SubParsersAction) -> None:
     o.set_defaults(func=_cmd_train_occlusion)
 
 
-
 def _training_args(p: argparse.ArgumentParser, scenes: int, epochs: int, data: str, what: str,
                    scenes_note: str = "") -> None:
     """The options both trainers take: --out, --scenes, --seed, --epochs, --workers, --data."""
@@ -79,6 +78,7 @@ def _training_args(p: argparse.ArgumentParser, scenes: int, epochs: int, data: s
                    help="rendering processes (default 2)")
     p.add_argument("--data", type=Path, default=Path(data),
                    help=f"cache of rendered {what}, reused by a rerun (default {data})")
+
 
 def _cmd_train_recognizer(a: argparse.Namespace) -> None:
     from console.progress import ProgressPrinter

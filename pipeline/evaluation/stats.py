@@ -91,7 +91,7 @@ def instruction_stats(rows: Sequence[Scenario], static_rows: Sequence[RowResult]
         from pipeline.reasoning.embedding import get_model
 
         def encode(texts: Sequence[str]) -> np.ndarray:
-            return get_model().encode(list(texts), batch_size=64)
+            return get_model().encode(list(texts))
     groups = scenarios(rows)
     texts = sorted({r.annotation for r in rows})
     vec = dict(zip(texts, encode(texts), strict=True)) if texts else {}

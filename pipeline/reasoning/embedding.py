@@ -81,8 +81,7 @@ class PhraseEmbedder:
         keys = [_template(p) for p in phrases]
         missing = sorted({k for k in keys if k not in self._cache})
         if missing:
-            vecs = get_model().encode(missing, batch_size=64)
-            for k, v in zip(missing, np.asarray(vecs, dtype=np.float32), strict=True):
+            for k, v in zip(missing, get_model().encode(missing), strict=True):
                 self._cache[k] = v
         if not keys:
             return np.zeros((0, 384), dtype=np.float32)
