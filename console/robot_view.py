@@ -9,14 +9,19 @@ consistent with PyBullet's gear constraints.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import threading
 import time
+import zipfile
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import viser
 
 from robots.assets import ARM_JOINT_NAMES, GRIPPER_DRIVER_JOINT, combined_urdf_path
+from scenes.files import atomic_write_bytes
 
 
 def cfg_from_joint_state(actuated: tuple[str, ...], q: np.ndarray, gripper: float,
@@ -46,30 +51,81 @@ def _colour_of(mesh: Any) -> np.ndarray:
     return np.array([180, 180, 180, 255], np.uint8)
 
 
-def simplify_meshes(urdf: Any, keep: float = MESH_KEEP) -> int:
+def simplify_meshes(urdf: Any, keep: float = MESH_KEEP, cache_dir: Path | None = None) -> int:
     """Replace ``urdf``'s visual meshes (its yourdfpy scene) by decimated copies holding
     ``keep`` of their triangles (at least :data:`MIN_TRIANGLES`), in one flat colour each;
-    primitives stay. Returns the triangle count after."""
+    primitives stay. Returns the triangle count after.
+
+    The decimation (0.7 s of every console start) is kept in ``cache_dir`` (default
+    :func:`robots.assets.default_cache_dir`) under a name that carries the combined URDF's
+    content hash, ``keep`` and open3d's version, so a later start reads it instead; a cache
+    file that cannot be read, or that names other meshes, is decimated again and rewritten."""
+    import trimesh
+
+    meshes = {name: mesh for name, mesh in urdf.scene.geometry.items()
+              if not isinstance(mesh, trimesh.primitives.Primitive) and hasattr(mesh, "faces")}
+    path = _cache_path(keep, cache_dir)
+    decimated = _read_decimated(path)
+    if decimated is None or set(decimated) != set(meshes):
+        decimated = {name: (*_decimate(mesh, keep), _colour_of(mesh))
+                     for name, mesh in meshes.items()}
+        _write_decimated(path, decimated)
+    total = 0
+    for name, (vertices, faces, rgba) in decimated.items():
+        plain = trimesh.Trimesh(vertices, faces, process=False)
+        plain.visual = trimesh.visual.ColorVisuals(
+            plain, face_colors=np.tile(rgba, (len(faces), 1)))
+        urdf.scene.geometry[name] = plain
+        total += len(faces)
+    return total
+
+
+def _decimate(mesh: Any, keep: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices [m] and triangles of ``mesh`` decimated to ``keep`` of its triangles."""
     import open3d as o3d
     import trimesh
 
-    total = 0
-    for name, mesh in list(urdf.scene.geometry.items()):
-        if isinstance(mesh, trimesh.primitives.Primitive) or not hasattr(mesh, "faces"):
-            continue
-        plain = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=True)
-        target = max(MIN_TRIANGLES, int(len(plain.faces) * keep))
-        if len(plain.faces) > target:
-            o = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(plain.vertices),
-                                          o3d.utility.Vector3iVector(plain.faces))
-            o = o.simplify_quadric_decimation(target)
-            plain = trimesh.Trimesh(np.asarray(o.vertices), np.asarray(o.triangles),
-                                    process=False)
-        plain.visual = trimesh.visual.ColorVisuals(
-            plain, face_colors=np.tile(_colour_of(mesh), (len(plain.faces), 1)))
-        urdf.scene.geometry[name] = plain
-        total += len(plain.faces)
-    return total
+    plain = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=True)
+    target = max(MIN_TRIANGLES, int(len(plain.faces) * keep))
+    if len(plain.faces) <= target:
+        return np.asarray(plain.vertices, float), np.asarray(plain.faces, np.int64)
+    o = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(plain.vertices),
+                                  o3d.utility.Vector3iVector(plain.faces))
+    o = o.simplify_quadric_decimation(target)
+    return np.asarray(o.vertices, float), np.asarray(o.triangles, np.int64)
+
+
+def _cache_path(keep: float, cache_dir: Path | None) -> Path:
+    from importlib.metadata import version  # importing open3d itself takes 0.8 s
+
+    from robots.assets import combined_urdf_path, default_cache_dir
+
+    key = f"{combined_urdf_path().stem}-{keep:g}-{MIN_TRIANGLES}-o3d{version('open3d')}"
+    return (cache_dir or default_cache_dir()) / f"visuals-{key}.npz"
+
+
+Decimated = dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]
+"""Mesh name -> (vertices (n, 3) [m], triangles (m, 3), RGBA uint8)."""
+
+
+def _read_decimated(path: Path) -> Decimated | None:
+    """The meshes cached in ``path``; None when it is missing or unreadable."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = [str(n) for n in z["names"]]
+            return {n: (z[f"v{k}"], z[f"f{k}"], z[f"c{k}"]) for k, n in enumerate(names)}
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
+def _write_decimated(path: Path, meshes: Decimated) -> None:
+    arrays: dict[str, np.ndarray] = {"names": np.array(list(meshes))}
+    for k, (v, f, c) in enumerate(meshes.values()):
+        arrays.update({f"v{k}": v, f"f{k}": f, f"c{k}": c})
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    with contextlib.suppress(OSError):  # a read-only cache folder: decimate again next time
+        atomic_write_bytes(path, buf.getvalue())
 
 
 class RobotView:

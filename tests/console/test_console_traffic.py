@@ -62,3 +62,43 @@ def test_the_robot_is_sent_with_a_fifth_of_its_triangles(server) -> None:
     with ByteMeter(server) as heavy:
         RobotView(server, root="/heavy", keep=1.0)
     assert heavy.bytes > 3 * light.bytes
+
+
+@pytest.mark.slow
+def test_the_decimated_robot_is_cached_and_a_bad_cache_is_rebuilt(tmp_path, monkeypatch) -> None:
+    """A second start reads the decimated meshes from the cache (open3d's decimation is not
+    run) and gets the same meshes; a corrupt cache file is decimated again and rewritten."""
+    import open3d as o3d
+    import yourdfpy
+
+    from console.robot_view import simplify_meshes
+    from robots.assets import combined_urdf_path
+
+    def load():
+        return yourdfpy.URDF.load(str(combined_urdf_path()), load_meshes=True,
+                                  build_scene_graph=True, load_collision_meshes=False,
+                                  build_collision_scene_graph=False)
+
+    cold = load()
+    total = simplify_meshes(cold, cache_dir=tmp_path)
+    (cached,) = tmp_path.glob("visuals-*.npz")
+    real = o3d.geometry.TriangleMesh.simplify_quadric_decimation
+
+    def refuse(*a, **k):
+        raise AssertionError("decimated although the cache holds the meshes")
+
+    monkeypatch.setattr(o3d.geometry.TriangleMesh, "simplify_quadric_decimation", refuse)
+    warm = load()
+    assert simplify_meshes(warm, cache_dir=tmp_path) == total
+    assert set(warm.scene.geometry) == set(cold.scene.geometry)
+    for name, g in cold.scene.geometry.items():
+        w = warm.scene.geometry[name]
+        assert np.array_equal(w.faces, g.faces) and np.allclose(w.vertices, g.vertices)
+        assert np.array_equal(w.visual.face_colors, g.visual.face_colors)
+
+    cached.write_bytes(b"not a zip file")
+    calls = []
+    monkeypatch.setattr(o3d.geometry.TriangleMesh, "simplify_quadric_decimation",
+                        lambda self, n: calls.append(n) or real(self, n))
+    assert simplify_meshes(load(), cache_dir=tmp_path) == total
+    assert calls and cached.stat().st_size > 1000  # decimated again, and the file rewritten
