@@ -20,7 +20,12 @@ from typing import Any
 import numpy as np
 import viser
 
-from robots.assets import ARM_JOINT_NAMES, GRIPPER_DRIVER_JOINT, combined_urdf_path
+from robots.assets import (
+    ARM_JOINT_NAMES,
+    GRIPPER_DRIVER_JOINT,
+    combined_urdf_path,
+    default_cache_dir,
+)
 from scenes.files import atomic_write_bytes
 
 
@@ -56,7 +61,7 @@ def simplify_meshes(urdf: Any, keep: float = MESH_KEEP, cache_dir: Path | None =
     ``keep`` of their triangles (at least :data:`MIN_TRIANGLES`), in one flat colour each;
     primitives stay. Returns the triangle count after.
 
-    The decimation (0.7 s of every console start) is kept in ``cache_dir`` (default
+    The decimation (about 0.8 s of every console start) is kept in ``cache_dir`` (default
     :func:`robots.assets.default_cache_dir`) under a name that carries the combined URDF's
     content hash, ``keep`` and open3d's version, so a later start reads it instead; a cache
     file that cannot be read, or that names other meshes, is decimated again and rewritten."""
@@ -97,8 +102,6 @@ def _decimate(mesh: Any, keep: float) -> tuple[np.ndarray, np.ndarray]:
 
 def _cache_path(keep: float, cache_dir: Path | None) -> Path:
     from importlib.metadata import version  # importing open3d itself takes 0.8 s
-
-    from robots.assets import combined_urdf_path, default_cache_dir
 
     key = f"{combined_urdf_path().stem}-{keep:g}-{MIN_TRIANGLES}-o3d{version('open3d')}"
     return (cache_dir or default_cache_dir()) / f"visuals-{key}.npz"
