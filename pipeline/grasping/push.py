@@ -100,6 +100,10 @@ class PushPlannerConfig:
     crop_margin: float = 0.12
     cell: float = 0.002
     floor_band: float = 0.006
+    own_band: float = 0.006
+    """Scene points beside the mask within this distance [m] of its footprint are taken for
+    the object's own sides (a region often holds only its top): they move with it, not
+    against it."""
     n_directions: int = 16
     distances: tuple[float, ...] = (0.04, 0.06, 0.08)
     free_after: float = 0.01
@@ -153,6 +157,10 @@ def plan_pushes(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     floor = b.floor_z
     others = clouds.scene_points[~clouds.scene_near_mask]
     others = others[others[:, 2] > floor + cfg.floor_band]
+    inner = np.array([b.inner_x, b.inner_y]) / 2 - 0.003  # the walls are the grid's own
+    own = _beside(others[:, :2], obj[:, :2], cfg.own_band, cfg.cell) & \
+        (np.abs(others[:, :2] - b.centre[:2]) < inner).all(axis=1)
+    sides, others = others[own], others[~own]
     lo = np.minimum(obj.min(axis=0), clouds.scene_points.min(axis=0)) - 0.05
     hi = np.maximum(obj.max(axis=0), clouds.scene_points.max(axis=0)) + 0.05
     walls = bin_wall_points(b, lo, hi, 0.002)
@@ -168,7 +176,7 @@ def plan_pushes(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     top = float(obj[:, 2].max())
     if top - floor < cfg.press + cfg.floor_clearance + 0.002:
         return PushPlan((), f"the object is {(top - floor) * 1e3:.0f} mm high: too flat to press on")
-    pushes = _press_points(obj, others, walls, shift, cfg, gripper)
+    pushes = _press_points(obj, sides, others, walls, shift, cfg, gripper)
     if not pushes:
         return PushPlan((), "the closed gripper cannot come down on the object's top clear of "
                             "the walls and its neighbours")
@@ -272,10 +280,12 @@ def _best_drag(grid: _Clearance, foot: np.ndarray, before: float,
     return None if best is None else (best[1], best[2])
 
 
-def _press_points(obj: np.ndarray, others: np.ndarray, walls: np.ndarray, shift: np.ndarray,
-                  cfg: PushPlannerConfig, gripper: GripperModel
+def _press_points(obj: np.ndarray, sides: np.ndarray, others: np.ndarray, walls: np.ndarray,
+                  shift: np.ndarray, cfg: PushPlannerConfig, gripper: GripperModel
                   ) -> list[tuple[np.ndarray, np.ndarray, float, float]]:
-    """(start, end, yaw, lean) of the press points that pass the checks, best first."""
+    """(start, end, yaw, lean) of the press points that pass the checks, best first.
+    ``sides``: scene points beside the mask taken for the object's own (only the pads may
+    touch them, as the object's)."""
     top = float(obj[:, 2].max())
     cap = obj[obj[:, 2] >= top - cfg.cap_depth]
     centre = cap[:, :2].mean(axis=0)
@@ -283,6 +293,7 @@ def _press_points(obj: np.ndarray, others: np.ndarray, walls: np.ndarray, shift:
     step = max(1, len(order) // cfg.max_press_points)
     picks = [centre] + [cap[i, :2] for i in order[::step][:cfg.max_press_points]]
     obstacles = np.concatenate([others, walls]) if len(walls) else others
+    itself = np.concatenate([obj, sides])
     half_w = 0.5 * gripper.pad_width
     half_t = gripper.finger_thickness  # both closed pads, side by side
     out: list[tuple[np.ndarray, np.ndarray, float, float]] = []
@@ -300,7 +311,8 @@ def _press_points(obj: np.ndarray, others: np.ndarray, walls: np.ndarray, shift:
                          cfg.collision_margin):
                     continue
                 # the object itself: only the pads may touch it
-                _, behind, _ = gripper.parts((obj - origin) @ R, 0.0, 0.0, cfg.collision_margin)
+                _, behind, _ = gripper.parts((itself - origin) @ R, 0.0, 0.0,
+                                             cfg.collision_margin)
                 if behind.any():
                     continue
                 moved = [np.r_[f * shift, 0.0] for f in (0.5, 1.0)]
@@ -351,6 +363,22 @@ def _hits(gripper: GripperModel, pts: np.ndarray, origin: np.ndarray, R: np.ndar
         return False
     fingers, behind, _ = gripper.parts((near - origin) @ R, 0.0, sweep, margin)
     return bool((fingers | behind).any())
+
+
+def _beside(xy: np.ndarray, footprint: np.ndarray, band: float, cell: float) -> np.ndarray:
+    """Which of the points ``xy`` (N, 2) [m] lie within ``band`` [m] of the footprint
+    points (M, 2), on a grid of ``cell`` [m] (none for a ``band`` <= 0)."""
+    if len(xy) == 0 or len(footprint) == 0 or band <= 0:
+        return np.zeros(len(xy), dtype=bool)
+    lo = np.minimum(xy.min(axis=0), footprint.min(axis=0)) - band - cell
+    ij = np.floor((footprint - lo) / cell).astype(int)
+    grid = np.zeros(tuple(np.floor((np.maximum(xy.max(axis=0), footprint.max(axis=0)) + band
+                                    + cell - lo) / cell).astype(int) + 1), np.uint8)
+    grid[ij[:, 0], ij[:, 1]] = 1
+    r = int(math.ceil(band / cell))
+    grid = cv2.dilate(grid, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    q = np.floor((xy - lo) / cell).astype(int)
+    return grid[q[:, 0], q[:, 1]].astype(bool)
 
 
 def _covered(points: np.ndarray, cell: float) -> float:

@@ -59,10 +59,14 @@ def test_growth_stops_at_grow_px_and_at_claimed_pixels(cube_in_corner) -> None:
 
 
 def test_a_cube_in_a_corner_gets_a_drag_once_its_sides_are_its_own(cube_in_corner) -> None:
+    """Its sides are its own when the mask covers them (grown, or the truth) and, for the
+    push planner, when they lie within ``own_band`` of the region's footprint."""
     scene, _, obs, marks, truth = cube_in_corner
     cfg = PushPlannerConfig(bin=scene.workcell.red_bin)
+    blind = PushPlannerConfig(bin=scene.workcell.red_bin, own_band=0.0)
     region = watershed_regions(obs, marks)[marks[0].id]
     mask = GROWN.segment(obs, Decision(marks[0].id, "", True, ""), marks).mask
-    assert plan_pushes(obs.depth, obs.camera, truth, cfg).pushes  # the reference: truth
-    assert not plan_pushes(obs.depth, obs.camera, region, cfg).pushes  # its own sides block it
-    assert plan_pushes(obs.depth, obs.camera, mask, cfg).pushes
+    assert plan_pushes(obs.depth, obs.camera, truth, blind).pushes  # the reference: truth
+    assert not plan_pushes(obs.depth, obs.camera, region, blind).pushes  # its sides block it
+    assert plan_pushes(obs.depth, obs.camera, mask, blind).pushes
+    assert plan_pushes(obs.depth, obs.camera, region, cfg).pushes

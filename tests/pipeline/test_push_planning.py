@@ -91,6 +91,31 @@ def test_a_die_in_a_corner_is_pulled_out_with_a_lean_clear_of_both_walls() -> No
     assert sum(gripper_hits(upright, walls).values()) > 0  # the lean is what clears them
 
 
+def test_a_mask_of_only_the_top_does_not_make_the_objects_sides_obstacles() -> None:
+    """A 57 mm cube flush in the (+x, +y) corner, its mask only the top face (as a depth
+    region often is): the sides seen beside the mask move with the cube, so it is still
+    dragged out of the corner. Taken for neighbours, they block every drag."""
+    size = 0.057
+    half = extents("rubik's cube", size)[:2] / 2
+    cube = resting(1, "rubik's cube", size, (BIN.inner_x / 2 - half[0] - 0.001,
+                                              BIN.inner_y / 2 - half[1] - 0.001), 0.0)
+    view = view_of(cube)
+    obs, mask = observation_and_mask(view, 1)
+    pts, uv = view.camera.depth_to_points(view.depth)
+    top = float(world_points(view, (1,))[:, 2].max())
+    top_face = np.zeros_like(mask.mask)
+    on_top = (view.instances[uv[:, 1], uv[:, 0]] == 1) & (pts[:, 2] > top - 0.004)
+    top_face[uv[on_top, 1], uv[on_top, 0]] = True
+    sides = int(mask.mask.sum() - top_face.sum())
+    assert sides > 0.1 * mask.mask.sum()  # the camera sees the sides beside the top
+    plan = plan_pushes(obs.depth, obs.camera, top_face)
+    assert plan.pushes, plan.reason
+    d = np.subtract(plan.pushes[0].end, plan.pushes[0].start)[:2]
+    assert d[0] < 0 and d[1] < 0  # out of the corner
+    blind = plan_pushes(obs.depth, obs.camera, top_face, PushPlannerConfig(own_band=0.0))
+    assert not blind.pushes and "more room" in blind.reason
+
+
 def test_nothing_is_pushed_that_has_room_or_is_too_flat() -> None:
     cube = resting(1, "rubik's cube", 0.05, (0.0, 0.0), 0.0)
     _, plan = _plan(cube)
