@@ -112,6 +112,9 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
                     help="objects at rest made static: 'idle' (default) until something comes "
                     "near or moves under them, 'away' only while the arm is out of the bin, "
                     "'off' never (to compare)")
+    cl.add_argument("--pushes", type=arg.non_negative_int, default=0,
+                    help="pushes per episode when no free object has a grasp, as the episode "
+                    "engine makes (default 0: the episode ends)")
     cl.set_defaults(func=_cmd_bench_clutter)
     rp = s.add_parser("replay", help="an episode run's recorded picks executed again in fresh "
                       "worlds: which failures an executor or physics change turns into picks",
@@ -397,7 +400,7 @@ def _cmd_bench_clutter(a: argparse.Namespace) -> None:
 
     bar = ProgressPrinter("clutter")
     r = bench_clutter(tuple(a.sizes), a.scenes, a.picks, a.seed, freeze=a.freeze,
-                      progress=bar)
+                      pushes=a.pushes, progress=bar)
     bar.close()
     print(f"picks in clutter (objects at rest frozen: {FREEZE_WORDS[r['freeze']]}):")
     for n, v in r["sizes"].items():
@@ -409,6 +412,9 @@ def _cmd_bench_clutter(a: argparse.Namespace) -> None:
               f"waking {sp['waking']:.1f} s, "
               f"planning {sp['planning']:.1f} s (checks {sp['checks']:.1f} s); episode of "
               f"{a.picks} picks {v['episode_wall_median_s']:.1f} s median")
+        if a.pushes:
+            print(f"     {v['pushes']} pushes, {v['push_wall_s']:.1f} s wall for "
+                  f"{v['push_sim_s']:.1f} s simulated")
     print(json.dumps(r))
 
 

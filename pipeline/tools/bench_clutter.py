@@ -11,6 +11,12 @@ object held and placed in the blue bin), the share of the free objects whose gra
 estimated that got no candidate, wall seconds per simulated second, the split of the wall
 time (physics stepping, waking frozen objects, planning with its checks, the checks
 alone), and the wall time of each episode including perception.
+
+With ``pushes`` > 0, an episode in which no free object could be picked drags one of them
+into the open instead, as the episode engine does (the first, in the same seeded order,
+without a grasp that the push planner and the executor accept), then looks again: at
+most ``pushes`` times per episode. The pushes are counted with their wall and simulated
+seconds, apart from the picks' figures (the split and the episode times include them).
 """
 
 from __future__ import annotations
@@ -39,13 +45,15 @@ def _scene_seed(seed: int, n: int, k: int) -> int:
 
 
 def pick_free_object(world: Any, obs: Observation, rng: np.random.Generator,
-                     pipeline: Pipeline, tally: Counter[str] | None = None
-                     ) -> dict[str, Any] | None:
+                     pipeline: Pipeline, tally: Counter[str] | None = None,
+                     push: bool = False) -> dict[str, Any] | None:
     """Pick one free object of ``obs`` (the first, in a seeded order, that has a grasp the
     executor accepts) with ``pipeline``'s marks, regions and grasps; its localizer must be
     ``oracle`` (which mark is which object comes from its ``last_instances``). None when
     none could be tried. ``tally`` counts the free objects whose grasps were estimated
-    (``"estimated"``) and those of them with no candidate (``"no_candidate"``)."""
+    (``"estimated"``) and those of them with no candidate (``"no_candidate"``). With
+    ``push``, when none could be picked, the first of those without a candidate that a
+    push reaches is pushed instead: the record then has ``"pushed"`` (the instance)."""
     tally = tally if tally is not None else Counter()
     truth = obs.truth
     assert truth is not None
@@ -53,6 +61,7 @@ def pick_free_object(world: Any, obs: Observation, rng: np.random.Generator,
     mark_of = {inst: m for m, inst in pipeline.localizer.last_instances.items()}
     free = [i for i in truth.graph.free_objects() if i in mark_of]
     refused = 0
+    no_grasp: list[tuple[int, Any]] = []
     for inst in rng.permutation(free).tolist():
         m = mark_of[inst]
         decision = Decision(m, "", True, "benchmark: a free object", target_id=m)
@@ -62,6 +71,8 @@ def pick_free_object(world: Any, obs: Observation, rng: np.random.Generator,
         grasps = pipeline.grasper.estimate(obs.without_truth(), mask)
         tally["estimated"] += 1
         tally["no_candidate"] += not grasps
+        if not grasps:
+            no_grasp.append((int(inst), mask))
         for g in grasps[:3]:
             r = world.pick_and_place(g.T_world_tcp, arm_width(world, g), int(inst))
             if r.refused:
@@ -70,18 +81,36 @@ def pick_free_object(world: Any, obs: Observation, rng: np.random.Generator,
             return {"instance": int(inst), "success": bool(r.success and r.held == inst),
                     "failure": r.failure, "reason": r.reason, "sim_s": r.sim_seconds,
                     "wall_s": r.wall_seconds, "refused_before": refused}
+    return _push_one(world, obs, pipeline, no_grasp) if push else None
+
+
+def _push_one(world: Any, obs: Observation, pipeline: Pipeline,
+              candidates: list[tuple[int, Any]]) -> dict[str, Any] | None:
+    """Push the first of ``candidates`` (instance, mask) whose pushes the world accepts."""
+    from pipeline.grasping.push import first_accepted_push, plan_pushes
+
+    for inst, mask in candidates:
+        plan = plan_pushes(obs.depth, obs.camera, mask.mask, pipeline.push_planner)
+        attempt = first_accepted_push(world, plan.pushes, expected=inst)
+        if attempt.made is not None:
+            r = attempt.result
+            return {"pushed": inst, "moved": r.moved, "reason": r.reason,
+                    "sim_s": r.sim_seconds, "wall_s": r.wall_seconds}
     return None
 
 
 def bench_clutter(sizes: tuple[int, ...] = (4, 10, 20), scenes: int = 3, picks: int = 3,
-                  seed: int = 0, freeze: FreezeMode = "idle",
+                  seed: int = 0, freeze: FreezeMode = "idle", pushes: int = 0,
                   progress: Any = None) -> dict[str, Any]:
+    """The benchmark of the module doc; one record per bin size under ``"sizes"``."""
+    if pushes < 0:
+        raise ValueError(f"pushes must be >= 0 (pushes per episode), got {pushes}")
     from robots.pick import PickConfig
     from robots.world import SimWorld
 
     pipeline = BackendChoice(localizer="oracle", recognizer="none").build()
     config = replace(PickConfig(), freeze=freeze)
-    out: dict[str, Any] = {"freeze": freeze, "sizes": {}, "seed": seed}
+    out: dict[str, Any] = {"freeze": freeze, "sizes": {}, "seed": seed, "pushes": pushes}
     total = len(sizes) * scenes
     done = 0
     for n in sizes:
@@ -90,6 +119,7 @@ def bench_clutter(sizes: tuple[int, ...] = (4, 10, 20), scenes: int = 3, picks: 
         clock0: dict[str, float] = {}
         split = {"physics": 0.0, "waking": 0.0, "planning": 0.0, "checks": 0.0}
         tally: Counter[str] = Counter()
+        pushed: list[dict[str, Any]] = []
         for k in range(scenes):
             s = _scene_seed(seed, n, k)
             world = SimWorld(generate_scene(s, n_objects=n), settle=0.0, config=config)
@@ -97,10 +127,17 @@ def bench_clutter(sizes: tuple[int, ...] = (4, 10, 20), scenes: int = 3, picks: 
             try:
                 clock0 = world.clock.snapshot()
                 t0 = time.perf_counter()
-                for _ in range(picks):
-                    r = pick_free_object(world, world.observe(), rng, pipeline, tally)
+                made, left = 0, pushes
+                while made < picks:
+                    r = pick_free_object(world, world.observe(), rng, pipeline, tally,
+                                         push=left > 0)
                     if r is None:
                         break
+                    if "pushed" in r:
+                        left -= 1
+                        pushed.append({**r, "scene_seed": s})
+                        continue
+                    made += 1
                     rows.append({**r, "scene_seed": s})
                 episodes.append(time.perf_counter() - t0)
                 spent = world.clock.since(clock0)
@@ -124,5 +161,7 @@ def bench_clutter(sizes: tuple[int, ...] = (4, 10, 20), scenes: int = 3, picks: 
             "split_s": {k: round(v, 2) for k, v in split.items()},
             "episode_wall_s": episodes, "episode_wall_median_s": median(episodes)
             if episodes else float("nan"),
-            "failures": [f"{r['failure']}: {r['reason']}" for r in rows if not r["success"]]}
+            "failures": [f"{r['failure']}: {r['reason']}" for r in rows if not r["success"]],
+            "pushes": len(pushed), "push_wall_s": sum(r["wall_s"] for r in pushed),
+            "push_sim_s": sum(r["sim_s"] for r in pushed)}
     return out

@@ -60,3 +60,41 @@ def test_clutter_plans_on_the_region_the_pipeline_perceived() -> None:
     mark = {inst: m for m, inst in pipeline.localizer.last_instances.items()}[r["instance"]]
     assert np.array_equal(planned[-1], seen.regions[mark])
     assert r["instance"] in obs.truth.graph.free_objects()
+
+
+@pytest.mark.slow
+def test_an_object_no_grasp_reaches_is_pushed_then_picked() -> None:
+    """An eraser alone in a corner has no grasp: without a push nothing can be picked;
+    with one it is dragged into the open (the simulator's pose moves) and the next look
+    picks it."""
+    from collections import Counter
+
+    import numpy as np
+
+    from pipeline.backends import BackendChoice
+    from pipeline.tools.bench_clutter import pick_free_object
+    from pipeline.tools.bench_grasp import placed_scene
+    from robots.world import SimWorld
+
+    pipeline = BackendChoice(localizer="oracle", recognizer="none").build()
+    with SimWorld(placed_scene("eraser", 1, "corner"), settle=0.3) as world:
+        tally: Counter[str] = Counter()
+        assert pick_free_object(world, world.observe(), np.random.default_rng(0), pipeline,
+                                tally) is None
+        assert tally == Counter(estimated=1, no_candidate=1)
+        before = world.object_pose(1)[:2, 3].copy()
+        r = pick_free_object(world, world.observe(), np.random.default_rng(0), pipeline,
+                             tally, push=True)
+        assert r is not None and r["pushed"] == 1, r
+        moved = float(np.linalg.norm(world.object_pose(1)[:2, 3] - before))
+        assert r["moved"] == pytest.approx(moved, abs=1e-3) and moved > 0.01
+        assert r["sim_s"] > 0 and r["wall_s"] > 0
+        r = pick_free_object(world, world.observe(), np.random.default_rng(0), pipeline,
+                             tally, push=True)
+        assert r is not None and "pushed" not in r and r["instance"] == 1
+        assert r["success"], r["reason"]
+
+
+def test_a_negative_push_count_is_refused() -> None:
+    with pytest.raises(ValueError, match="pushes must be >= 0"):
+        bench_clutter(sizes=(4,), scenes=1, picks=1, pushes=-1)
