@@ -113,8 +113,8 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
                     "near or moves under them, 'away' only while the arm is out of the bin, "
                     "'off' never (to compare)")
     cl.add_argument("--pushes", type=arg.non_negative_int, default=0,
-                    help="pushes per episode when no free object has a grasp, as the episode "
-                    "engine makes (default 0: the episode ends)")
+                    help="pushes per episode when no free object can be picked (default 0: "
+                    "the episode ends there)")
     cl.set_defaults(func=_cmd_bench_clutter)
     rp = s.add_parser("replay", help="an episode run's recorded picks executed again in fresh "
                       "worlds: which failures an executor or physics change turns into picks",

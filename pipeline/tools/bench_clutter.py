@@ -13,9 +13,10 @@ time (physics stepping, waking frozen objects, planning with its checks, the che
 alone), and the wall time of each episode including perception.
 
 With ``pushes`` > 0, an episode in which no free object could be picked drags one of them
-into the open instead, as the episode engine does (the first, in the same seeded order,
-without a grasp that the push planner and the executor accept), then looks again: at
-most ``pushes`` times per episode. The pushes are counted with their wall and simulated
+into the open instead (the first, in the same seeded order, without a grasp that the push
+planner and the executor accept), then looks again: at most ``pushes`` times per
+episode. Unlike the episode engine, which pushes the object it chose, this pushes only
+when every free object failed, which in bins of 10 or more objects is rare. The pushes are counted with their wall and simulated
 seconds, apart from the picks' figures (the split and the episode times include them).
 """
 
