@@ -50,6 +50,10 @@ from scenes.workcell import Bin, Workcell
 
 __all__ = ["PushCandidate", "PushPlan", "PushPlannerConfig", "plan_pushes"]
 
+WALL_BAND = 0.003
+"""Scene points this close [m] to the red bin's inner walls are the walls (which the
+clearance grid models exactly), never an object's own sides."""
+
 
 @dataclass(frozen=True)
 class PushCandidate:
@@ -157,9 +161,9 @@ def plan_pushes(depth: np.ndarray, camera: Camera, mask: np.ndarray,
     floor = b.floor_z
     others = clouds.scene_points[~clouds.scene_near_mask]
     others = others[others[:, 2] > floor + cfg.floor_band]
-    inner = np.array([b.inner_x, b.inner_y]) / 2 - 0.003  # the walls are the grid's own
+    inner = np.array([b.inner_x, b.inner_y]) / 2 - WALL_BAND
     own = _beside(others[:, :2], obj[:, :2], cfg.own_band, cfg.cell) & \
-        (np.abs(others[:, :2] - b.centre[:2]) < inner).all(axis=1)
+        (np.abs(others[:, :2] - b.centre) < inner).all(axis=1)
     sides, others = others[own], others[~own]
     lo = np.minimum(obj.min(axis=0), clouds.scene_points.min(axis=0)) - 0.05
     hi = np.maximum(obj.max(axis=0), clouds.scene_points.max(axis=0)) + 0.05

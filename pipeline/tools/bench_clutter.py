@@ -16,8 +16,9 @@ With ``pushes`` > 0, an episode in which no free object could be picked drags on
 into the open instead (the first, in the same seeded order, without a grasp that the push
 planner and the executor accept), then looks again: at most ``pushes`` times per
 episode. Unlike the episode engine, which pushes the object it chose, this pushes only
-when every free object failed, which in bins of 10 or more objects is rare. The pushes are counted with their wall and simulated
-seconds, apart from the picks' figures (the split and the episode times include them).
+when every free object failed, which in bins of 10 or more objects is rare. The pushes
+are counted with their wall and simulated seconds, apart from the picks' figures (the
+split and the episode times include them).
 """
 
 from __future__ import annotations
