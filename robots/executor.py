@@ -179,9 +179,11 @@ class Executor:
                 return k * self.dt
         return n * self.dt
 
-    def close_gripper(self, timeout: float = 1.5, min_time: float = 0.25) -> float:
-        """Close force-limited until the driver stops moving (or ``timeout`` [s]); returns [s]."""
-        self.gripper.close()
+    def close_gripper(self, timeout: float = 1.5, min_time: float = 0.25,
+                      force: float | None = None) -> float:
+        """Close under the driver torque limit ``force`` [N m] (default: the gripper's) until
+        the driver stops moving (or ``timeout`` [s]); returns [s]."""
+        self.gripper.close(force)
         calm = [0]
 
         def settled() -> bool:

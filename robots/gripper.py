@@ -95,6 +95,7 @@ class Gripper2F85:
         self.client = client
         self.body = body
         self.force = float(force)
+        self._squeeze = self.force  # the torque limit of the latest command [N m]
         self.max_velocity = float(max_velocity)
         joints: dict[str, int] = {}
         links: dict[str, int] = {}
@@ -169,15 +170,23 @@ class Gripper2F85:
         for j in self.motors:
             self.client.setJointMotorControl2(
                 self.body, j, pybullet.POSITION_CONTROL, targetPosition=a,
-                force=self.force, maxVelocity=self.max_velocity)
+                force=self._squeeze, maxVelocity=self.max_velocity)
 
     def open(self, width: float | None = None) -> None:
-        """Command the opening ``width`` [m] (None: fully open)."""
+        """Command the opening ``width`` [m] (None: fully open) under the gripper's ``force``."""
+        self._squeeze = self.force
         self.command(GRIPPER_OPEN if width is None else self.angle_for_width(width))
 
-    def close(self) -> None:
-        """Command full closure; the torque limit stops the pads on an object."""
+    def close(self, force: float | None = None) -> None:
+        """Command full closure; the torque limit, ``force`` [N m] (default: the gripper's
+        ``force``), stops the pads on an object and sets how hard they squeeze it."""
+        self._squeeze = self.force if force is None else float(force)
         self.command(GRIPPER_CLOSED)
+
+    @property
+    def squeeze(self) -> float:
+        """The driver torque limit [N m] the gripper holds with now."""
+        return self._squeeze
 
     def hold(self) -> None:
         """Keep the current driver angle (e-stop): the grip force stays as commanded so far."""

@@ -318,7 +318,8 @@ class ArmRun:
         if self.cfg.freeze == "away":
             self.thaw()  # in the bin: every object simulated
         self.move_line(plan.descent, "descend", cfg.approach_speed)
-        self.timed("close", ex.close_gripper, cfg.close_timeout)
+        grip = cfg.grip_torque(plan.preshape - cfg.preshape_margin)
+        self.timed("close", ex.close_gripper, cfg.close_timeout, force=grip)
         held = self._pinched(expected)
         if held is None:
             reason = (f"closed on nothing (gripper closed to {w.gripper.opening() * 1e3:.1f} mm "

@@ -41,6 +41,14 @@ class PickConfig:
     plan_margin: float = 0.005
     approach_margin: float = 0.0
     close_timeout: float = 1.5
+    firm_grip_width: float = 0.03
+    """Objects at least this wide [m] (the grasp's width) are squeezed with
+    ``firm_grip_torque``; narrower ones with the gripper's own driver torque
+    (:data:`robots.gripper.DRIVER_FORCE`, 10-12 N per pad), which keeps gram-weight objects
+    from squirting out of rigid pads."""
+    firm_grip_torque: float = 1.2
+    """Driver torque limit [N m] of a firm grip, 17-20 N per pad (the 2F-85's force is set
+    per grasp, 20-235 N): heavy bottles, mugs and staplers slid out of the softer grip."""
     release_timeout: float = 1.5
     stream_hz: float = 60.0
     plan_time: float = 2.0
@@ -50,7 +58,15 @@ class PickConfig:
     the arm is out of the bin (every object dynamic for descend, close and lift); "off"
     never."""
 
+    def grip_torque(self, width: float) -> float | None:
+        """The driver torque limit [N m] to close with on an object ``width`` [m] wide;
+        None: the gripper's own."""
+        return self.firm_grip_torque if width >= self.firm_grip_width else None
+
     def __post_init__(self) -> None:
+        if self.firm_grip_torque <= 0:
+            raise ValueError(f"PickConfig.firm_grip_torque must be > 0 [N m], got "
+                             f"{self.firm_grip_torque}")
         if self.freeze not in FREEZE_MODES:
             raise ValueError(f"PickConfig.freeze must be one of {FREEZE_MODES}, got {self.freeze!r}")
 

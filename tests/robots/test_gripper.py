@@ -93,3 +93,30 @@ def test_force_limited_close_on_a_box_pinches_it(rig) -> None:
         assert 5.0 < side[box] < 80.0  # [N]: about 2 N m on the driver, not the gear's 100
     assert _parallel_error_deg(g) < 1.0
     assert max(abs(v) for v in g.mimic_errors().values()) < 0.02
+
+
+def test_a_firm_close_squeezes_harder_and_opening_returns_to_the_gripper_force(rig) -> None:
+    """``close(force)`` sets the driver's torque limit for that grasp: on the same fixed box,
+    twice the torque presses each pad about twice as hard; ``open`` goes back to the
+    gripper's own ``force``."""
+    c, _, g = rig
+    T = ArmKinematics().fk(HOME_Q)
+    shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[0.020, 0.015, 0.015])
+    pos, orn = matrix_to_pybullet_pose(T)
+    box = c.createMultiBody(0, shape, basePosition=pos, baseOrientation=orn)
+
+    def squeeze(force: float | None) -> float:
+        g.close(force)
+        for _ in range(240):
+            c.stepSimulation()
+        contact = g.contacts()
+        assert contact.pinched() == [box]
+        return min(contact.left[box], contact.right[box])
+
+    soft = squeeze(None)
+    assert g.squeeze == g.force
+    firm = squeeze(2 * g.force)
+    assert g.squeeze == 2 * g.force
+    assert 1.5 * soft < firm < 2.5 * soft, (soft, firm)
+    g.open()
+    assert g.squeeze == g.force

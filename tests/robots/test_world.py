@@ -12,11 +12,14 @@ from robot_scenes import placed_scene, top_grasp
 
 from robots.executor import JointState
 from robots.grasp_oracle import top_down_grasps
-from robots.pick import PARK_Q
+from robots.gripper_geometry import pad_reach
+from robots.pick import PARK_Q, PickConfig
 from robots.world import SimWorld
 from scenes.camera import Intrinsics
-from scenes.generate import Scene
+from scenes.catalog import get_class
+from scenes.generate import ObjectSpec, Pose, Scene
 from scenes.scene_store import write_scene_folder
+from scenes.transforms import matrix_to_quat_wxyz, rot_x
 from scenes.views import default_camera
 from scenes.workcell import Bin, Workcell
 
@@ -238,3 +241,37 @@ def test_a_pick_is_dropped_beside_what_already_stands_in_the_blue_bin(fresh: Sim
     out = w.pick_and_place(g.T_world_tcp, g.width, expected=CUBE, plan=pv)
     assert out.success and out.placed, out.reason
     assert w.in_blue_bin(CAN) and w.object_pose(CUBE)[2, 3] < b.floor_z + 0.05
+
+
+def test_a_wide_object_is_squeezed_firmly_and_a_narrow_one_gently() -> None:
+    """The grip torque follows the grasp's width (``PickConfig.firm_grip_width``)."""
+    cfg = PickConfig()
+    assert cfg.grip_torque(cfg.firm_grip_width - 0.001) is None  # the gripper's own
+    assert cfg.grip_torque(cfg.firm_grip_width) == cfg.firm_grip_torque
+    with pytest.raises(ValueError, match="firm_grip_torque"):
+        PickConfig(firm_grip_torque=0.0)
+
+
+def test_a_lying_can_pinched_above_its_axis_stays_in_the_firm_grip() -> None:
+    """A soda can lying on its side, pinched across its axis with the fingertips 20 mm above
+    it, where its surface slopes 36 degrees: the pads' lower edges press on that slope and
+    squeeze the can downwards. Under the gripper's own 0.6 N m it was lost in the lift
+    (moved 220 mm); the firm grip of a 66 mm wide object holds it and it is placed."""
+    wc = Workcell.default()
+    can = ObjectSpec(1, "soda can", get_class("soda can").colours[0].name, 0.125)
+    R = rot_x(math.pi / 2)[:3, :3]  # its axis along world y
+    low = float((can.model().mesh.vertices @ R.T)[:, 2].min())
+    pose = Pose((0.5, 0.0, wc.red_bin.floor_z - low + 0.001),
+                tuple(float(v) for v in matrix_to_quat_wxyz(R)))
+    with SimWorld(Scene(0, (can,), {1: pose}, workcell=wc)) as w:
+        T = w.object_pose(1)
+        pts = w.model(1).mesh.vertices @ T[:3, :3].T + T[:3, 3]
+        radius = 0.5 * float(np.ptp(pts[:, 2]))
+        axis_z = float(pts[:, 2].min()) + radius
+        width = min(float(np.ptp(pts[:, 0])) + 0.01, w.gripper.max_width - 0.001)
+        assert w.config.grip_torque(width) == w.config.firm_grip_torque
+        tips = axis_z + 0.020
+        assert math.degrees(math.asin(0.020 / radius)) > 30  # the slope the pads close on
+        out = w.pick_and_place(top_grasp(T[0, 3], T[1, 3], tips + pad_reach(width)), width,
+                               expected=1)
+        assert out.success and out.placed, out.reason
