@@ -41,7 +41,9 @@ DRIVER_FORCE = 0.6
 70 mm wide (1.2 N m: 20-22 N). The real 2F-85 grips with 20-235 N; in PyBullet a squeeze of
 20 N spits out gram-weight objects (a 5 g brick on its side: 3 of 8 lost at 1.2 N m with the
 pad friction below, none at 0.6 N m, ``freegrasp bench pick``), while 10 N per pad with the
-friction below can hold 16-24 N, about 2 kg (the heaviest catalog object is 0.6 kg)."""
+friction below can hold 16-24 N, about 2 kg (the heaviest catalog object is 0.6 kg). The
+default of every command; the executor closes harder on wide objects
+(``PickConfig.firm_grip_torque``)."""
 DRIVER_MAX_VELOCITY = 2.0
 """Speed limit [rad/s] of the driver (0.8 rad in 0.4 s, the 2F-85's ~150 mm/s)."""
 RIGHT_DRIVER_JOINT = "right_outer_knuckle_joint"
