@@ -47,8 +47,9 @@ class PickConfig:
     (:data:`robots.gripper.DRIVER_FORCE`, 10-12 N per pad), which keeps gram-weight objects
     from squirting out of rigid pads."""
     firm_grip_torque: float = 1.2
-    """Driver torque limit [N m] of a firm grip, 20-22 N per pad on a fixed box (the 2F-85's force is set
-    per grasp, 20-235 N): heavy bottles, mugs and staplers slid out of the softer grip."""
+    """Driver torque limit [N m] of a firm grip, 20-22 N per pad on a fixed box (the 2F-85's
+    force is set per grasp, 20-235 N): bottles and cans pinched above their widest section
+    slid out of the softer grip in the lift."""
     release_timeout: float = 1.5
     stream_hz: float = 60.0
     plan_time: float = 2.0
