@@ -39,9 +39,12 @@ run: $(STAMP)
 # Tests in TEST_WORKERS processes (pytest-xdist; 0 runs them in this one), a test file
 # whole on one worker so its module fixtures (one console, one Ray cluster) are made once.
 TEST_WORKERS ?= 2
+# Each worker computes on one thread (torch, OpenMP, OpenBLAS): two workers with a pool of
+# two threads each oversubscribe two cores (the suite took 11:22 so, 9:22 on one thread).
+ONE_THREAD := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
 
 test: $(STAMP) browser
-	FREEGRASP_REQUIRE_BROWSER=1 $(BIN)/python -m pytest -q --durations=15 \
+	$(ONE_THREAD) FREEGRASP_REQUIRE_BROWSER=1 $(BIN)/python -m pytest -q --durations=15 \
 		-n $(TEST_WORKERS) --dist loadfile
 
 # The quick tier while working: no browser, Ray, training, console subprocesses, long
@@ -49,7 +52,8 @@ test: $(STAMP) browser
 FAST := not slow and not browser and not ray and not training and not subprocess
 
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q --durations=5 -n $(TEST_WORKERS) --dist loadfile -m "$(FAST)"
+	$(ONE_THREAD) $(BIN)/python -m pytest -q --durations=5 -n $(TEST_WORKERS) --dist loadfile \
+		-m "$(FAST)"
 
 lint: $(STAMP)
 	$(BIN)/ruff check console pipeline scenes robots tests

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from pipeline.backend_errors import BackendError
 from pipeline.backends import make
@@ -70,7 +71,14 @@ def test_torch_image_processor_matches_transformers_torchvision_processor(case: 
 
     processor = image_processor_class()(**case["kwargs"])
     image = Image.fromarray(reference_image(case["seed"], case["height"], case["width"]))
-    out = processor(images=[image], return_tensors="pt")
+    # the reference was made with torch on 2 threads: on 1, torch's uint8 resize rounds
+    # 7-16 pixels of each case one level differently, which the digest below would catch
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        out = processor(images=[image], return_tensors="pt")
+    finally:
+        torch.set_num_threads(threads)
     pixels = out["pixel_values"].float().contiguous().numpy()
     assert list(pixels.shape) == case["pixel_values_shape"]
     np.testing.assert_array_equal(pixels.reshape(-1)[:64], np.float32(case["pixel_values_head"]))
