@@ -40,7 +40,7 @@ run: $(STAMP)
 # whole on one worker so its module fixtures (one console, one Ray cluster) are made once.
 TEST_WORKERS ?= 2
 # Each worker computes on one thread (torch, OpenMP, OpenBLAS): two workers with a pool of
-# two threads each oversubscribe two cores (the suite took 11:22 so, 9:22 on one thread).
+# two threads each would oversubscribe two cores.
 ONE_THREAD := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
 
 test: $(STAMP) browser
